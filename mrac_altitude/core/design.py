@@ -1,0 +1,224 @@
+"""
+MRAC-OBA design: the thesis's matrices computed and checked (NED).
+
+Vertical plant (thesis eqs. 3.1-3.5, NED, z down)::
+
+    x = [z, w],  x' = A x + B (u1 + d) + B1 g,  A = [[0, 1], [0, 0]]
+    B = Bo Lambda,  Bo = [0, 1/m_nom]^T,  1/m = Lambda / m_nom
+
+Reference model / observer (3.14-3.23)::
+
+    Ar = A - Bo K1,  Br = Bo K2,  C = I
+    xhat' = Ar xhat + Br u_b + L (y - C xhat)
+
+Lyapunov matrix (3.30): (Ar - L C)^T P + P (Ar - L C) = -Q.
+Baseline (4.2-4.8): u_b = -Kt [z, w, r], r' = z - z_ref, Kt placing the
+poles of [[Ar, 0], [C_r, 0]] with input [Br; 0].
+
+The defaults reproduce the thesis: m_nom = 1.510 kg, K1 = [60.4, 21.14],
+K2 = 1, L as printed (3.23), Q = I, baseline poles (-5, -10, -20).  Note
+(THESIS-NOTES.md) that the printed L puts the observer poles at -56.19 and
+-143.81, not at the stated (-40, -160); pass ``observer_poles`` to place them.
+"""
+
+from dataclasses import dataclass, field
+from typing import Optional, Sequence
+
+import numpy as np
+from scipy.linalg import solve_continuous_lyapunov
+from scipy.signal import place_poles
+
+GRAVITY = 9.81
+"""Gravity acceleration (m/s^2) as used in the thesis's regressor."""
+
+THESIS_NOMINAL_MASS = 1.510
+THESIS_K1 = (60.4, 21.14)
+THESIS_K2 = 1.0
+THESIS_OBSERVER_GAIN = ((40.0, -40.0), (1.0, 146.0))
+THESIS_BASELINE_POLES = (-5.0, -10.0, -20.0)
+
+REGRESSOR_LABELS = ('g', 'z', 'w', 'u_b', '1')
+"""Order of the regressor f = [g, z, w, u_b, 1] and of the weights (3.16)."""
+
+
+class DesignError(ValueError):
+    """A design that the MRAC-OBA checks refuse; the message names the check."""
+
+
+@dataclass(frozen=True)
+class Design:
+    """All matrices of one MRAC-OBA design (NED, SI units)."""
+
+    nominal_mass: float
+    k1: np.ndarray
+    k2: float
+    A: np.ndarray
+    Bo: np.ndarray
+    C: np.ndarray
+    Ar: np.ndarray
+    Br: np.ndarray
+    L: np.ndarray
+    Q: np.ndarray
+    P: np.ndarray
+    Kt: np.ndarray
+    observer_poles: np.ndarray = field(default_factory=lambda: np.zeros(2))
+    baseline_poles: np.ndarray = field(default_factory=lambda: np.zeros(3))
+
+    @property
+    def error_matrix(self) -> np.ndarray:
+        """Ar - L C, the observer-error dynamics matrix."""
+        return self.Ar - self.L @ self.C
+
+    def report(self) -> str:
+        """Return a human-readable summary, including the observer's actual poles."""
+        def fmt(a: np.ndarray) -> str:
+            return np.array2string(np.asarray(a), precision=6, suppress_small=True)
+
+        return '\n'.join([
+            'MRAC-OBA design (NED)',
+            f'  nominal mass      m_nom = {self.nominal_mass:.4f} kg',
+            f'  K1 = {fmt(self.k1)}   K2 = {self.k2:g}',
+            f'  Ar = {fmt(self.Ar).replace(chr(10), " ")}',
+            f'  Br = {fmt(self.Br.ravel())}',
+            f'  L  = {fmt(self.L).replace(chr(10), " ")}',
+            f'  observer poles (eig of Ar - L C) = {fmt(self.observer_poles)}',
+            f'  P  = {fmt(self.P).replace(chr(10), " ")}',
+            f'  Kt = {fmt(self.Kt)}',
+            f'  baseline closed-loop poles = {fmt(self.baseline_poles)}',
+        ])
+
+
+def _finite_array(name: str, value, shape: tuple) -> np.ndarray:
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise DesignError(f'{name} must be numeric, got {value!r}') from exc
+    if arr.shape != shape:
+        raise DesignError(f'{name} must have shape {shape}, got {arr.shape}')
+    if not np.all(np.isfinite(arr)):
+        raise DesignError(f'{name} must be finite, got {arr.tolist()}')
+    return arr
+
+
+def _sorted_poles(poles: np.ndarray) -> np.ndarray:
+    return np.array(sorted(np.asarray(poles), key=lambda p: (p.real, p.imag)))
+
+
+def make_design(nominal_mass: float = THESIS_NOMINAL_MASS,
+                k1: Sequence[float] = THESIS_K1,
+                k2: float = THESIS_K2,
+                observer_gain: Optional[Sequence[Sequence[float]]] = None,
+                observer_poles: Optional[Sequence[float]] = None,
+                lyapunov_q: Optional[Sequence[Sequence[float]]] = None,
+                baseline_poles: Optional[Sequence[float]] = THESIS_BASELINE_POLES,
+                baseline_gains: Optional[Sequence[float]] = None) -> Design:
+    """
+    Compute and validate an MRAC-OBA design.
+
+    Give at most one of ``observer_gain`` (2x2 L) and ``observer_poles`` (two
+    poles for Ar - L C, placed with scipy); with neither, the thesis's printed L
+    is used.  Give ``baseline_gains`` (Kt, 3 values) to bypass pole placement of
+    the baseline.  ``lyapunov_q`` defaults to the identity.
+
+    Raises DesignError naming the failed check: non-positive mass, (A, Bo) not
+    controllable, (Ar, C) not observable, Ar - L C not Hurwitz, P not symmetric
+    positive definite, or poles that cannot be placed.
+    """
+    try:
+        m_nom = float(nominal_mass)
+    except (TypeError, ValueError) as exc:
+        raise DesignError(f'nominal_mass must be a number, got {nominal_mass!r}') from exc
+    if not np.isfinite(m_nom) or m_nom <= 0.0:
+        raise DesignError(f'nominal_mass must be positive and finite, got {nominal_mass!r}')
+    k1_arr = _finite_array('k1', k1, (2,))
+    try:
+        k2_f = float(k2)
+    except (TypeError, ValueError) as exc:
+        raise DesignError(f'k2 must be a number, got {k2!r}') from exc
+    if not np.isfinite(k2_f) or k2_f == 0.0:
+        raise DesignError(f'k2 must be finite and non-zero, got {k2!r}')
+
+    A = np.array([[0.0, 1.0], [0.0, 0.0]])
+    Bo = np.array([[0.0], [1.0 / m_nom]])
+    C = np.eye(2)
+    ctrb = np.hstack([Bo, A @ Bo])
+    if np.linalg.matrix_rank(ctrb) < 2:
+        raise DesignError('(A, Bo) is not controllable')
+    Ar = A - Bo @ k1_arr.reshape(1, 2)
+    Br = Bo * k2_f
+    obsv = np.vstack([C, C @ Ar])
+    if np.linalg.matrix_rank(obsv) < 2:
+        raise DesignError('(Ar, C) is not observable')
+
+    if observer_gain is not None and observer_poles is not None:
+        raise DesignError('give either observer_gain or observer_poles, not both')
+    if observer_poles is not None:
+        poles = np.asarray(observer_poles, dtype=complex).ravel()
+        if poles.shape != (2,) or not np.all(np.isfinite(poles)):
+            raise DesignError(f'observer_poles must be two finite values, got {observer_poles!r}')
+        if np.any(poles.real >= 0.0):
+            raise DesignError('observer_poles must have negative real parts, got '
+                              f'{poles.tolist()}')
+        try:
+            L = place_poles(Ar.T, C.T, poles).gain_matrix.T
+        except (ValueError, np.linalg.LinAlgError) as exc:
+            raise DesignError(f'observer_poles cannot be placed: {exc}') from exc
+    else:
+        L = _finite_array('observer_gain', THESIS_OBSERVER_GAIN if observer_gain is None
+                          else observer_gain, (2, 2))
+
+    F = Ar - L @ C
+    obs_poles = _sorted_poles(np.linalg.eigvals(F))
+    if np.any(obs_poles.real >= 0.0):
+        raise DesignError('Ar - L C is not Hurwitz: observer poles '
+                          f'{np.round(obs_poles, 4).tolist()}')
+
+    Q = np.eye(2) if lyapunov_q is None else _finite_array('lyapunov_q', lyapunov_q, (2, 2))
+    if not np.allclose(Q, Q.T) or np.any(np.linalg.eigvalsh(0.5 * (Q + Q.T)) <= 0.0):
+        raise DesignError(f'lyapunov_q must be symmetric positive definite, got {Q.tolist()}')
+    P = solve_continuous_lyapunov(F.T, -Q)
+    P_sym = 0.5 * (P + P.T)
+    if not np.allclose(P, P.T, atol=1e-12 * max(1.0, np.abs(P).max())):
+        raise DesignError('the Lyapunov solution P is not symmetric')
+    if np.any(np.linalg.eigvalsh(P_sym) <= 0.0):
+        raise DesignError('the Lyapunov solution P is not positive definite')
+
+    A1 = np.block([[Ar, np.zeros((2, 1))], [np.array([[1.0, 0.0, 0.0]])]])
+    B1 = np.vstack([Br, [[0.0]]])
+    if baseline_gains is not None:
+        Kt = _finite_array('baseline_gains', baseline_gains, (3,))
+    else:
+        bp = np.asarray(baseline_poles, dtype=complex).ravel()
+        if bp.shape != (3,) or not np.all(np.isfinite(bp)):
+            raise DesignError('baseline_poles must be three finite values, got '
+                              f'{baseline_poles!r}')
+        if np.any(bp.real >= 0.0):
+            raise DesignError(f'baseline_poles must have negative real parts, got {bp.tolist()}')
+        try:
+            Kt = place_poles(A1, B1, bp).gain_matrix.ravel()
+        except (ValueError, np.linalg.LinAlgError) as exc:
+            raise DesignError(f'baseline_poles cannot be placed '
+                              f'(single input: poles must be distinct): {exc}') from exc
+    closed = _sorted_poles(np.linalg.eigvals(A1 - B1 @ Kt.reshape(1, 3)))
+    if np.any(closed.real >= 0.0):
+        raise DesignError('baseline gains do not stabilise the reference model: poles '
+                          f'{np.round(closed, 4).tolist()}')
+
+    return Design(nominal_mass=m_nom, k1=k1_arr, k2=k2_f, A=A, Bo=Bo, C=C, Ar=Ar, Br=Br,
+                  L=L, Q=Q, P=P_sym, Kt=Kt, observer_poles=obs_poles, baseline_poles=closed)
+
+
+def ideal_weights(design: Design, mass: float, disturbance_ned: float) -> np.ndarray:
+    """
+    Ideal weights W (3.16) for a true mass (kg) and NED disturbance force (N).
+
+    W = [m, (m/m_nom) K1, 1 - (m/m_nom) K2, d] in the regressor order g, z, w, u_b, 1.
+    """
+    ratio = mass / design.nominal_mass
+    return np.array([mass, ratio * design.k1[0], ratio * design.k1[1],
+                     1.0 - ratio * design.k2, disturbance_ned])
+
+
+def regressor(x_ned: np.ndarray, thrust_baseline_ned: float) -> np.ndarray:
+    """Regressor f = [g, z, w, u_b, 1] (3.16), NED."""
+    return np.array([GRAVITY, x_ned[0], x_ned[1], thrust_baseline_ned, 1.0])

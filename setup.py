@@ -1,0 +1,32 @@
+"""ament_python setup for mrac_altitude."""
+
+from glob import glob
+
+from setuptools import find_packages, setup
+
+package_name = 'mrac_altitude'
+
+setup(
+    name=package_name,
+    version='0.1.0',
+    packages=find_packages(exclude=['test', 'test.*']),
+    data_files=[
+        ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
+        ('share/' + package_name, ['package.xml']),
+        ('share/' + package_name + '/config', glob('config/*.yaml')),
+        ('share/' + package_name + '/config/scenarios', glob('config/scenarios/*.yaml')),
+        ('share/' + package_name + '/launch', glob('launch/*.launch.py')),
+    ],
+    install_requires=['setuptools'],
+    zip_safe=True,
+    maintainer='mrac_altitude developers',
+    maintainer_email='mrac-altitude@example.com',
+    description='MRAC observer-based augmentation of a multirotor altitude loop.',
+    license='Apache-2.0',
+    tests_require=['pytest'],
+    entry_points={
+        'console_scripts': [
+            'simulate = mrac_altitude.simulate:main',
+        ],
+    },
+)

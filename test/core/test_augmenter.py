@@ -1,0 +1,143 @@
+"""MRAC-OBA augmenter: discretisation, convergence, rates and switching."""
+
+import dataclasses
+
+from mrac_altitude.core.augmenter import discretise_observer, MracObaAugmenter
+from mrac_altitude.core.design import make_design, regressor
+from mrac_altitude.core.scenario import parse_scenario
+from mrac_altitude.core.simulation import simulate
+import numpy as np
+import pytest
+from scipy.integrate import quad_vec
+from scipy.linalg import expm
+
+THESIS = {
+    'duration': 20.0, 'rate_hz': 250.0, 'setpoint': [[0.0, 1.0]],
+    'mass': [[0.0, 1.51], [5.0, 1.51], [7.0, 1.90]],
+    'disturbance': [[0.0, 0.0], [10.0, 0.0], [10.0, -50.0]],
+}
+
+
+def peak_after(result, t0):
+    sel = result.t >= t0
+    return np.max(np.abs(result.x[sel, 0] - result.setpoint_z[sel]))
+
+
+def test_observer_discretisation_is_the_exact_hold_solution():
+    d = make_design()
+    dt = 0.02
+    F = d.error_matrix
+    phi, g_u, g_y0, g_y1, g_e = discretise_observer(d, dt)
+    g0 = quad_vec(lambda s: expm(F * s), 0.0, dt)[0]
+    g1 = quad_vec(lambda s: expm(F * (dt - s)) * s / dt, 0.0, dt)[0]
+    np.testing.assert_allclose(phi, expm(F * dt), atol=1e-12)
+    np.testing.assert_allclose(g_u, g0 @ d.Br, atol=1e-10)
+    np.testing.assert_allclose(g_y0, g0 @ d.L, atol=1e-10)
+    np.testing.assert_allclose(g_y1, g1 @ d.L, atol=1e-10)
+    np.testing.assert_allclose(g_e, g0 @ d.Bo, atol=1e-10)
+
+
+def test_update_tends_to_the_continuous_law_for_small_steps():
+    d = make_design()
+    aug = MracObaAugmenter(d, gamma=[1e4] * 5)
+    dt = 1e-5
+    aug.step([0.0, 0.0], -14.8, dt)
+    y = np.array([1e-6, 2e-4])
+    w0 = aug.weights.copy()
+    out = aug.step(y, -14.8, dt)
+    f = regressor(y, -14.8)
+    continuous = dt * 1e4 * f * float(out.error @ (d.P @ d.Bo).ravel())
+    assert out.loop_gain < 1e-3
+    np.testing.assert_allclose(out.weights - w0, continuous, rtol=1e-3)
+
+
+def test_constant_unknowns_error_vanishes_and_estimate_converges():
+    sc = parse_scenario({'duration': 30.0, 'rate_hz': 250.0, 'setpoint': [[0.0, 1.0]],
+                         'mass': [[0.0, 1.8]], 'disturbance': [[0.0, -20.0]]})
+    r = simulate(sc)
+    tail = r.t >= 29.0
+    e = r.x - r.x_ref
+    assert np.max(np.abs(e[tail])) < 1e-5
+    np.testing.assert_allclose(r.matched_uncertainty[tail], r.true_matched_uncertainty[tail],
+                               atol=0.02)
+    # Far from the start the estimate really moved: the truth is ~ -45 N here.
+    assert abs(r.true_matched_uncertainty[-1]) > 10.0
+
+
+def test_thesis_scenario_adaptation_cuts_the_disturbance_peak_tenfold():
+    sc = parse_scenario(THESIS)
+    without = peak_after(simulate(sc, adaptation=False), 10.0)
+    with_mrac = peak_after(simulate(sc, adaptation=True), 10.0)
+    assert 0.09 < without < 0.12          # about 105 mm (THESIS-NOTES.md)
+    assert with_mrac <= without / 10.0
+
+
+@pytest.mark.parametrize('rate', [50.0, 100.0, 250.0, 1000.0])
+def test_default_gains_are_stable_at_every_rate(rate):
+    sc = parse_scenario(dict(THESIS, rate_hz=rate))
+    r = simulate(sc)
+    assert np.all(np.isfinite(r.x)) and np.all(np.isfinite(r.weights))
+    assert peak_after(r, 10.0) < 0.04
+    tail = r.t >= 18.0
+    assert np.max(np.abs(r.x[tail, 0] - r.setpoint_z[tail])) < 1e-3
+    assert np.ptp(r.thrust_adaptive[tail]) < 0.5
+
+
+def test_lighter_than_nominal_mass_stays_stable_at_50_hz():
+    sc = parse_scenario(dict(THESIS, rate_hz=50.0,
+                             mass=[[0.0, 1.51], [5.0, 1.51], [7.0, 1.0]]))
+    r = simulate(sc)
+    assert np.all(np.isfinite(r.x))
+    assert abs(r.x[-1, 0] - r.setpoint_z[-1]) < 1e-3
+
+
+def test_disable_zeroes_u_a_and_reenable_starts_from_frozen_weights():
+    sc = parse_scenario(THESIS)
+    r = simulate(sc, adaptation_schedule=[(12.0, False), (15.0, True)])
+    k_off = int(round(12.0 * 250))
+    k_on = int(round(15.0 * 250))
+    assert np.all(r.thrust_adaptive[k_off:k_on] == 0.0)
+    assert not r.adaptation_enabled[k_off:k_on].any()
+    assert np.all(r.thrust_adaptive[1:k_off] != 0.0)
+    # Frozen while off (from the last enabled sample on) ...
+    frozen = r.weights[k_off - 1]
+    np.testing.assert_array_equal(r.weights[k_off:k_on + 1],
+                                  np.tile(frozen, (k_on + 1 - k_off, 1)))
+    # ... and the first enabled sample is exactly -W_frozen^T f.
+    f_on = regressor(r.x[k_on], r.thrust_baseline[k_on])
+    assert r.thrust_adaptive[k_on] == pytest.approx(-frozen @ f_on, abs=1e-12)
+    assert np.all(r.thrust_adaptive[k_on + 1:] != 0.0)
+
+
+def test_reset_mode_restores_initial_weights_on_disable():
+    d = make_design()
+    aug = MracObaAugmenter(d, on_disable='reset', initial_weights=[1.0, 0, 0, 0, 0])
+    for k in range(50):
+        aug.step([0.01 * k, 0.2], -30.0, 0.004)
+    assert not np.allclose(aug.weights, [1.0, 0, 0, 0, 0])
+    aug.set_enabled(False)
+    out = aug.step([0.5, 0.2], -30.0, 0.004)
+    assert out.thrust_adaptive == 0.0
+    np.testing.assert_array_equal(out.weights, [1.0, 0, 0, 0, 0])
+
+
+def test_bad_inputs_raise():
+    aug = MracObaAugmenter(make_design())
+    with pytest.raises(ValueError):
+        aug.step([np.nan, 0.0], 0.0, 0.004)
+    aug.step([0.0, 0.0], 0.0, 0.004)
+    with pytest.raises(ValueError, match='sample time'):
+        aug.step([0.0, 0.0], 0.0, 0.0)
+    with pytest.raises(ValueError, match='gamma'):
+        MracObaAugmenter(make_design(), gamma=[1.0, 2.0])
+    with pytest.raises(ValueError, match='on_disable'):
+        MracObaAugmenter(make_design(), on_disable='drop')
+
+
+def test_rate_change_is_handled_by_the_sample_time():
+    # The same augmenter serves any rate: dt comes from the caller.
+    sc = parse_scenario(THESIS)
+    fast = simulate(dataclasses.replace(sc, rate_hz=1000.0))
+    slow = simulate(sc)
+    assert abs(peak_after(fast, 10.0) - 0.0017) < 0.0005    # ~ continuous time answer
+    assert peak_after(slow, 10.0) < 0.004
