@@ -27,6 +27,12 @@ setup(
     entry_points={
         'console_scripts': [
             'simulate = mrac_altitude.simulate:main',
+            'plant = mrac_altitude.plant_node:main',
+            'baseline = mrac_altitude.baseline_node:main',
+            'augmenter = mrac_altitude.augmenter_node:main',
+            'recorder = mrac_altitude.recorder_node:main',
+            'analyze = mrac_altitude.analyze:main',
+            'bringup = mrac_altitude.bringup:main',
         ],
     },
 )

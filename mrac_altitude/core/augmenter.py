@@ -164,6 +164,12 @@ class MracObaAugmenter:
         """Change the adaptation gains (diagonal of Gamma) from the next sample."""
         self.gamma = self._check_gamma(gamma)
 
+    def set_design(self, design: Design) -> None:
+        """Swap the design (gains, L, P) from the next sample; state and weights stay."""
+        self.design = design
+        self._pbo = (design.P @ design.Bo).ravel()
+        self._cache = None
+
     def set_enabled(self, enabled: bool) -> None:
         """Switch the adaptive term; takes effect at the next sample."""
         enabled = bool(enabled)

@@ -111,14 +111,16 @@ def disturbance_metrics(t: np.ndarray, y: np.ndarray, setpoint: np.ndarray, t_st
 
 
 def rms(x: np.ndarray) -> float:
-    """Root mean square; NaN for an empty array."""
+    """Root mean square over the finite samples (a bag may miss some); NaN if none."""
     x = np.asarray(x, float)
+    x = x[np.isfinite(x)]
     return float(np.sqrt(np.mean(x * x))) if x.size else float('nan')
 
 
 def peak_abs(x: np.ndarray) -> float:
-    """Largest absolute value; NaN for an empty array."""
+    """Largest absolute value over the finite samples; NaN if none."""
     x = np.asarray(x, float)
+    x = x[np.isfinite(x)]
     return float(np.max(np.abs(x))) if x.size else float('nan')
 
 

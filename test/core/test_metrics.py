@@ -40,6 +40,7 @@ def test_disturbance_bump_peak_and_recovery():
 
 def test_rms_peak_and_segments():
     assert rms(np.array([3.0, -3.0])) == 3.0
+    assert rms(np.array([3.0, np.nan, -3.0])) == 3.0      # gaps in a bag are left out
     assert peak_abs(np.array([1.0, -4.0])) == 4.0
     t = np.arange(6.0)
     assert segments(t, np.array([1, 1, 0, 0, 0, 1])) == [

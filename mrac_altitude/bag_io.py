@@ -1,0 +1,444 @@
+"""
+Read rosbag2 recordings of the loop (ROS-free: rosbags + numpy).
+
+``summarise(path)`` lists a bag's topics, types and counts and never raises on
+a broken bag.  ``load_flight(path)`` turns the interface topics into per-sample
+ENU columns named exactly like the simulator CSV, so ``core.analysis`` and
+``plots`` serve bags and CSVs alike.  Both take a rosbag2 folder or a single
+``.mcap`` / ``.db3`` file (metadata versions 4-9).
+"""
+
+from collections import defaultdict
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable, Dict, List, Optional, Sequence, Tuple
+
+import numpy as np
+from rosbags.highlevel import AnyReader
+from rosbags.interfaces import MessageDefinitionFormat
+from rosbags.rosbag2 import Reader as Rosbag2Reader
+from rosbags.typesys import get_types_from_msg, get_typestore, Stores
+
+from .core.design import ideal_weights, make_design, regressor
+from .core.frames import force_up_to_ned, ned_to_force_up, state_enu_to_ned
+
+STORAGE_SUFFIXES = ('.mcap', '.db3')
+
+# Topic names relative to the loop's namespace (the same strings as interface.py,
+# repeated here so this module does not import rclpy).
+STATE = 'state'
+SETPOINT = 'altitude_setpoint'
+THRUST_BASELINE = 'thrust/baseline'
+THRUST_ADAPTIVE = 'thrust/adaptive'
+THRUST_TOTAL = 'thrust/total'
+REFERENCE = 'augmenter/reference'
+DISTURBANCE_ESTIMATE = 'augmenter/disturbance_estimate'
+WEIGHTS = 'augmenter/weights'
+ADAPTATION_ENABLED = 'augmenter/adaptation_enabled'
+PLANT_MASS = 'plant/mass'
+PLANT_DISTURBANCE = 'plant/disturbance'
+STATE_TYPE = 'nav_msgs/msg/Odometry'
+WEIGHT_COLUMNS = ('w_g', 'w_z', 'w_w', 'w_ub', 'w_1')
+
+Progress = Optional[Callable[[int, int], None]]
+
+
+class BagError(Exception):
+    """A bag that cannot be used; the message is meant for the user."""
+
+
+class BagReadError(BagError):
+    """A bag that cannot be opened or read at all."""
+
+
+class BagContentError(BagError):
+    """A readable bag without the topics needed; ``summary`` lists what it holds."""
+
+    def __init__(self, message: str, summary: 'BagSummary') -> None:
+        """Keep the message and the bag's summary."""
+        super().__init__(message)
+        self.summary = summary
+
+
+@dataclass
+class TopicSummary:
+    """One topic of a bag."""
+
+    topic: str
+    msgtype: str
+    count: int
+    """Message count the bag claims (metadata or MCAP summary)."""
+    iterated: int = 0
+    """Messages actually read."""
+
+
+@dataclass
+class BagSummary:
+    """What a bag holds, or why it cannot be read (``error``)."""
+
+    path: str
+    opened_as: Optional[str] = None
+    topics: Dict[str, TopicSummary] = field(default_factory=dict)
+    start_ns: Optional[int] = None
+    end_ns: Optional[int] = None
+    warnings: List[str] = field(default_factory=list)
+    error: Optional[str] = None
+
+    @property
+    def ok(self) -> bool:
+        """Return True when the bag could be read."""
+        return self.error is None
+
+    def listing(self) -> str:
+        """Return one line per topic: name, type, count (or the error)."""
+        if not self.ok:
+            return f'  (unreadable: {self.error})'
+        if not self.topics:
+            return '  (no topics)'
+        width = max(len(t) for t in self.topics)
+        twidth = max(len(s.msgtype) for s in self.topics.values())
+        lines = [f'  {s.topic:{width}}  {s.msgtype:{twidth}}  {s.iterated}'
+                 + (f' (of {s.count} claimed)' if s.iterated != s.count else '')
+                 for s in sorted(self.topics.values(), key=lambda s: s.topic)]
+        lines += [f'  warning: {w}' for w in self.warnings]
+        return '\n'.join(lines)
+
+
+def _err(exc: BaseException) -> str:
+    text = str(exc).splitlines()[0][:200] if str(exc) else ''
+    return f'{type(exc).__name__}: {text}'
+
+
+def _candidates(path: Path, warnings: List[str]) -> Tuple[List[Path], List[Path]]:
+    """Paths to try (folder first, then its storage files); BagReadError if none."""
+    if not path.exists():
+        raise BagReadError(f'{path}: no such file or directory')
+    if path.is_dir():
+        files = sorted(f for f in path.iterdir() if f.suffix in STORAGE_SUFFIXES)
+        cands = [path] if (path / 'metadata.yaml').exists() else []
+        if not cands:
+            warnings.append('no metadata.yaml (recording not closed cleanly?); '
+                            'trying the storage files')
+        cands += files
+        if not cands:
+            raise BagReadError(f'{path}: not a rosbag2 folder (no metadata.yaml, '
+                               'no .mcap/.db3 file)')
+        return cands, files
+    if path.suffix in STORAGE_SUFFIXES:
+        return [path], []
+    raise BagReadError(f'{path}: unsupported file type {path.suffix!r} (expected a rosbag2 '
+                       'folder, a .mcap or a .db3 file)')
+
+
+class _Opened:
+    """An open reader and a deserialiser that falls back to the Jazzy typestore."""
+
+    def __init__(self, target: Path) -> None:
+        self.warnings: List[str] = []
+        self._jazzy = get_typestore(Stores.ROS2_JAZZY)
+        try:
+            self.reader = AnyReader([target], default_typestore=self._jazzy)
+            self.reader.open()
+            self._deser = self.reader.deserialize
+        except (FileNotFoundError, IsADirectoryError, PermissionError):
+            raise
+        except Exception as exc:  # noqa: B902 - AnyReaderError or any storage failure
+            # e.g. an embedded schema rosbags cannot parse: list with the raw reader.
+            self.warnings.append(f'AnyReader failed ({_err(exc)}); read with the Jazzy '
+                                 'typestore')
+            self.reader = Rosbag2Reader(target)
+            self.reader.open()
+            store = get_typestore(Stores.ROS2_JAZZY)
+            for conn in self.reader.connections:
+                msgdef = getattr(conn, 'msgdef', None)
+                if (conn.msgtype in store.fielddefs or msgdef is None
+                        or msgdef.format != MessageDefinitionFormat.MSG):
+                    continue
+                try:
+                    store.register(get_types_from_msg(msgdef.data, conn.msgtype))
+                except Exception:  # noqa: B902 - that type stays undecodable
+                    pass
+            self._deser = store.deserialize_cdr
+
+    def deserialize(self, raw, msgtype: str):
+        """Decode with the bag's types, else with the Jazzy typestore."""
+        try:
+            return self._deser(raw, msgtype)
+        except Exception:  # noqa: B902
+            if msgtype in self._jazzy.fielddefs:
+                return self._jazzy.deserialize_cdr(raw, msgtype)
+            raise
+
+    def topics(self) -> Dict[str, TopicSummary]:
+        """Claimed topics, types and counts (connections of one topic merged)."""
+        out: Dict[str, TopicSummary] = {}
+        for conn in self.reader.connections:
+            entry = out.setdefault(conn.topic, TopicSummary(conn.topic, conn.msgtype, 0))
+            entry.count += conn.msgcount
+        return out
+
+    def close(self) -> None:
+        """Close the reader."""
+        self.reader.close()
+
+
+def summarise(path) -> BagSummary:
+    """
+    List a bag's topics, types and counts; never raises on a broken bag.
+
+    Every message is iterated (not decoded), so the counts are what can really
+    be read.  A folder whose metadata promises more messages than it yields
+    (QoS quirks of old writers) is retried through its storage file.  On
+    failure ``error`` holds one line and ``topics`` is empty.
+    """
+    p = Path(path)
+    out = BagSummary(path=str(p))
+    try:
+        cands, files = _candidates(p, out.warnings)
+    except BagReadError as exc:
+        out.error = str(exc)
+        return out
+    failures = []
+    for cand in cands:
+        try:
+            opened = _Opened(cand)
+        except Exception as exc:  # noqa: B902 - never a traceback for a broken bag
+            failures.append(f'{cand.name}: {_err(exc)}')
+            continue
+        try:
+            topics = opened.topics()
+            start = end = None
+            for conn, t_ns, _raw in opened.reader.messages():
+                topics[conn.topic].iterated += 1
+                start = t_ns if start is None else min(start, t_ns)
+                end = t_ns if end is None else max(end, t_ns)
+        except Exception as exc:  # noqa: B902 - e.g. OverflowError from a corrupt chunk
+            failures.append(f'{cand.name}: {_err(exc)}')
+            continue
+        finally:
+            opened.close()
+        claimed = sum(t.count for t in topics.values())
+        got = sum(t.iterated for t in topics.values())
+        if got < claimed and cand.is_dir() and files:
+            failures.append(f'{cand.name}: metadata claims {claimed} messages, {got} readable')
+            continue
+        out.opened_as = str(cand)
+        out.topics = topics
+        out.start_ns, out.end_ns = start, end
+        out.warnings += failures + opened.warnings
+        return out
+    hint = ''
+    if any('end magic' in f.lower() for f in failures):
+        hint = ' (MCAP without footer: was the recorder killed before closing?)'
+    out.error = f'{p}: cannot read the bag{hint}: ' + '; '.join(failures)
+    return out
+
+
+def _choose_namespace(topics: Dict[str, TopicSummary]) -> Optional[str]:
+    """Namespace prefix (ending in '/') of the state topic with the most messages."""
+    best = None
+    for name, info in topics.items():
+        if info.msgtype != STATE_TYPE or not (name == '/' + STATE or name.endswith('/' + STATE)):
+            continue
+        if best is None or info.count > topics[best].count:
+            best = name
+    return None if best is None else best[:-len(STATE)]
+
+
+def _stamp_ns(msg) -> int:
+    return int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
+
+
+_EXTRACT = {
+    STATE: lambda m: (_stamp_ns(m), m.pose.pose.position.z, m.twist.twist.linear.z),
+    REFERENCE: lambda m: (_stamp_ns(m), m.pose.pose.position.z, m.twist.twist.linear.z),
+    SETPOINT: lambda m: (_stamp_ns(m), m.point.z),
+    THRUST_BASELINE: lambda m: (_stamp_ns(m), m.wrench.force.z),
+    THRUST_ADAPTIVE: lambda m: (_stamp_ns(m), m.wrench.force.z),
+    THRUST_TOTAL: lambda m: (_stamp_ns(m), m.wrench.force.z),
+    DISTURBANCE_ESTIMATE: lambda m: (_stamp_ns(m), m.wrench.force.z),
+    PLANT_DISTURBANCE: lambda m: (_stamp_ns(m), m.wrench.force.z),
+    ADAPTATION_ENABLED: lambda m: (float(bool(m.data)),),
+    PLANT_MASS: lambda m: (float(m.data),),
+    WEIGHTS: lambda m: tuple(float(x) for x in m.data),
+}
+"""Per topic: values taken from a message (header stamp first where there is one)."""
+
+_BAG_TIME_TOPICS = (ADAPTATION_ENABLED, PLANT_MASS, WEIGHTS)
+"""Topics without a header: placed on the time base by bag (receive) time."""
+
+
+def _held(src_t: np.ndarray, values: np.ndarray, query_t: np.ndarray,
+          backfill: bool) -> np.ndarray:
+    """
+    Sample-and-hold ``values`` (stamped ``src_t``, sorted) at ``query_t``.
+
+    A query equal to a source time takes that sample (the last of equal ones);
+    otherwise the nearest previous one.  Before the first sample: the first
+    value if ``backfill``, else NaN.
+    """
+    idx = np.searchsorted(src_t, query_t, side='right') - 1
+    out = values[np.clip(idx, 0, None)].astype(float)
+    if not backfill:
+        out[idx < 0] = np.nan
+    return out
+
+
+def _sorted(rows: List[tuple]) -> Tuple[np.ndarray, np.ndarray]:
+    """(time, values...) rows -> times (int64) and values (float), sorted by time (stable)."""
+    t = np.array([r[0] for r in rows], dtype=np.int64)
+    v = np.array([r[1:] for r in rows], dtype=float)
+    order = np.argsort(t, kind='stable')
+    return t[order], v[order]
+
+
+def load_flight(path, progress: Progress = None,
+                require: Sequence[str] = ()) -> Dict[str, np.ndarray]:
+    """
+    Per-sample ENU columns of a recorded flight, named like the simulator CSV.
+
+    The time base is the state's header stamps (``t`` in s from the first one).
+    Stamped topics are matched to it by header stamp (equal, else the nearest
+    previous sample): thrust_*, reference, disturbance estimate and the plant's
+    disturbance; the setpoint is held from its stamp.  Topics without a header
+    (adaptation_enabled, plant/mass, weights) are held by bag receive time
+    against the state's receive time.  Held values take the first value before
+    their first message; matched thrusts are NaN before theirs.  Topics are
+    found by suffix, so a namespaced bag works; with several namespaces the one
+    with the most state messages wins.  Missing optional topics leave their
+    columns out.  ``true_matched_uncertainty`` (W^T f, up) is computed from
+    plant/mass, plant/disturbance and thrust/baseline with the default design.
+
+    Raises BagReadError (cannot open) or BagContentError (no state topic, or a
+    topic named in ``require`` is missing; the error carries the listing).
+    ``progress(done, total)`` is called while iterating.
+    """
+    p = Path(path)
+    warnings: List[str] = []
+    cands, files = _candidates(p, warnings)
+    failures = []
+    for cand in cands:
+        try:
+            opened = _Opened(cand)
+        except Exception as exc:  # noqa: B902
+            failures.append(f'{cand.name}: {_err(exc)}')
+            continue
+        try:
+            topics = opened.topics()
+            ns = _choose_namespace(topics)
+            missing = ([STATE] if ns is None else
+                       [r for r in require if ns + r not in topics])
+            if missing:
+                what = ', '.join(missing)
+                summary = summarise(p)
+                raise BagContentError(
+                    f'{p}: no {what} topic (expected '
+                    + ', '.join(f"'{m}' or '<namespace>/{m}'" for m in missing)
+                    + f'); the bag holds:\n{summary.listing()}', summary)
+            wanted = {ns + name: name for name in _EXTRACT if ns + name in topics}
+            conns = [c for c in opened.reader.connections if c.topic in wanted]
+            total = sum(c.msgcount for c in conns)
+            rows: Dict[str, List[tuple]] = defaultdict(list)
+            state_rx: List[tuple] = []
+            step = max(1, total // 100)
+            done = 0
+            if progress:
+                progress(0, total)
+            for conn, t_ns, raw in opened.reader.messages(connections=conns):
+                name = wanted[conn.topic]
+                values = _EXTRACT[name](opened.deserialize(raw, conn.msgtype))
+                if name in _BAG_TIME_TOPICS:
+                    rows[name].append((t_ns,) + values)
+                else:
+                    rows[name].append(values)
+                if name == STATE:
+                    state_rx.append((values[0], t_ns))
+                done += 1
+                if progress and done % step == 0:
+                    progress(done, total)
+            if progress:
+                progress(total, total)
+        except BagContentError:
+            raise
+        except Exception as exc:  # noqa: B902 - broken storage or undecodable state
+            failures.append(f'{cand.name}: {_err(exc)}')
+            continue
+        finally:
+            opened.close()
+        if len(rows[STATE]) < topics[ns + STATE].count and cand.is_dir() and files:
+            failures.append(f'{cand.name}: fewer state messages than the metadata claims')
+            continue
+        if not rows[STATE]:
+            summary = summarise(p)
+            raise BagContentError(f'{p}: the state topic {ns + STATE} holds no readable '
+                                  f'message; the bag holds:\n{summary.listing()}', summary)
+        return _columns(rows, state_rx)
+    raise BagReadError(f'{p}: cannot read the bag: ' + '; '.join(failures))
+
+
+def _columns(rows: Dict[str, List[tuple]], state_rx: List[tuple]) -> Dict[str, np.ndarray]:
+    """Build the ENU columns from the extracted rows (see load_flight)."""
+    st_t, st_v = _sorted(rows[STATE])
+    keep = np.concatenate([[True], np.diff(st_t) > 0])     # one sample per stamp
+    st_t, st_v = st_t[keep], st_v[keep]
+    rx_by_stamp = dict(reversed(state_rx))     # first reception of a stamp
+    st_rx = np.array([rx_by_stamp[int(s)] for s in st_t], dtype=np.int64)
+    cols: Dict[str, np.ndarray] = {
+        't': (st_t - st_t[0]) * 1e-9,
+        'altitude': st_v[:, 0],
+        'vertical_speed': st_v[:, 1],
+    }
+
+    def by_stamp(name: str, backfill: bool) -> Optional[np.ndarray]:
+        if not rows.get(name):
+            return None
+        t, v = _sorted(rows[name])
+        return np.column_stack([_held(t, v[:, i], st_t, backfill) for i in range(v.shape[1])])
+
+    def by_bag_time(name: str) -> Optional[np.ndarray]:
+        if not rows.get(name):
+            return None
+        width = max(len(r) for r in rows[name]) - 1
+        padded = [r + (np.nan,) * (width + 1 - len(r)) for r in rows[name]]
+        t, v = _sorted(padded)
+        return np.column_stack([_held(t, v[:, i], st_rx, True) for i in range(v.shape[1])])
+
+    simple = (('setpoint', SETPOINT, True), ('thrust_baseline', THRUST_BASELINE, False),
+              ('thrust_adaptive', THRUST_ADAPTIVE, False),
+              ('thrust_total', THRUST_TOTAL, False),
+              ('disturbance_estimate', DISTURBANCE_ESTIMATE, False),
+              ('disturbance', PLANT_DISTURBANCE, True))
+    for column, topic, backfill in simple:
+        v = by_stamp(topic, backfill)
+        if v is not None:
+            cols[column] = v[:, 0]
+    ref = by_stamp(REFERENCE, False)
+    if ref is not None:
+        cols['ref_altitude'], cols['ref_vertical_speed'] = ref[:, 0], ref[:, 1]
+    for column, topic in (('adaptation_enabled', ADAPTATION_ENABLED), ('mass', PLANT_MASS)):
+        v = by_bag_time(topic)
+        if v is not None:
+            cols[column] = v[:, 0]
+    w = by_bag_time(WEIGHTS)
+    if w is not None and w.shape[1] == len(WEIGHT_COLUMNS):
+        for i, name in enumerate(WEIGHT_COLUMNS):
+            cols[name] = w[:, i]
+    if all(k in cols for k in ('mass', 'disturbance', 'thrust_baseline')):
+        cols['true_matched_uncertainty'] = true_matched_uncertainty(cols)
+    return cols
+
+
+def true_matched_uncertainty(cols: Dict[str, np.ndarray]) -> np.ndarray:
+    """W^T f (N, up) per sample from ENU mass, disturbance, state and u_b."""
+    design = make_design()
+    out = np.full(len(cols['t']), np.nan)
+    for k in range(out.size):
+        values = (cols['mass'][k], cols['disturbance'][k], cols['altitude'][k],
+                  cols['vertical_speed'][k], cols['thrust_baseline'][k])
+        if not np.all(np.isfinite(values)):
+            continue
+        w = ideal_weights(design, cols['mass'][k], force_up_to_ned(cols['disturbance'][k]))
+        f = regressor(state_enu_to_ned(cols['altitude'][k], cols['vertical_speed'][k]),
+                      force_up_to_ned(cols['thrust_baseline'][k]))
+        out[k] = ned_to_force_up(w @ f)
+    return out

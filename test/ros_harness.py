@@ -1,0 +1,145 @@
+"""
+Test harness for the ROS integration tests: isolated DDS, processes, rclpy probe.
+
+Every test gets its own ROS_DOMAIN_ID and LOCALHOST discovery; every process
+it starts is ended by its pid; every wait is bounded.
+"""
+
+import os
+from pathlib import Path
+import signal
+import subprocess
+import sys
+import time
+from typing import Callable, Dict, List, Optional
+
+ROOT = Path(__file__).resolve().parents[1]
+PARAMS = str(ROOT / 'config' / 'mrac_altitude.yaml')
+_next_domain = [40 + (os.getpid() % 20)]
+
+
+def ros_env(domain: int) -> Dict[str, str]:
+    """Environment of an isolated ROS graph on loopback."""
+    env = os.environ.copy()
+    env['ROS_DOMAIN_ID'] = str(domain)
+    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    env['PYTHONPATH'] = str(ROOT) + os.pathsep + env.get('PYTHONPATH', '')
+    env['PYTHONUNBUFFERED'] = '1'
+    return env
+
+
+def new_domain() -> int:
+    """Return a domain id not used by another test of this run."""
+    _next_domain[0] += 1
+    return _next_domain[0]
+
+
+class Processes:
+    """Node processes of one test, all ended by pid on close()."""
+
+    def __init__(self, domain: int, log_dir: Path) -> None:
+        """Run processes in ``domain``, their output in ``log_dir``."""
+        self.domain = domain
+        self.log_dir = Path(log_dir)
+        self.procs: List[subprocess.Popen] = []
+        self.logs: Dict[str, Path] = {}
+
+    def start(self, module: str, *ros_args: str, name: Optional[str] = None,
+              params_file: bool = True) -> subprocess.Popen:
+        """Start ``python -m mrac_altitude.<module> --ros-args ...``."""
+        cmd = [sys.executable, '-m', f'mrac_altitude.{module}', '--ros-args']
+        if params_file:
+            cmd += ['--params-file', PARAMS]
+        cmd += list(ros_args)
+        label = name or module
+        log = self.log_dir / f'{label}.log'
+        fh = log.open('w')
+        proc = subprocess.Popen(cmd, env=ros_env(self.domain), stdout=fh,
+                                stderr=subprocess.STDOUT)
+        self.procs.append(proc)
+        self.logs[label] = log
+        return proc
+
+    def log(self, label: str) -> str:
+        """Return what a process printed so far."""
+        return self.logs[label].read_text()
+
+    def close(self) -> None:
+        """SIGINT every process, then SIGKILL what is left after 5 s."""
+        for p in self.procs:
+            if p.poll() is None:
+                p.send_signal(signal.SIGINT)
+        deadline = time.monotonic() + 5.0
+        for p in self.procs:
+            try:
+                p.wait(max(0.1, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait(5.0)
+
+
+class Probe:
+    """An in-process rclpy node that records topics and calls parameter services."""
+
+    def __init__(self, domain: int, name: str = 'probe') -> None:
+        """Create a private rclpy context on ``domain``."""
+        import rclpy
+        from rclpy.context import Context
+        from rclpy.executors import SingleThreadedExecutor
+        os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+        self.context = Context()
+        rclpy.init(context=self.context, domain_id=domain)
+        self.node = rclpy.create_node(name, context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self.received: Dict[str, list] = {}
+
+    def record(self, msg_type, topic: str, qos) -> list:
+        """Keep every message of ``topic``; returns the live list."""
+        from rclpy.qos import HistoryPolicy, QoSProfile
+        deep = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100000,
+                          reliability=qos.reliability, durability=qos.durability)
+        store = self.received.setdefault(topic, [])
+        self.node.create_subscription(msg_type, topic, store.append, deep)
+        return store
+
+    def spin_until(self, condition: Callable[[], bool], timeout: float) -> bool:
+        """Spin until condition() holds or timeout (s) passes; returns condition()."""
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if condition():
+                return True
+            self.executor.spin_once(timeout_sec=0.05)
+        return condition()
+
+    def spin_for(self, seconds: float) -> None:
+        """Spin for a while."""
+        self.spin_until(lambda: False, seconds)
+
+    def set_parameters(self, node: str, values: dict, timeout: float = 10.0):
+        """Call <node>/set_parameters exactly as `ros2 param set` does; list of results."""
+        from rcl_interfaces.srv import SetParameters
+        from rclpy.parameter import Parameter
+        client = self.node.create_client(SetParameters, f'{node}/set_parameters')
+        assert self.spin_until(client.service_is_ready, timeout), f'{node} has no service'
+        req = SetParameters.Request(parameters=[Parameter(k, value=v).to_parameter_msg()
+                                                for k, v in values.items()])
+        future = client.call_async(req)
+        assert self.spin_until(future.done, timeout), 'set_parameters timed out'
+        return future.result().results
+
+    def get_parameters(self, node: str, names: List[str], timeout: float = 10.0) -> list:
+        """Call <node>/get_parameters; list of python values."""
+        from rcl_interfaces.srv import GetParameters
+        from rclpy.parameter import parameter_value_to_python
+        client = self.node.create_client(GetParameters, f'{node}/get_parameters')
+        assert self.spin_until(client.service_is_ready, timeout), f'{node} has no service'
+        future = client.call_async(GetParameters.Request(names=names))
+        assert self.spin_until(future.done, timeout), 'get_parameters timed out'
+        return [parameter_value_to_python(v) for v in future.result().values]
+
+    def close(self) -> None:
+        """Destroy the node and the context."""
+        self.executor.shutdown()
+        self.node.destroy_node()
+        self.context.try_shutdown()

@@ -1,0 +1,215 @@
+"""
+Integration: plant, baseline and augmenter as separate processes over real DDS.
+
+Each test has its own ROS_DOMAIN_ID, LOCALHOST discovery, bounded waits, and
+ends every process it started by pid.
+"""
+
+import math
+from pathlib import Path
+
+from geometry_msgs.msg import WrenchStamped
+from mrac_altitude import interface as itf
+from mrac_altitude.core.frames import ned_z_to_altitude
+from mrac_altitude.core.scenario import load_scenario
+from mrac_altitude.core.simulation import simulate
+from nav_msgs.msg import Odometry
+import numpy as np
+import pytest
+from ros_harness import new_domain, Probe, Processes
+from std_msgs.msg import Bool
+
+HOLD_SCENARIO = """\
+duration: 600.0
+rate_hz: {rate}
+setpoint: [[0.0, {alt}]]
+mass: [[0.0, 1.60]]
+disturbance: [[0.0, -5.0]]
+"""
+
+LOCKSTEP_SCENARIO = """\
+duration: 4.0
+rate_hz: 250.0
+setpoint: [[0.0, 1.0], [2.0, 1.0], [2.0, 1.5]]
+mass: [[0.0, 1.51], [1.0, 1.51], [2.0, 1.90]]
+disturbance: [[0.0, 0.0], [3.0, 0.0], [3.0, -50.0]]
+"""
+
+
+@pytest.fixture
+def loop(tmp_path):
+    """Yield processes and a probe on a fresh domain; everything ended afterwards."""
+    domain = new_domain()
+    procs = Processes(domain, tmp_path)
+    probe = Probe(domain)
+    yield procs, probe, tmp_path
+    probe.close()
+    procs.close()
+
+
+def write(tmp_path: Path, name: str, text: str) -> str:
+    path = tmp_path / name
+    path.write_text(text)
+    return str(path)
+
+
+def start_loop(procs, scenario: str, *, ns: str = '', extra_plant=(), extra_aug=()):
+    remap = ['-r', f'__ns:={ns}'] if ns else []
+    procs.start('plant_node', '-p', f'scenario:={scenario}', *remap, *extra_plant,
+                name=f'plant{ns.replace("/", "_")}')
+    sim = [a for a in extra_aug if 'use_sim_time' in a]
+    procs.start('baseline_node', *remap, *(['-p', sim[0]] if sim else []),
+                name=f'baseline{ns.replace("/", "_")}')
+    procs.start('augmenter_node', *remap, *extra_aug, name=f'augmenter{ns.replace("/", "_")}')
+
+
+def test_loop_reaches_setpoint_and_adaptation_switches_at_runtime(loop):
+    procs, probe, tmp = loop
+    # Real time in Python on a shared 2-core machine adds samples of delay; the thesis's
+    # Gamma = 1e4 I tolerates one sample at 250 Hz, 1e3 I three (README), so this test
+    # flies 1e3 I: it checks the loop and the switch, not the tuning.
+    start_loop(procs, write(tmp, 's.yaml', HOLD_SCENARIO.format(rate=250.0, alt=1.0)),
+               extra_plant=['-p', 'initial_altitude:=0.8', '-p', 'wait_subscribers:=3'],
+               extra_aug=['-p', 'gamma:=[1000.0, 1000.0, 1000.0, 1000.0, 1000.0]'])
+    states = probe.record(Odometry, itf.STATE, itf.LOOP_QOS)
+    adaptive = probe.record(WrenchStamped, itf.THRUST_ADAPTIVE, itf.LOOP_QOS)
+    enabled = probe.record(Bool, itf.ADAPTATION_ENABLED, itf.LATCHED_QOS)
+    assert probe.spin_until(lambda: len(adaptive) > 50, 20.0), procs.log('augmenter')
+    # The loop climbs to 1 m and holds it through the mass change and the push.
+    assert probe.spin_until(
+        lambda: len(states) > 1100 and abs(states[-1].pose.pose.position.z - 1.0) < 0.01,
+        30.0), f'altitude {states[-1].pose.pose.position.z if states else None}'
+    assert enabled and enabled[-1].data is True
+    assert all(math.isfinite(m.wrench.force.z) for m in adaptive)
+    assert any(abs(m.wrench.force.z) > 1.0 for m in adaptive[-100:])
+
+    results = probe.set_parameters('/augmenter', {'adaptation_enabled': False})
+    assert results[0].successful, results[0].reason
+    n_off = len(adaptive)
+    assert probe.spin_until(lambda: len(adaptive) > n_off + 100, 10.0)
+    # At most a sample in flight when the switch landed; after it, exactly zero.
+    after = [m.wrench.force.z for m in adaptive[n_off + 2:]]
+    assert after and all(v == 0.0 for v in after)
+    assert probe.spin_until(lambda: enabled[-1].data is False, 5.0)
+
+    results = probe.set_parameters('/augmenter', {'adaptation_enabled': True})
+    assert results[0].successful
+    n_on = len(adaptive)
+    assert probe.spin_until(lambda: len(adaptive) > n_on + 100, 10.0)
+    assert all(m.wrench.force.z != 0.0 for m in adaptive[n_on + 2:])
+    assert probe.get_parameters('/augmenter', ['adaptation_enabled']) == [True]
+    assert abs(states[-1].pose.pose.position.z - 1.0) < 0.1
+
+
+def test_invalid_gains_are_refused_with_a_reason_and_nothing_changes(loop):
+    procs, probe, tmp = loop
+    procs.start('augmenter_node')
+    procs.start('baseline_node')
+    bad_l = [-100.0, 0.0, 0.0, 0.0]      # Ar - L C not Hurwitz
+    res = probe.set_parameters('/augmenter', {'observer_gain': bad_l})
+    assert not res[0].successful and 'Hurwitz' in res[0].reason
+    assert probe.get_parameters('/augmenter', ['observer_gain']) == [[40.0, -40.0, 1.0, 146.0]]
+    res = probe.set_parameters('/augmenter', {'gamma': [1.0, 2.0]})
+    assert not res[0].successful and 'gamma' in res[0].reason
+    res = probe.set_parameters('/augmenter', {'nominal_mass': -1.0})     # out of range
+    assert not res[0].successful
+    res = probe.set_parameters('/augmenter', {'adaptation_enabled': 'yes'})  # wrong type
+    assert not res[0].successful
+    res = probe.set_parameters('/baseline', {'poles': [-5.0, -5.0, -5.0]})
+    assert not res[0].successful and 'distinct' in res[0].reason
+    assert probe.get_parameters('/baseline', ['poles']) == [[-5.0, -10.0, -20.0]]
+    # A valid change is taken.
+    res = probe.set_parameters('/augmenter', {'observer_design': 'poles',
+                                              'observer_poles': [-40.0, -160.0]})
+    assert res[0].successful and res[1].successful
+    res = probe.set_parameters('/augmenter', {'initial_weights': [1.0] * 5})   # read-only
+    assert not res[0].successful
+
+
+def test_lockstep_reproduces_the_offline_simulator(loop):
+    procs, probe, tmp = loop
+    scenario = write(tmp, 'ls.yaml', LOCKSTEP_SCENARIO)
+    states = probe.record(Odometry, itf.STATE, itf.LOOP_QOS)
+    procs.start('plant_node', '-p', f'scenario:={scenario}', '-p', 'lockstep:=true',
+                '-p', 'wait_subscribers:=3', '-p', 'exit_at_end:=true', name='plant')
+    procs.start('baseline_node', '-p', 'use_sim_time:=true')
+    procs.start('augmenter_node', '-p', 'use_sim_time:=true')
+    offline = simulate(load_scenario(scenario))
+    n = len(offline.t)
+    assert probe.spin_until(lambda: procs.procs[0].poll() is not None, 60.0), \
+        procs.log('plant')
+    probe.spin_for(0.5)
+    by_stamp = {}
+    for m in states:
+        by_stamp[itf.stamp_to_ns(m.header.stamp)] = m.pose.pose.position.z
+    stamps = sorted(by_stamp)
+    assert len(stamps) == n, f'{len(stamps)} samples, offline {n}'
+    altitude = np.array([by_stamp[s] for s in stamps])
+    expected = ned_z_to_altitude(offline.x[:, 0])
+    assert np.max(np.abs(altitude - expected)) < 1e-6
+    assert np.isclose(1e-9 * (stamps[1] - stamps[0]), 0.004)
+    assert procs.procs[0].returncode == 0
+
+
+def test_namespaced_loop_runs_beside_the_default_one(loop):
+    # Two lockstep loops on one graph, different setpoints: each must reproduce its
+    # own offline run exactly, which no cross-talk would survive.
+    procs, probe, tmp = loop
+    files = {'': write(tmp, 'a.yaml', LOCKSTEP_SCENARIO),
+             '/uav1': write(tmp, 'b.yaml', LOCKSTEP_SCENARIO.replace('1.5]]', '2.5]]'))}
+    states = {ns: probe.record(Odometry, f'{ns}/state', itf.LOOP_QOS) for ns in files}
+    adaptive = {ns: probe.record(WrenchStamped, f'{ns}/thrust/adaptive', itf.LOOP_QOS)
+                for ns in files}
+    for ns, scenario in files.items():
+        sim = ['-p', 'use_sim_time:=true']
+        start_loop(procs, scenario, ns=ns, extra_plant=[
+            '-p', 'lockstep:=true', '-p', 'wait_subscribers:=3', '-p', 'exit_at_end:=true'],
+            extra_aug=sim)
+    plants = procs.procs[0::3]
+    assert probe.spin_until(lambda: all(p.poll() is not None for p in plants), 90.0)
+    probe.spin_for(0.5)
+    for ns, scenario in files.items():
+        offline = ned_z_to_altitude(simulate(load_scenario(scenario)).x[:, 0])
+        by_stamp = {itf.stamp_to_ns(m.header.stamp): m.pose.pose.position.z
+                    for m in states[ns]}
+        altitude = np.array([by_stamp[t] for t in sorted(by_stamp)])
+        assert altitude.shape == offline.shape, ns
+        assert np.max(np.abs(altitude - offline)) < 1e-6, ns
+        answered = {itf.stamp_to_ns(m.header.stamp) for m in adaptive[ns]}
+        assert answered <= set(by_stamp), ns
+    assert abs(states['/uav1'][-1].pose.pose.position.z - 2.5) < 0.05
+    assert abs(states[''][-1].pose.pose.position.z - 1.5) < 0.05
+
+
+def test_nan_on_state_never_reaches_a_thrust_topic(loop):
+    procs, probe, tmp = loop
+    procs.start('baseline_node')
+    procs.start('augmenter_node')
+    pub = probe.node.create_publisher(Odometry, itf.STATE, itf.LOOP_QOS)
+    base = probe.record(WrenchStamped, itf.THRUST_BASELINE, itf.LOOP_QOS)
+    adaptive = probe.record(WrenchStamped, itf.THRUST_ADAPTIVE, itf.LOOP_QOS)
+    assert probe.spin_until(lambda: pub.get_subscription_count() >= 2, 20.0)
+    probe.spin_for(1.0)
+    t0 = probe.node.get_clock().now().nanoseconds
+    sent_good = []
+    bad = {3: (math.nan, 0.0), 5: (0.0, math.inf), 7: (-math.inf, math.nan)}
+    for k in range(12):
+        t_ns = t0 + k * 4_000_000
+        alt, speed = bad.get(k, (0.01 * k, 0.0))
+        msg = itf.make_state(t_ns, alt, speed)
+        if k == 9:
+            msg.header.frame_id = 'map'      # wrong frame: rejected too
+        else:
+            sent_good.extend([] if k in bad else [t_ns])
+        pub.publish(msg)
+        probe.spin_for(0.05)
+    stale = itf.make_state(t0 + 2 * 4_000_000 - 1, 0.0, 0.0)     # out of order
+    pub.publish(stale)
+    assert probe.spin_until(lambda: len(adaptive) >= len(sent_good), 10.0), \
+        procs.log('augmenter_node')
+    probe.spin_for(0.5)
+    for store in (base, adaptive):
+        assert all(math.isfinite(m.wrench.force.z) for m in store)
+        assert sorted(itf.stamp_to_ns(m.header.stamp) for m in store) == sent_good
+    assert 'rejected state' in procs.log('baseline_node')
+    assert 'non-finite' in procs.log('augmenter_node')
