@@ -21,23 +21,13 @@ from rosbags.typesys import get_types_from_msg, get_typestore, Stores
 
 from .core.design import ideal_weights, make_design, regressor
 from .core.frames import force_up_to_ned, ned_to_force_up, state_enu_to_ned
+from .topics import (ADAPTATION_ENABLED, DISTURBANCE_ESTIMATE, PLANT_DISTURBANCE,
+                     PLANT_MASS, REFERENCE, SETPOINT, STATE, THRUST_ADAPTIVE,
+                     THRUST_BASELINE, THRUST_TOTAL, TOPIC_TYPES, WEIGHTS)
 
 STORAGE_SUFFIXES = ('.mcap', '.db3')
 
-# Topic names relative to the loop's namespace (the same strings as interface.py,
-# repeated here so this module does not import rclpy).
-STATE = 'state'
-SETPOINT = 'altitude_setpoint'
-THRUST_BASELINE = 'thrust/baseline'
-THRUST_ADAPTIVE = 'thrust/adaptive'
-THRUST_TOTAL = 'thrust/total'
-REFERENCE = 'augmenter/reference'
-DISTURBANCE_ESTIMATE = 'augmenter/disturbance_estimate'
-WEIGHTS = 'augmenter/weights'
-ADAPTATION_ENABLED = 'augmenter/adaptation_enabled'
-PLANT_MASS = 'plant/mass'
-PLANT_DISTURBANCE = 'plant/disturbance'
-STATE_TYPE = 'nav_msgs/msg/Odometry'
+STATE_TYPE = TOPIC_TYPES[STATE]
 WEIGHT_COLUMNS = ('w_g', 'w_z', 'w_w', 'w_ub', 'w_1')
 
 Progress = Optional[Callable[[int, int], None]]

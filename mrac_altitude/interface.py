@@ -1,10 +1,9 @@
 """
-The ROS interface of the loop: topic names, QoS, message <-> core values.
+The ROS interface of the loop: QoS, message <-> core values, diagnostics.
 
 Everything here is REP-103 ENU (altitude, speeds and forces positive up) and
 SI.  Conversions to the core's NED go through ``core.frames`` only.  Topic
-names are relative, so a namespace (``--ros-args -r __ns:=/uav1``) moves the
-whole loop.
+names and types live in ``topics`` (ROS-free) and are re-exported here.
 """
 
 import math
@@ -18,25 +17,10 @@ from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityP
 from std_msgs.msg import Bool, Float64, Float64MultiArray, MultiArrayDimension
 
 from .core.design import REGRESSOR_LABELS
-
-# --- topics (relative names unless global by nature) -------------------------
-STATE = 'state'
-SETPOINT = 'altitude_setpoint'
-THRUST_BASELINE = 'thrust/baseline'
-THRUST_ADAPTIVE = 'thrust/adaptive'
-THRUST_TOTAL = 'thrust/total'
-THRUST_COMMAND = 'thrust/command'
-REFERENCE = 'augmenter/reference'
-DISTURBANCE_ESTIMATE = 'augmenter/disturbance_estimate'
-WEIGHTS = 'augmenter/weights'
-ADAPTATION_ENABLED = 'augmenter/adaptation_enabled'
-PLANT_MASS = 'plant/mass'
-PLANT_DISTURBANCE = 'plant/disturbance'
-DIAGNOSTICS = '/diagnostics'
-CLOCK = '/clock'
-
-WORLD_FRAME = 'odom'
-BODY_FRAME = 'base_link'
+from .topics import (ADAPTATION_ENABLED, BODY_FRAME, CLOCK,  # noqa: F401 (re-exported)
+                     DIAGNOSTICS, DISTURBANCE_ESTIMATE, PLANT_DISTURBANCE, PLANT_MASS,
+                     REFERENCE, SETPOINT, STATE, THRUST_ADAPTIVE, THRUST_BASELINE,
+                     THRUST_COMMAND, THRUST_TOTAL, TOPIC_TYPES, WEIGHTS, WORLD_FRAME)
 
 # --- QoS ----------------------------------------------------------------------
 LOOP_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
@@ -67,22 +51,6 @@ CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                        durability=DurabilityPolicy.VOLATILE)
 """/clock from the lockstep plant; reliable, compatible with best-effort readers."""
 
-TOPIC_TYPES = {
-    STATE: 'nav_msgs/msg/Odometry',
-    SETPOINT: 'geometry_msgs/msg/PointStamped',
-    THRUST_BASELINE: 'geometry_msgs/msg/WrenchStamped',
-    THRUST_ADAPTIVE: 'geometry_msgs/msg/WrenchStamped',
-    THRUST_TOTAL: 'geometry_msgs/msg/WrenchStamped',
-    THRUST_COMMAND: 'geometry_msgs/msg/WrenchStamped',
-    REFERENCE: 'nav_msgs/msg/Odometry',
-    DISTURBANCE_ESTIMATE: 'geometry_msgs/msg/WrenchStamped',
-    WEIGHTS: 'std_msgs/msg/Float64MultiArray',
-    ADAPTATION_ENABLED: 'std_msgs/msg/Bool',
-    PLANT_MASS: 'std_msgs/msg/Float64',
-    PLANT_DISTURBANCE: 'geometry_msgs/msg/WrenchStamped',
-    DIAGNOSTICS: 'diagnostic_msgs/msg/DiagnosticArray',
-}
-"""Every topic of the interface and its type (what the recorder takes by default)."""
 
 TOPIC_QOS = {
     STATE: LOOP_QOS, SETPOINT: SETPOINT_QOS, THRUST_BASELINE: LOOP_QOS,

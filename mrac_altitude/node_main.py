@@ -1,5 +1,6 @@
 """The one way every executable of the package runs its node."""
 
+import signal
 from typing import Callable, List, Optional
 
 import rclpy
@@ -7,8 +8,26 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 
 
-def run(make_node: Callable[[], Node], args: Optional[List[str]] = None) -> int:
-    """Init rclpy, spin the node until Ctrl-C or shutdown, then clean up; exit code."""
+class NodeStartError(RuntimeError):
+    """A node that cannot start (bad parameter, existing output, ...); logged, exit 1."""
+
+
+def _sigint_only_shuts_down(signum, frame) -> None:
+    """Let SIGINT only shut rclpy down (its handler chains here), never raise mid-callback."""
+
+
+def run(make_node: Callable[[], Node], args: Optional[List[str]] = None,
+        name: str = 'node') -> int:
+    """
+    Init rclpy, spin the node until Ctrl-C, SIGTERM or shutdown, clean up; exit code.
+
+    A node may end its job by raising SystemExit(code) from a callback.  After
+    spinning, ``destroy_node()`` runs, then the node's ``close()`` if it has one
+    (e.g. the recorder's bag), then ``rclpy.try_shutdown()``.
+    """
+    # Installed before rclpy.init, whose handler shuts the context down and then
+    # chains here instead of raising KeyboardInterrupt inside a callback.
+    signal.signal(signal.SIGINT, _sigint_only_shuts_down)
     rclpy.init(args=args)
     node = None
     code = 0
@@ -17,10 +36,23 @@ def run(make_node: Callable[[], Node], args: Optional[List[str]] = None) -> int:
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except SystemExit as exc:          # a node that finished its job (e.g. end of scenario)
+    except SystemExit as exc:
         code = int(exc.code or 0)
+    except NodeStartError as exc:
+        rclpy.logging.get_logger(name).error(str(exc))
+        code = 1
+    except Exception:  # noqa: B902
+        # A shutdown racing the executor (seen under load: RCLError 'context is not
+        # valid', or a failed take during teardown) is a normal stop, not a failure.
+        if rclpy.ok():
+            raise
     finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+        try:
+            if node is not None:
+                node.destroy_node()
+        finally:
+            close = getattr(node, 'close', None)
+            if callable(close):
+                close()
+            rclpy.try_shutdown()
     return code

@@ -120,6 +120,7 @@ class PlantNode(Node):
         self.published_at = 0.0
         self.finished = False
         self.ready_since: Optional[float] = None
+        self.rate_mark: Optional[tuple] = None
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
         self.pub_state = self.create_publisher(Odometry, itf.STATE, itf.LOOP_QOS)
@@ -318,14 +319,17 @@ class PlantNode(Node):
         self.health.put('sim_time_s', round(max(self.k, 0) * self.dt, 4))
         self.health.put('rate_hz', self.rate_hz)
         wall = time.monotonic()
-        if self.k >= 0 and hasattr(self, '_rate_mark'):
-            k0, w0 = self._rate_mark
-            self.health.put('achieved_rate_hz', round((self.k - k0) / max(wall - w0, 1e-9), 1))
-            lag = (self.get_clock().now().nanoseconds - self._sample_ns(self.k)) * 1e-9
+        if self.k >= 0 and self.rate_mark is not None:
+            k0, w0 = self.rate_mark
+            achieved = (self.k - k0) / max(wall - w0, 1e-9)
+            self.health.put('achieved_rate_hz', round(achieved, 1))
+            self.health.put('real_time_factor', round(achieved / self.rate_hz, 3))
             if not self.lockstep:
-                self.health.put('stamp_lag_s', round(lag, 3))
-                self.health.warn('realtime', lag > 0.5, 'running slower than real time')
-        self._rate_mark = (max(self.k, 0), wall)
+                # The timer cannot keep up: simulated time runs slow (RTF < 1), it never
+                # skips samples; reported so nobody mistakes it for real time.
+                self.health.warn('realtime', achieved < 0.9 * self.rate_hz,
+                                 'running slower than real time')
+        self.rate_mark = (max(self.k, 0), wall)
         self.health.put('mode', 'lockstep' if self.lockstep else 'real time')
         self.pub_diag.publish(self.health.array(now))
 

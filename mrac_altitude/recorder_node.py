@@ -14,14 +14,11 @@ from collections import Counter
 import datetime
 import importlib
 from pathlib import Path
-import signal
 import sys
 from typing import Dict, List, Optional
 
 from rcl_interfaces.msg import ParameterDescriptor
-import rclpy
 from rclpy.clock import Clock, ClockType
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy)
 from rosbags.interfaces import (Qos, QosDurability, QosHistory, QosLiveliness,
@@ -31,6 +28,7 @@ from rosbags.rosbag2.enums import StoragePlugin
 from rosbags.typesys import get_types_from_msg, get_typestore, Stores
 
 from .interface import LOOP_QOS, TOPIC_QOS, TOPIC_TYPES
+from .node_main import NodeStartError, run
 
 STORAGES = {'mcap': StoragePlugin.MCAP, 'sqlite3': StoragePlugin.SQLITE3}
 GRAPH_POLL_S = 0.5
@@ -39,7 +37,7 @@ RECORD_DEPTH = 1000
 BAG_VERSION = 9
 
 
-class RecorderError(RuntimeError):
+class RecorderError(NodeStartError):
     """A configuration the recorder refuses (the message says why)."""
 
 
@@ -212,43 +210,9 @@ class RecorderNode(Node):
                                f'({per_topic})')
 
 
-def _no_keyboard_interrupt(signum, frame) -> None:
-    """Let SIGINT only shut rclpy down (its handler chains here), never raise mid-write."""
-
-
 def main(args: Optional[List[str]] = None) -> int:
-    """Run the recorder until SIGINT / SIGTERM; returns the process exit code."""
-    # Installed before rclpy.init, whose handler shuts the context down and then chains
-    # to this one instead of Python's KeyboardInterrupt, which could land inside a
-    # half-written MCAP record.
-    signal.signal(signal.SIGINT, _no_keyboard_interrupt)
-    rclpy.init(args=args)
-    try:
-        node = RecorderNode()
-    except RecorderError as exc:
-        rclpy.logging.get_logger('recorder').error(str(exc))
-        rclpy.try_shutdown()
-        return 1
-    except Exception:  # noqa: B902
-        if rclpy.ok():
-            raise
-        return 0                # stopped by a signal while starting up
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except Exception:  # noqa: B902
-        # A shutdown racing the executor's wait-set creation raises RCLError
-        # 'context is not valid' (seen under load): a normal stop, not a failure.
-        if node.context.ok():
-            raise
-    finally:
-        try:
-            node.destroy_node()     # first, so the closing log does not go to a dead /rosout
-        finally:
-            node.close()
-            rclpy.try_shutdown()
-    return 0
+    """Entry point of `ros2 run mrac_altitude recorder`: record until SIGINT / SIGTERM."""
+    return run(RecorderNode, args, 'recorder')
 
 
 if __name__ == '__main__':

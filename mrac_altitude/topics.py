@@ -1,0 +1,42 @@
+"""
+Topic names, frames and types of the loop (ROS-free, shared by nodes and bag tools).
+
+Names are relative, so a namespace moves the whole loop; the two global ones
+stay global.
+"""
+
+STATE = 'state'
+SETPOINT = 'altitude_setpoint'
+THRUST_BASELINE = 'thrust/baseline'
+THRUST_ADAPTIVE = 'thrust/adaptive'
+THRUST_TOTAL = 'thrust/total'
+THRUST_COMMAND = 'thrust/command'
+REFERENCE = 'augmenter/reference'
+DISTURBANCE_ESTIMATE = 'augmenter/disturbance_estimate'
+WEIGHTS = 'augmenter/weights'
+ADAPTATION_ENABLED = 'augmenter/adaptation_enabled'
+PLANT_MASS = 'plant/mass'
+PLANT_DISTURBANCE = 'plant/disturbance'
+DIAGNOSTICS = '/diagnostics'
+CLOCK = '/clock'
+
+WORLD_FRAME = 'odom'
+BODY_FRAME = 'base_link'
+
+
+TOPIC_TYPES = {
+    STATE: 'nav_msgs/msg/Odometry',
+    SETPOINT: 'geometry_msgs/msg/PointStamped',
+    THRUST_BASELINE: 'geometry_msgs/msg/WrenchStamped',
+    THRUST_ADAPTIVE: 'geometry_msgs/msg/WrenchStamped',
+    THRUST_TOTAL: 'geometry_msgs/msg/WrenchStamped',
+    THRUST_COMMAND: 'geometry_msgs/msg/WrenchStamped',
+    REFERENCE: 'nav_msgs/msg/Odometry',
+    DISTURBANCE_ESTIMATE: 'geometry_msgs/msg/WrenchStamped',
+    WEIGHTS: 'std_msgs/msg/Float64MultiArray',
+    ADAPTATION_ENABLED: 'std_msgs/msg/Bool',
+    PLANT_MASS: 'std_msgs/msg/Float64',
+    PLANT_DISTURBANCE: 'geometry_msgs/msg/WrenchStamped',
+    DIAGNOSTICS: 'diagnostic_msgs/msg/DiagnosticArray',
+}
+"""Every topic of the interface and its type (what the recorder takes by default)."""
