@@ -136,17 +136,12 @@ class AugmenterNode(Node):
         return SetParametersResult(successful=True, reason='')
 
     # --- topics -----------------------------------------------------------------
-    def _reject(self, what: str, reason: str) -> None:
-        self.health.count(f'rejected_{what}')
-        self.health.put('last_rejection', f'{what}: {reason}')
-        self.get_logger().warn(f'rejected {what}: {reason}', throttle_duration_sec=1.0)
-
     def _on_state(self, msg: Odometry) -> None:
         try:
             t_ns, altitude, speed = itf.parse_state(msg, self.get_parameter('state_frame').value)
             kind = self.gate.check(t_ns, self.get_clock().now().nanoseconds)
         except itf.RejectedMessage as exc:
-            self._reject('state', str(exc))
+            self.health.reject(self.get_logger(), 'state', str(exc))
             return
         if kind == 'repeat':
             self._republish()
@@ -158,7 +153,7 @@ class AugmenterNode(Node):
         try:
             t_ns, thrust_up = itf.parse_force(msg)
         except itf.RejectedMessage as exc:
-            self._reject('thrust_baseline', str(exc))
+            self.health.reject(self.get_logger(), 'thrust_baseline', str(exc))
             return
         if self.gate.last_ns is not None and t_ns <= self.gate.last_ns:
             return                      # answer to a sample already processed (a retry)
@@ -189,7 +184,8 @@ class AugmenterNode(Node):
         thrust_up = float(ned_to_force_up(out.thrust_adaptive))
         estimate_up = float(ned_to_force_up(out.matched_uncertainty))
         if not (math.isfinite(thrust_up) and math.isfinite(estimate_up)):
-            self._reject('state', 'augmenter output not finite; observer restarted')
+            self.health.reject(self.get_logger(), 'state',
+                               'augmenter output not finite; observer restarted')
             self.augmenter.reset()
             return
         self.gate.accept(t_ns)

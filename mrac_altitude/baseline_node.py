@@ -103,11 +103,6 @@ class BaselineNode(Node):
         return SetParametersResult(successful=True, reason='')
 
     # --- topics -------------------------------------------------------------------
-    def _reject(self, what: str, reason: str) -> None:
-        self.health.count(f'rejected_{what}')
-        self.health.put('last_rejection', f'{what}: {reason}')
-        self.get_logger().warn(f'rejected {what}: {reason}', throttle_duration_sec=1.0)
-
     def _on_setpoint(self, msg: PointStamped) -> None:
         try:
             t_ns, altitude = itf.parse_setpoint(msg)
@@ -115,7 +110,7 @@ class BaselineNode(Node):
             if now > 0 and t_ns > now + self.state_gate.max_future_ns:
                 raise itf.RejectedMessage('stamped in the future')
         except itf.RejectedMessage as exc:
-            self._reject('setpoint', str(exc))
+            self.health.reject(self.get_logger(), 'setpoint', str(exc))
             return
         self.setpoint = altitude
 
@@ -124,7 +119,7 @@ class BaselineNode(Node):
             t_ns, altitude, speed = itf.parse_state(msg, self.get_parameter('state_frame').value)
             kind = self.state_gate.check(t_ns, self.get_clock().now().nanoseconds)
         except itf.RejectedMessage as exc:
-            self._reject('state', str(exc))
+            self.health.reject(self.get_logger(), 'state', str(exc))
             return
         if kind == 'repeat':
             if self.last_answer is not None:
@@ -139,7 +134,7 @@ class BaselineNode(Node):
         u_b = self.controller.step(x, altitude_to_ned_z(self.setpoint), dt)
         thrust_up = float(ned_to_force_up(u_b))
         if not math.isfinite(thrust_up):
-            self._reject('state', 'controller output not finite')
+            self.health.reject(self.get_logger(), 'state', 'controller output not finite')
             return
         self.state_gate.accept(t_ns)
         self.received_at = time.monotonic()

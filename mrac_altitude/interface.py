@@ -7,6 +7,7 @@ names and types live in ``topics`` (ROS-free) and are re-exported here.
 """
 
 import math
+import time
 from typing import Optional
 
 from builtin_interfaces.msg import Time
@@ -206,6 +207,7 @@ class Health:
         self.counters: dict = {}
         self.values: dict = {}
         self.warnings: dict = {}
+        self._logged_at: dict = {}
 
     def count(self, key: str, n: int = 1) -> None:
         """Increase a counter."""
@@ -214,6 +216,20 @@ class Health:
     def put(self, key: str, value) -> None:
         """Set a reported value."""
         self.values[key] = value
+
+    def reject(self, logger, what: str, reason: str) -> None:
+        """
+        Count and log (at most once a second per input) a rejected message.
+
+        Own throttling rather than the logger's: rclpy's throttle inspects the
+        caller's frame on every call, which a flood of bad messages makes costly.
+        """
+        self.count(f'rejected_{what}')
+        self.put('last_rejection', f'{what}: {reason}')
+        now = time.monotonic()
+        if now - self._logged_at.get(what, -math.inf) >= 1.0:
+            self._logged_at[what] = now
+            logger.warn(f'rejected {what}: {reason}')
 
     def warn(self, key: str, active: bool, text: str = '') -> None:
         """Raise or clear a warning condition."""

@@ -172,8 +172,7 @@ class PlantNode(Node):
         try:
             t_ns, force_up = itf.parse_force(msg)
         except itf.RejectedMessage as exc:
-            self.health.count(f'rejected_{what}')
-            self.get_logger().warn(f'rejected {what}: {exc}', throttle_duration_sec=1.0)
+            self.health.reject(self.get_logger(), what, str(exc))
             return previous
         if previous is not None and t_ns < previous[0]:
             self.health.count(f'out_of_order_{what}')
