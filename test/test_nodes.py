@@ -66,11 +66,11 @@ def start_loop(procs, scenario: str, *, ns: str = '', extra_plant=(), extra_aug=
 def test_loop_reaches_setpoint_and_adaptation_switches_at_runtime(loop):
     procs, probe, tmp = loop
     # Real time in Python on a shared 2-core machine adds samples of delay; the thesis's
-    # Gamma = 1e4 I tolerates one sample at 250 Hz, 1e3 I three (README), so this test
-    # flies 1e3 I: it checks the loop and the switch, not the tuning.
+    # Gamma = 1e4 I tolerates one sample at 250 Hz, 3e2 I six (README), so this test
+    # flies 3e2 I: it checks the loop and the switch, not the tuning.
     start_loop(procs, write(tmp, 's.yaml', HOLD_SCENARIO.format(rate=250.0, alt=1.0)),
                extra_plant=['-p', 'initial_altitude:=0.8', '-p', 'wait_subscribers:=3'],
-               extra_aug=['-p', 'gamma:=[1000.0, 1000.0, 1000.0, 1000.0, 1000.0]'])
+               extra_aug=['-p', 'gamma:=[300.0, 300.0, 300.0, 300.0, 300.0]'])
     states = probe.record(Odometry, itf.STATE, itf.LOOP_QOS)
     adaptive = probe.record(WrenchStamped, itf.THRUST_ADAPTIVE, itf.LOOP_QOS)
     enabled = probe.record(Bool, itf.ADAPTATION_ENABLED, itf.LATCHED_QOS)

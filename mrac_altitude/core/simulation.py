@@ -51,14 +51,16 @@ def simulate(scenario: Scenario, design: Optional[Design] = None,
              initial_altitude: float = 0.0,
              thrust_min_up: float = 0.0, thrust_max_up: float = float('inf'),
              adaptation_schedule: Optional[Sequence[tuple]] = None,
-             noise: Optional[SensorNoise] = None) -> SimulationResult:
+             noise: Optional[SensorNoise] = None,
+             augmenter: Optional[MracObaAugmenter] = None) -> SimulationResult:
     """
     Run a scenario in closed loop and return per-sample arrays (NED).
 
     ``adaptation`` and ``gamma`` override the scenario's; ``adaptation_schedule``
     is an optional list of (t, enabled) switches applied at the first sample at
     or after t, as a live parameter change would.  ``noise`` corrupts the
-    measurement the controllers see (the recorded x is the true state).
+    measurement the controllers see (the recorded x is the true state).  A
+    ready-made ``augmenter`` replaces the default one (for comparisons).
     """
     design = design or make_design()
     enabled = scenario.adaptation if adaptation is None else bool(adaptation)
@@ -68,7 +70,9 @@ def simulate(scenario: Scenario, design: Optional[Design] = None,
     baseline = BaselineController(
         design, thrust_min_up=None if thrust_min_up <= 0.0 else thrust_min_up,
         thrust_max_up=None if not np.isfinite(thrust_max_up) else thrust_max_up)
-    augmenter = MracObaAugmenter(design, gamma=gains, on_disable=on_disable, enabled=enabled)
+    if augmenter is None:
+        augmenter = MracObaAugmenter(design, gamma=gains, on_disable=on_disable,
+                                     enabled=enabled)
     plant = VerticalPlant(scenario.mass, lambda t: force_up_to_ned(scenario.disturbance(t)),
                           x0_ned=(altitude_to_ned_z(initial_altitude), 0.0),
                           substeps=substeps, thrust_min_up=thrust_min_up,
