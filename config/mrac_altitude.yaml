@@ -16,6 +16,7 @@
     lockstep: false
     lockstep_wait_adaptive: true
     wait_subscribers: 2
+    wait_for_recorder: false
     start_delay: 0.0
     lockstep_retry: 0.2
     command_timeout: 0.05

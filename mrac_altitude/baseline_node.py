@@ -116,8 +116,9 @@ class BaselineNode(Node):
 
     def _on_state(self, msg: Odometry) -> None:
         try:
-            t_ns, altitude, speed = itf.parse_state(msg, self.get_parameter('state_frame').value)
-            kind = self.state_gate.check(t_ns, self.get_clock().now().nanoseconds)
+            kind, t_ns, altitude, speed = itf.check_state(
+                msg, self.state_gate, self.get_parameter('state_frame').value,
+                self.get_clock().now().nanoseconds)
         except itf.RejectedMessage as exc:
             self.health.reject(self.get_logger(), 'state', str(exc))
             return

@@ -39,7 +39,9 @@ def node_commands(ns: argparse.Namespace) -> Dict[str, List[str]]:
     if ns.scenario:
         plant += ['-p', f'scenario:={ns.scenario}']
     if ns.record:
-        plant += ['-p', 'wait_subscribers:=3', '-p', 'start_delay:=2.0']
+        # Start once the recorder has matched every publisher it records.
+        plant += ['-p', 'wait_subscribers:=3', '-p', 'wait_for_recorder:=true',
+                  '-p', 'start_delay:=0.5']
     augmenter = sim_time[:]
     if ns.adaptation:
         augmenter += ['-p', f'adaptation_enabled:={"true" if ns.adaptation == "on" else "false"}']

@@ -23,6 +23,7 @@ import time
 from typing import List, Optional
 
 from . import analyze, bringup
+from .bag_io import summarise
 from .paths import share_file
 
 
@@ -50,6 +51,14 @@ def main(args: Optional[List[str]] = None) -> int:
                   file=sys.stderr)
             return 1
         print(f'demo: flight done in {time.monotonic() - start:.1f} s', file=sys.stderr)
+        summary = summarise(bag)
+        # One message per sample on every per-sample topic (thrust/total: one per
+        # interval, so one fewer).
+        counts = {t: s.iterated + t.endswith('thrust/total')
+                  for t, s in summary.topics.items() if t != '/diagnostics'
+                  and not t.endswith('adaptation_enabled')}
+        if len(set(counts.values())) > 1:
+            print(f'demo: warning: the bag is incomplete: {counts}', file=sys.stderr)
         bags.append(str(bag))
     return analyze.main(bags + ['--out', str(ns.out), '--labels', 'adaptation off',
                                 'adaptation on'])

@@ -20,36 +20,30 @@ from std_msgs.msg import Bool, Float64, Float64MultiArray, MultiArrayDimension
 from .core.design import REGRESSOR_LABELS
 from .topics import (ADAPTATION_ENABLED, BODY_FRAME, CLOCK,  # noqa: F401 (re-exported)
                      DIAGNOSTICS, DISTURBANCE_ESTIMATE, PLANT_DISTURBANCE, PLANT_MASS,
-                     REFERENCE, SETPOINT, STATE, THRUST_ADAPTIVE, THRUST_BASELINE,
-                     THRUST_COMMAND, THRUST_TOTAL, TOPIC_TYPES, WEIGHTS, WORLD_FRAME)
+                     RECORDER_READY, REFERENCE, SETPOINT, STATE, THRUST_ADAPTIVE,
+                     THRUST_BASELINE, THRUST_COMMAND, THRUST_TOTAL, TOPIC_TYPES, WEIGHTS,
+                     WORLD_FRAME)
+
 
 # --- QoS ----------------------------------------------------------------------
-LOOP_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+def _reliable(depth: int, latched: bool = False) -> QoSProfile:
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth,
                       reliability=ReliabilityPolicy.RELIABLE,
-                      durability=DurabilityPolicy.VOLATILE)
+                      durability=(DurabilityPolicy.TRANSIENT_LOCAL if latched
+                                  else DurabilityPolicy.VOLATILE))
+
+
+LOOP_QOS = _reliable(10)
 """state and thrust/*: reliable, small queue, no history for late joiners."""
-
-SETPOINT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
-                          reliability=ReliabilityPolicy.RELIABLE,
-                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
+SETPOINT_QOS = _reliable(1, latched=True)
 """altitude_setpoint: the latest setpoint reaches a controller that starts late."""
-
-TELEMETRY_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
-                           reliability=ReliabilityPolicy.RELIABLE,
-                           durability=DurabilityPolicy.VOLATILE)
+TELEMETRY_QOS = _reliable(10)
 """augmenter/* estimates and plant/* ground truth: reliable, for recording."""
-
-LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
-                         reliability=ReliabilityPolicy.RELIABLE,
-                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+LATCHED_QOS = _reliable(1, latched=True)
 """augmenter/adaptation_enabled: a late subscriber or a bag sees the state."""
-
-DIAGNOSTICS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
-                             reliability=ReliabilityPolicy.RELIABLE,
-                             durability=DurabilityPolicy.VOLATILE)
-CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
-                       reliability=ReliabilityPolicy.RELIABLE,
-                       durability=DurabilityPolicy.VOLATILE)
+DIAGNOSTICS_QOS = _reliable(10)
+"""/diagnostics: reliable, as diagnostic_updater publishes."""
+CLOCK_QOS = _reliable(1)
 """/clock from the lockstep plant; reliable, compatible with best-effort readers."""
 
 
@@ -139,6 +133,12 @@ def parse_state(msg: Odometry, frame_id: str = WORLD_FRAME) -> tuple:
     if not _finite(alt, vz):
         raise RejectedMessage('non-finite altitude or vertical speed')
     return stamp_to_ns(msg.header.stamp), float(alt), float(vz)
+
+
+def check_state(msg: Odometry, gate: StampGate, frame_id: str, now_ns: int) -> tuple:
+    """Parse and order one state message: (kind, t_ns, altitude, speed); may reject."""
+    t_ns, altitude, speed = parse_state(msg, frame_id)
+    return gate.check(t_ns, now_ns), t_ns, altitude, speed
 
 
 def make_force(t_ns: int, force_up: float, frame_id: str) -> WrenchStamped:

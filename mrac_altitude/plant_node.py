@@ -24,7 +24,7 @@ from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
-from std_msgs.msg import Float64
+from std_msgs.msg import Bool, Float64
 
 from . import interface as itf
 from .core.frames import (altitude_to_ned_z, force_up_to_ned, ned_to_force_up,
@@ -77,6 +77,8 @@ class PlantNode(Node):
         declare(self, 'wait_subscribers', 2, 'Start flying once state has this many '
                 'subscribers (2: baseline and augmenter; 3 with a recorder; 0: at once)',
                 read_only=True, int_range=(0, 100))
+        declare(self, 'wait_for_recorder', False, 'Also wait until a recorder reports on '
+                'recorder/ready that every topic it records has a publisher', read_only=True)
         declare(self, 'start_delay', 0.0, 'Wait this long (s, wall time) after the '
                 'subscribers are there before the first sample, e.g. for a recorder to '
                 'discover every publisher', read_only=True, float_range=(0.0, 60.0))
@@ -118,9 +120,9 @@ class PlantNode(Node):
         self.history_b: dict = {}          # stamp ns -> thrust up, last few samples
         self.history_a: dict = {}
         self.published_at = 0.0
-        self.finished = False
         self.ready_since: Optional[float] = None
         self.rate_mark: Optional[tuple] = None
+        self.recorder_ready = False
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
         self.pub_state = self.create_publisher(Odometry, itf.STATE, itf.LOOP_QOS)
@@ -137,6 +139,9 @@ class PlantNode(Node):
                                  itf.LOOP_QOS)
         self.create_subscription(WrenchStamped, itf.THRUST_ADAPTIVE, self._on_adaptive,
                                  itf.LOOP_QOS)
+        if p('wait_for_recorder').value:
+            self.create_subscription(Bool, itf.RECORDER_READY, self._on_recorder_ready,
+                                     itf.LATCHED_QOS)
         self.create_timer(p('diagnostics_period').value, self._report)
         if self.lockstep:
             self.create_timer(0.02, self._lockstep_watchdog)
@@ -184,6 +189,9 @@ class PlantNode(Node):
             history[command[0]] = command[1]
             while len(history) > HISTORY:
                 del history[min(history)]
+
+    def _on_recorder_ready(self, msg: Bool) -> None:
+        self.recorder_ready = self.recorder_ready or bool(msg.data)
 
     def _on_baseline(self, msg: WrenchStamped) -> None:
         self.u_b = self._command(msg, 'thrust_baseline', self.u_b)
@@ -251,13 +259,12 @@ class PlantNode(Node):
     def _step(self) -> None:
         """Integrate from sample k to k+1 and publish sample k+1 (or finish)."""
         t_ns = self._sample_ns(self.k)
-        thrust = self._applied_thrust_ned(t_ns)
-        self.pub_total.publish(itf.make_force(t_ns, ned_to_force_up(thrust), itf.BODY_FRAME))
         if self.scenario is not None and self.k + 1 >= self.scenario.num_samples:
             if self.get_parameter('exit_at_end').value:
-                self.finished = True
                 self.get_logger().info(f'scenario finished after {self.k + 1} samples')
                 raise SystemExit(0)
+        thrust = self._applied_thrust_ned(t_ns)
+        self.pub_total.publish(itf.make_force(t_ns, ned_to_force_up(thrust), itf.BODY_FRAME))
         self.plant.step(thrust, self.dt)
         if not all(math.isfinite(v) for v in self.plant.x):
             self.get_logger().fatal('plant state diverged; stopping')
@@ -268,6 +275,8 @@ class PlantNode(Node):
     def _controllers_ready(self) -> bool:
         need = self.get_parameter('wait_subscribers').value
         if self.pub_state.get_subscription_count() < need:
+            return False
+        if self.get_parameter('wait_for_recorder').value and not self.recorder_ready:
             return False
         if self.ready_since is None:
             self.ready_since = time.monotonic()

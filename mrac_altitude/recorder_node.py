@@ -26,8 +26,9 @@ from rosbags.interfaces import (Qos, QosDurability, QosHistory, QosLiveliness,
 from rosbags.rosbag2 import Writer, WriterError
 from rosbags.rosbag2.enums import StoragePlugin
 from rosbags.typesys import get_types_from_msg, get_typestore, Stores
+from std_msgs.msg import Bool
 
-from .interface import LOOP_QOS, TOPIC_QOS, TOPIC_TYPES
+from .interface import LATCHED_QOS, LOOP_QOS, RECORDER_READY, TOPIC_QOS, TOPIC_TYPES
 from .node_main import NodeStartError, run
 
 STORAGES = {'mcap': StoragePlugin.MCAP, 'sqlite3': StoragePlugin.SQLITE3}
@@ -108,6 +109,8 @@ class RecorderNode(Node):
                 raise RecorderError(f"topics: invalid topic name '{name}': {exc}") from exc
             self._wanted[resolved] = (TOPIC_TYPES.get(name), TOPIC_QOS.get(name))
         self._subs: Dict[str, object] = {}
+        self._ready = False
+        self._pub_ready = self.create_publisher(Bool, RECORDER_READY, LATCHED_QOS)
         self._connections: Dict[str, object] = {}
         self._skipped: set = set()
         self.counts: Counter = Counter()
@@ -129,6 +132,7 @@ class RecorderNode(Node):
 
     def _poll_graph(self) -> None:
         """Subscribe to configured topics: known types at once, others once discovered."""
+        self._announce_ready()
         pending = [t for t in self._wanted if t not in self._subs and t not in self._skipped]
         if not pending:
             return
@@ -159,6 +163,16 @@ class RecorderNode(Node):
             self._subs[topic] = self.create_subscription(
                 cls, topic, lambda data, topic=topic: self._on_message(topic, data),
                 deep, raw=True)
+
+    def _announce_ready(self) -> None:
+        """Publish recorder/ready (latched) once every topic has a matched publisher."""
+        if self._ready or not self._subs or len(self._subs) + len(self._skipped) < len(
+                self._wanted):
+            return
+        if all(sub.get_publisher_count() >= 1 for sub in self._subs.values()):
+            self._ready = True
+            self._pub_ready.publish(Bool(data=True))
+            self.get_logger().info(f'all {len(self._subs)} topics have a publisher')
 
     def _connection(self, topic: str):
         """Bag connection of a topic, added at its first message with the offered QoS."""

@@ -19,6 +19,7 @@ PLANT_MASS = 'plant/mass'
 PLANT_DISTURBANCE = 'plant/disturbance'
 DIAGNOSTICS = '/diagnostics'
 CLOCK = '/clock'
+RECORDER_READY = 'recorder/ready'
 
 WORLD_FRAME = 'odom'
 BODY_FRAME = 'base_link'

@@ -36,6 +36,7 @@ def test_main_job_writes_report_figures_and_bags(tmp_path):
     report = (out / 'report.md').read_text()
     assert 'adaptation off' in report and 'adaptation on' in report
     assert 'peak deviation' in proc.stdout
+    assert 'incomplete' not in proc.stderr          # every sample of every topic recorded
     # No process of the loop is left behind.
     left = subprocess.run(['pgrep', '-f', f'output:={out}'], capture_output=True, text=True)
     assert left.stdout.strip() == ''
