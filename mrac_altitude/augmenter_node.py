@@ -32,9 +32,9 @@ PENDING_LIMIT = 50
 class AugmenterNode(Node):
     """Observer, update law and adaptive thrust of the MRAC-OBA."""
 
-    def __init__(self) -> None:
+    def __init__(self, **kwargs) -> None:
         """Declare parameters, build the augmenter, wire the topics."""
-        super().__init__('augmenter')
+        super().__init__('augmenter', **kwargs)
         declare(self, 'adaptation_enabled', True,
                 'Adaptive term on/off; false zeroes u_a from the next sample, true '
                 're-engages from the current (frozen or reset) weights')
@@ -78,21 +78,21 @@ class AugmenterNode(Node):
         self.samples_since_report = 0
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
-        self.pub_adaptive = self.create_publisher(WrenchStamped, itf.THRUST_ADAPTIVE,
-                                                  itf.LOOP_QOS)
-        self.pub_command = self.create_publisher(WrenchStamped, itf.THRUST_COMMAND,
-                                                 itf.LOOP_QOS)
-        self.pub_reference = self.create_publisher(Odometry, itf.REFERENCE, itf.TELEMETRY_QOS)
-        self.pub_estimate = self.create_publisher(WrenchStamped, itf.DISTURBANCE_ESTIMATE,
-                                                  itf.TELEMETRY_QOS)
-        self.pub_weights = self.create_publisher(Float64MultiArray, itf.WEIGHTS,
-                                                 itf.TELEMETRY_QOS)
-        self.pub_enabled = self.create_publisher(Bool, itf.ADAPTATION_ENABLED, itf.LATCHED_QOS)
-        self.pub_diag = self.create_publisher(itf.DiagnosticArray, itf.DIAGNOSTICS,
-                                              itf.DIAGNOSTICS_QOS)
-        self.create_subscription(Odometry, itf.STATE, self._on_state, itf.LOOP_QOS)
-        self.create_subscription(WrenchStamped, itf.THRUST_BASELINE, self._on_baseline,
-                                 itf.LOOP_QOS)
+        self.pub_adaptive = itf.quiet_publisher(self, WrenchStamped, itf.THRUST_ADAPTIVE,
+                                                itf.LOOP_QOS)
+        self.pub_command = itf.quiet_publisher(self, WrenchStamped, itf.THRUST_COMMAND,
+                                               itf.LOOP_QOS)
+        self.pub_reference = itf.quiet_publisher(self, Odometry, itf.REFERENCE, itf.TELEMETRY_QOS)
+        self.pub_estimate = itf.quiet_publisher(self, WrenchStamped, itf.DISTURBANCE_ESTIMATE,
+                                                itf.TELEMETRY_QOS)
+        self.pub_weights = itf.quiet_publisher(self, Float64MultiArray, itf.WEIGHTS,
+                                               itf.TELEMETRY_QOS)
+        self.pub_enabled = itf.quiet_publisher(self, Bool, itf.ADAPTATION_ENABLED, itf.LATCHED_QOS)
+        self.pub_diag = itf.quiet_publisher(self, itf.DiagnosticArray, itf.DIAGNOSTICS,
+                                            itf.DIAGNOSTICS_QOS)
+        itf.quiet_subscription(self, Odometry, itf.STATE, self._on_state, itf.LOOP_QOS)
+        itf.quiet_subscription(self, WrenchStamped, itf.THRUST_BASELINE, self._on_baseline,
+                               itf.LOOP_QOS)
         self.create_timer(p('diagnostics_period').value, self._report)
         self.pub_enabled.publish(itf.make_bool(self.augmenter.enabled))
         self.get_logger().info('augmenter ready\n' + self.augmenter.design.report())

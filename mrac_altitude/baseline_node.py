@@ -25,9 +25,9 @@ from .params import current_values, declare, declare_design, design_from, DESIGN
 class BaselineNode(Node):
     """Integral state-feedback altitude controller (thesis 4.2-4.8)."""
 
-    def __init__(self) -> None:
+    def __init__(self, **kwargs) -> None:
         """Declare parameters, build the controller, wire the topics."""
-        super().__init__('baseline')
+        super().__init__('baseline', **kwargs)
         declare_design(self, with_observer=False, with_baseline=True)
         declare(self, 'setpoint', 1.0,
                 'Altitude setpoint (m, up) used until a message arrives on altitude_setpoint',
@@ -57,10 +57,10 @@ class BaselineNode(Node):
         self.samples_since_report = 0
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
-        self.pub_thrust = self.create_publisher(itf.WrenchStamped, itf.THRUST_BASELINE,
-                                                itf.LOOP_QOS)
-        self.pub_diag = self.create_publisher(itf.DiagnosticArray, itf.DIAGNOSTICS,
-                                              itf.DIAGNOSTICS_QOS)
+        self.pub_thrust = itf.quiet_publisher(self, itf.WrenchStamped, itf.THRUST_BASELINE,
+                                              itf.LOOP_QOS)
+        self.pub_diag = itf.quiet_publisher(self, itf.DiagnosticArray, itf.DIAGNOSTICS,
+                                            itf.DIAGNOSTICS_QOS)
         # Setpoint first: when both are ready at once the executor serves it first.
         self.create_subscription(PointStamped, itf.SETPOINT, self._on_setpoint,
                                  itf.SETPOINT_QOS)

@@ -53,10 +53,10 @@ def main(args: Optional[List[str]] = None) -> int:
         print(f'demo: flight done in {time.monotonic() - start:.1f} s', file=sys.stderr)
         summary = summarise(bag)
         # One message per sample on every per-sample topic (thrust/total: one per
-        # interval, so one fewer).
+        # interval, so one fewer); setpoint and adaptation state come on change.
+        on_change = ('/diagnostics', 'altitude_setpoint', 'adaptation_enabled')
         counts = {t: s.iterated + t.endswith('thrust/total')
-                  for t, s in summary.topics.items() if t != '/diagnostics'
-                  and not t.endswith('adaptation_enabled')}
+                  for t, s in summary.topics.items() if not t.endswith(on_change)}
         if len(set(counts.values())) > 1:
             print(f'demo: warning: the bag is incomplete: {counts}', file=sys.stderr)
         bags.append(str(bag))

@@ -14,6 +14,7 @@ from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PointStamped, WrenchStamped
 from nav_msgs.msg import Odometry
+from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy)
 from std_msgs.msg import Bool, Float64, Float64MultiArray, MultiArrayDimension
 
@@ -54,6 +55,29 @@ TOPIC_QOS = {
     ADAPTATION_ENABLED: LATCHED_QOS, PLANT_MASS: TELEMETRY_QOS,
     PLANT_DISTURBANCE: TELEMETRY_QOS, DIAGNOSTICS: DIAGNOSTICS_QOS,
 }
+
+
+def quiet_publisher(node, msg_type, topic: str, qos: QoSProfile):
+    """
+    Create a publisher without rclpy's default QoS event handlers.
+
+    rclpy gives every publisher and subscription incompatible-QoS/type event
+    handlers, and each is a waitable the single-threaded executor re-adds to
+    its wait set on every spin: with the loop's ~25 endpoints that was a third
+    of a lockstep sample's time (the 20 s thesis flight: 31 s -> 21 s here).
+    The baseline's two inputs (state, altitude_setpoint), where users connect
+    their own nodes, keep them, so a mismatched QoS there is still reported.
+    """
+    return node.create_publisher(msg_type, topic, qos,
+                                 event_callbacks=PublisherEventCallbacks(
+                                     use_default_callbacks=False))
+
+
+def quiet_subscription(node, msg_type, topic: str, callback, qos: QoSProfile):
+    """Create a subscription without rclpy's default QoS event handlers (see above)."""
+    return node.create_subscription(msg_type, topic, callback, qos,
+                                    event_callbacks=SubscriptionEventCallbacks(
+                                        use_default_callbacks=False))
 
 
 class RejectedMessage(ValueError):

@@ -43,9 +43,9 @@ HISTORY = 20
 class PlantNode(Node):
     """The vertical dynamics z' = w, w' = g + (u1 + d)/m driven by a scenario."""
 
-    def __init__(self) -> None:
+    def __init__(self, **kwargs) -> None:
         """Declare parameters, load the scenario, start the loop."""
-        super().__init__('plant')
+        super().__init__('plant', **kwargs)
         declare(self, 'scenario', default_scenario_path(),
                 "Scenario YAML (mass, disturbance, setpoint, rate); '' flies without one "
                 '(constant mass, no disturbance, setpoint from the topic)', read_only=True)
@@ -87,7 +87,8 @@ class PlantNode(Node):
         declare(self, 'command_timeout', 0.05, 'Real time: u_a older than this (s) counts as '
                 '0 and u_b is held; both are reported', float_range=(0.0, 10.0))
         declare(self, 'publish_setpoint', True,
-                "Publish the scenario's setpoint on altitude_setpoint at every sample")
+                "Publish the scenario's setpoint on altitude_setpoint (at the first sample "
+                'and whenever it changes)')
         declare(self, 'exit_at_end', False,
                 'Shut the node down after the last sample of the scenario', read_only=True)
         declare(self, 'diagnostics_period', 1.0, 'Period of /diagnostics (s)',
@@ -123,25 +124,26 @@ class PlantNode(Node):
         self.ready_since: Optional[float] = None
         self.rate_mark: Optional[tuple] = None
         self.recorder_ready = False
+        self.last_setpoint: Optional[float] = None
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
-        self.pub_state = self.create_publisher(Odometry, itf.STATE, itf.LOOP_QOS)
-        self.pub_setpoint = self.create_publisher(PointStamped, itf.SETPOINT, itf.SETPOINT_QOS)
-        self.pub_total = self.create_publisher(WrenchStamped, itf.THRUST_TOTAL, itf.LOOP_QOS)
-        self.pub_mass = self.create_publisher(Float64, itf.PLANT_MASS, itf.TELEMETRY_QOS)
-        self.pub_dist = self.create_publisher(WrenchStamped, itf.PLANT_DISTURBANCE,
-                                              itf.TELEMETRY_QOS)
-        self.pub_diag = self.create_publisher(itf.DiagnosticArray, itf.DIAGNOSTICS,
-                                              itf.DIAGNOSTICS_QOS)
-        self.pub_clock = (self.create_publisher(Clock, itf.CLOCK, itf.CLOCK_QOS)
+        self.pub_state = itf.quiet_publisher(self, Odometry, itf.STATE, itf.LOOP_QOS)
+        self.pub_setpoint = itf.quiet_publisher(self, PointStamped, itf.SETPOINT, itf.SETPOINT_QOS)
+        self.pub_total = itf.quiet_publisher(self, WrenchStamped, itf.THRUST_TOTAL, itf.LOOP_QOS)
+        self.pub_mass = itf.quiet_publisher(self, Float64, itf.PLANT_MASS, itf.TELEMETRY_QOS)
+        self.pub_dist = itf.quiet_publisher(self, WrenchStamped, itf.PLANT_DISTURBANCE,
+                                            itf.TELEMETRY_QOS)
+        self.pub_diag = itf.quiet_publisher(self, itf.DiagnosticArray, itf.DIAGNOSTICS,
+                                            itf.DIAGNOSTICS_QOS)
+        self.pub_clock = (itf.quiet_publisher(self, Clock, itf.CLOCK, itf.CLOCK_QOS)
                           if self.lockstep else None)
-        self.create_subscription(WrenchStamped, itf.THRUST_BASELINE, self._on_baseline,
-                                 itf.LOOP_QOS)
-        self.create_subscription(WrenchStamped, itf.THRUST_ADAPTIVE, self._on_adaptive,
-                                 itf.LOOP_QOS)
+        itf.quiet_subscription(self, WrenchStamped, itf.THRUST_BASELINE, self._on_baseline,
+                               itf.LOOP_QOS)
+        itf.quiet_subscription(self, WrenchStamped, itf.THRUST_ADAPTIVE, self._on_adaptive,
+                               itf.LOOP_QOS)
         if p('wait_for_recorder').value:
-            self.create_subscription(Bool, itf.RECORDER_READY, self._on_recorder_ready,
-                                     itf.LATCHED_QOS)
+            itf.quiet_subscription(self, Bool, itf.RECORDER_READY, self._on_recorder_ready,
+                                   itf.LATCHED_QOS)
         self.create_timer(p('diagnostics_period').value, self._report)
         if self.lockstep:
             self.create_timer(0.02, self._lockstep_watchdog)
@@ -208,21 +210,31 @@ class PlantNode(Node):
         return self.t0_ns + k * self.period_ns
 
     def _publish_sample(self, repeat: bool = False) -> None:
-        """Publish /clock, setpoint, truth and the measured state of sample k."""
+        """
+        Publish /clock, the setpoint when it changes, the state, then ground truth.
+
+        The setpoint goes out before the state so the baseline has it for this
+        sample (transient local, so a late subscriber still gets the latest);
+        ground truth goes out after the state, off the loop's critical path.
+        """
         t_ns = self._sample_ns(self.k)
         t = self.k * self.dt
         if self.pub_clock is not None:
             self.pub_clock.publish(Clock(clock=itf.ns_to_stamp(t_ns)))
         if not repeat:
             self.measured = self.noise.measure(self.plant.x)
-            self.pub_mass.publish(itf.make_float(self.plant.mass(t)))
-            self.pub_dist.publish(itf.make_force(t_ns, self.disturbance_up(t), itf.WORLD_FRAME))
         if self.setpoint_profile is not None and self.get_parameter('publish_setpoint').value:
-            self.pub_setpoint.publish(itf.make_setpoint(t_ns, self.setpoint_profile(t)))
+            setpoint = self.setpoint_profile(t)
+            if setpoint != self.last_setpoint:
+                self.pub_setpoint.publish(itf.make_setpoint(t_ns, setpoint))
+                self.last_setpoint = setpoint
         altitude, speed = state_ned_to_enu(self.measured)
         var = self.noise.std ** 2
         self.pub_state.publish(itf.make_state(t_ns, altitude, speed, var[0], var[1]))
         self.published_at = time.monotonic()
+        if not repeat:
+            self.pub_mass.publish(itf.make_float(self.plant.mass(t)))
+            self.pub_dist.publish(itf.make_force(t_ns, self.disturbance_up(t), itf.WORLD_FRAME))
 
     def _applied_thrust_ned(self, t_ns: int) -> float:
         """
@@ -264,13 +276,13 @@ class PlantNode(Node):
                 self.get_logger().info(f'scenario finished after {self.k + 1} samples')
                 raise SystemExit(0)
         thrust = self._applied_thrust_ned(t_ns)
-        self.pub_total.publish(itf.make_force(t_ns, ned_to_force_up(thrust), itf.BODY_FRAME))
         self.plant.step(thrust, self.dt)
         if not all(math.isfinite(v) for v in self.plant.x):
             self.get_logger().fatal('plant state diverged; stopping')
             raise SystemExit(3)
         self.k += 1
         self._publish_sample()
+        self.pub_total.publish(itf.make_force(t_ns, ned_to_force_up(thrust), itf.BODY_FRAME))
 
     def _controllers_ready(self) -> bool:
         need = self.get_parameter('wait_subscribers').value
