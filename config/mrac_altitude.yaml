@@ -18,6 +18,7 @@
     wait_subscribers: 2
     wait_for_recorder: false
     start_delay: 0.0
+    clock_period: 0.01
     lockstep_retry: 0.2
     command_timeout: 0.05
     publish_setpoint: true

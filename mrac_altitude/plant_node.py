@@ -82,6 +82,9 @@ class PlantNode(Node):
         declare(self, 'start_delay', 0.0, 'Wait this long (s, wall time) after the '
                 'subscribers are there before the first sample, e.g. for a recorder to '
                 'discover every publisher', read_only=True, float_range=(0.0, 60.0))
+        declare(self, 'clock_period', 0.01, 'In lockstep, publish /clock at most this often '
+                "(s of simulated time; 0: every sample), like a simulator's clock rate",
+                read_only=True, float_range=(0.0, 1.0))
         declare(self, 'lockstep_retry', 0.2, 'In lockstep, republish a sample whose answers '
                 'have not come after this long (s, wall time)', float_range=(0.01, 10.0))
         declare(self, 'command_timeout', 0.05, 'Real time: u_a older than this (s) counts as '
@@ -125,6 +128,7 @@ class PlantNode(Node):
         self.rate_mark: Optional[tuple] = None
         self.recorder_ready = False
         self.last_setpoint: Optional[float] = None
+        self.next_clock_ns = 0
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
         self.pub_state = itf.quiet_publisher(self, Odometry, itf.STATE, itf.LOOP_QOS)
@@ -219,8 +223,9 @@ class PlantNode(Node):
         """
         t_ns = self._sample_ns(self.k)
         t = self.k * self.dt
-        if self.pub_clock is not None:
+        if self.pub_clock is not None and t_ns >= self.next_clock_ns:
             self.pub_clock.publish(Clock(clock=itf.ns_to_stamp(t_ns)))
+            self.next_clock_ns = t_ns + int(self.get_parameter('clock_period').value * NS)
         if not repeat:
             self.measured = self.noise.measure(self.plant.x)
         if self.setpoint_profile is not None and self.get_parameter('publish_setpoint').value:
