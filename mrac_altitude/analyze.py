@@ -81,11 +81,17 @@ def table_rows(flights: Sequence[Tuple[str, List[Dict]]]) -> Tuple[List[str], Li
 
     add('segment (s)', lambda s: f"{s['t_start']:.2f}-{s['t_end']:.2f}")
     add('adaptation', lambda s: 'on' if s['adaptation'] else 'off')
+
+    def nth(events: str, j: int):
+        """Cell getter for field ``key`` of the j-th entry of a segment's ``events``."""
+        def field(key, scale=1.0, fmt='.3f'):
+            return lambda s: (_num(s[events][j][key], scale, fmt)
+                              if j < len(s[events]) else '')
+        return field
+
     n_sp = max((len(s['setpoint_steps']) for _, s in columns), default=0)
     for j in range(n_sp):
-        def step(key, scale=1.0, fmt='.3f', j=j):
-            return lambda s: (_num(s['setpoint_steps'][j][key], scale, fmt)
-                              if j < len(s['setpoint_steps']) else '')
+        step = nth('setpoint_steps', j)
         add(f'setpoint step {j + 1}: t (s)', step('t_step', fmt='.2f'))
         add(f'setpoint step {j + 1}: from (m)', step('initial'))
         add(f'setpoint step {j + 1}: to (m)', step('final'))
@@ -96,9 +102,7 @@ def table_rows(flights: Sequence[Tuple[str, List[Dict]]]) -> Tuple[List[str], Li
             step('steady_state_error', 1000.0, '.2f'))
     n_d = max((len(s['disturbance_steps']) for _, s in columns), default=0)
     for j in range(n_d):
-        def dist(key, scale=1.0, fmt='.3f', j=j):
-            return lambda s: (_num(s['disturbance_steps'][j][key], scale, fmt)
-                              if j < len(s['disturbance_steps']) else '')
+        dist = nth('disturbance_steps', j)
         add(f'disturbance step {j + 1}: t (s)', dist('t_step', fmt='.2f'))
         add(f'disturbance step {j + 1}: peak deviation (mm)',
             dist('peak_deviation', 1000.0, '.2f'))

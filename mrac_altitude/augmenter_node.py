@@ -9,7 +9,6 @@ same stamp has arrived; the sample time comes from the stamps.  The parameter
 """
 
 import math
-import time
 from typing import Dict, List, Optional
 
 from geometry_msgs.msg import WrenchStamped
@@ -74,8 +73,6 @@ class AugmenterNode(Node):
         self.pending_state: Dict[int, tuple] = {}
         self.pending_baseline: Dict[int, float] = {}
         self.last_answer: Optional[tuple] = None
-        self.received_at = -float('inf')
-        self.samples_since_report = 0
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
         self.pub_adaptive = itf.quiet_publisher(self, WrenchStamped, itf.THRUST_ADAPTIVE,
@@ -137,13 +134,10 @@ class AugmenterNode(Node):
 
     # --- topics -----------------------------------------------------------------
     def _on_state(self, msg: Odometry) -> None:
-        try:
-            kind, t_ns, altitude, speed = itf.check_state(
-                msg, self.gate, self.get_parameter('state_frame').value,
-                self.get_clock().now().nanoseconds)
-        except itf.RejectedMessage as exc:
-            self.health.reject(self.get_logger(), 'state', str(exc))
+        received = itf.receive_state(self, msg, self.gate, self.health)
+        if received is None:
             return
+        kind, t_ns, altitude, speed = received
         if kind == 'repeat':
             self._republish()
             return
@@ -190,8 +184,7 @@ class AugmenterNode(Node):
             self.augmenter.reset()
             return
         self.gate.accept(t_ns)
-        self.received_at = time.monotonic()
-        self.samples_since_report += 1
+        self.health.sample_processed()
         ref_alt, ref_speed = state_ned_to_enu(out.x_ref)
         self.last_answer = (t_ns, thrust_up, thrust_baseline_up)
         self._republish()
@@ -212,11 +205,9 @@ class AugmenterNode(Node):
 
     def _report(self) -> None:
         now = self.get_clock().now().nanoseconds
-        period = self.get_parameter('diagnostics_period').value
-        self.health.put('rate_hz', round(self.samples_since_report / period, 1))
-        self.samples_since_report = 0
-        stale = time.monotonic() - self.received_at > self.get_parameter('state_timeout').value
-        self.health.warn('state', stale, 'no sample processed within state_timeout')
+        self.health.report_samples(self.get_parameter('diagnostics_period').value,
+                                   self.get_parameter('state_timeout').value,
+                                   'no sample processed within state_timeout')
         self.health.warn('baseline', len(self.pending_state) > 5,
                          'state arriving without thrust/baseline')
         self.health.put('adaptation_enabled', self.augmenter.enabled)

@@ -6,7 +6,6 @@ from the state stamps, so one parameter set serves any plant rate.
 """
 
 import math
-import time
 from typing import List, Optional
 
 from geometry_msgs.msg import PointStamped
@@ -53,8 +52,6 @@ class BaselineNode(Node):
         self.setpoint = float(self.get_parameter('setpoint').value)
         self.state_gate = itf.StampGate(self._ns('max_future'))
         self.last_answer: Optional[tuple] = None
-        self.received_at = -float('inf')
-        self.samples_since_report = 0
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
         self.pub_thrust = itf.quiet_publisher(self, itf.WrenchStamped, itf.THRUST_BASELINE,
@@ -115,13 +112,10 @@ class BaselineNode(Node):
         self.setpoint = altitude
 
     def _on_state(self, msg: Odometry) -> None:
-        try:
-            kind, t_ns, altitude, speed = itf.check_state(
-                msg, self.state_gate, self.get_parameter('state_frame').value,
-                self.get_clock().now().nanoseconds)
-        except itf.RejectedMessage as exc:
-            self.health.reject(self.get_logger(), 'state', str(exc))
+        received = itf.receive_state(self, msg, self.state_gate, self.health)
+        if received is None:
             return
+        kind, t_ns, altitude, speed = received
         if kind == 'repeat':
             if self.last_answer is not None:
                 self.pub_thrust.publish(itf.make_force(*self.last_answer, itf.BODY_FRAME))
@@ -138,18 +132,15 @@ class BaselineNode(Node):
             self.health.reject(self.get_logger(), 'state', 'controller output not finite')
             return
         self.state_gate.accept(t_ns)
-        self.received_at = time.monotonic()
+        self.health.sample_processed()
         self.last_answer = (t_ns, thrust_up)
-        self.samples_since_report += 1
         self.pub_thrust.publish(itf.make_force(t_ns, thrust_up, itf.BODY_FRAME))
 
     def _report(self) -> None:
         now = self.get_clock().now().nanoseconds
-        period = self.get_parameter('diagnostics_period').value
-        self.health.put('rate_hz', round(self.samples_since_report / period, 1))
-        self.samples_since_report = 0
-        stale = time.monotonic() - self.received_at > self.get_parameter('state_timeout').value
-        self.health.warn('state', stale, 'no state received within state_timeout')
+        self.health.report_samples(self.get_parameter('diagnostics_period').value,
+                                   self.get_parameter('state_timeout').value,
+                                   'no state received within state_timeout')
         self.health.put('setpoint_m', self.setpoint)
         if self.last_answer is not None:
             self.health.put('thrust_baseline_n', round(self.last_answer[1], 4))

@@ -159,10 +159,19 @@ def parse_state(msg: Odometry, frame_id: str = WORLD_FRAME) -> tuple:
     return stamp_to_ns(msg.header.stamp), float(alt), float(vz)
 
 
-def check_state(msg: Odometry, gate: StampGate, frame_id: str, now_ns: int) -> tuple:
-    """Parse and order one state message: (kind, t_ns, altitude, speed); may reject."""
-    t_ns, altitude, speed = parse_state(msg, frame_id)
-    return gate.check(t_ns, now_ns), t_ns, altitude, speed
+def receive_state(node, msg: Odometry, gate: StampGate, health: 'Health') -> Optional[tuple]:
+    """
+    Parse and order one state message for a controller node.
+
+    Returns (kind, t_ns, altitude, speed), kind 'new' or 'repeat' (see
+    StampGate), or None after counting and logging a rejection.
+    """
+    try:
+        t_ns, altitude, speed = parse_state(msg, node.get_parameter('state_frame').value)
+        return gate.check(t_ns, node.get_clock().now().nanoseconds), t_ns, altitude, speed
+    except RejectedMessage as exc:
+        health.reject(node.get_logger(), 'state', str(exc))
+        return None
 
 
 def make_force(t_ns: int, force_up: float, frame_id: str) -> WrenchStamped:
@@ -232,6 +241,8 @@ class Health:
         self.values: dict = {}
         self.warnings: dict = {}
         self._logged_at: dict = {}
+        self._processed_at = -math.inf
+        self._processed_since_report = 0
 
     def count(self, key: str, n: int = 1) -> None:
         """Increase a counter."""
@@ -254,6 +265,17 @@ class Health:
         if now - self._logged_at.get(what, -math.inf) >= 1.0:
             self._logged_at[what] = now
             logger.warn(f'rejected {what}: {reason}')
+
+    def sample_processed(self) -> None:
+        """Note one state sample answered (for rate and staleness)."""
+        self._processed_at = time.monotonic()
+        self._processed_since_report += 1
+
+    def report_samples(self, period: float, timeout: float, text: str) -> None:
+        """Put the answered-sample rate over ``period`` (s); warn if none within ``timeout``."""
+        self.put('rate_hz', round(self._processed_since_report / period, 1))
+        self._processed_since_report = 0
+        self.warn('state', time.monotonic() - self._processed_at > timeout, text)
 
     def warn(self, key: str, active: bool, text: str = '') -> None:
         """Raise or clear a warning condition."""

@@ -66,16 +66,21 @@ class Processes:
 
     def close(self) -> None:
         """SIGINT every process, then SIGKILL what is left after 5 s."""
-        for p in self.procs:
-            if p.poll() is None:
-                p.send_signal(signal.SIGINT)
-        deadline = time.monotonic() + 5.0
-        for p in self.procs:
-            try:
-                p.wait(max(0.1, deadline - time.monotonic()))
-            except subprocess.TimeoutExpired:
-                p.kill()
-                p.wait(5.0)
+        stop_processes(self.procs)
+
+
+def stop_processes(procs: List[subprocess.Popen]) -> None:
+    """End processes by pid: SIGINT, up to 5 s, then SIGKILL."""
+    for p in procs:
+        if p.poll() is None:
+            p.send_signal(signal.SIGINT)
+    deadline = time.monotonic() + 5.0
+    for p in procs:
+        try:
+            p.wait(max(0.1, deadline - time.monotonic()))
+        except subprocess.TimeoutExpired:
+            p.kill()
+            p.wait(5.0)
 
 
 class Probe:
@@ -103,7 +108,7 @@ class Probe:
         self.node.create_subscription(msg_type, topic, store.append, deep)
         return store
 
-    def spin_until(self, condition: Callable[[], bool], timeout: float) -> bool:
+    def spin_until(self, condition: Callable[[], bool], timeout: float = 15.0) -> bool:
         """Spin until condition() holds or timeout (s) passes; returns condition()."""
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:

@@ -1,6 +1,5 @@
 """The recorder as a process: what it writes, how it stops, what it refuses."""
 
-import os
 from pathlib import Path
 import signal
 import subprocess
@@ -10,9 +9,7 @@ import zlib
 
 from mrac_altitude import interface
 import pytest
-import rclpy
-from rclpy.context import Context
-from rclpy.executors import SingleThreadedExecutor
+from ros_harness import Probe, ros_env, stop_processes
 from rosbags.highlevel import AnyReader
 from rosbags.typesys import get_typestore, Stores
 from std_msgs.msg import String
@@ -20,7 +17,6 @@ import yaml
 
 ROOT = Path(__file__).resolve().parents[1]
 TS = get_typestore(Stores.ROS2_JAZZY)
-WAIT_S = 15.0
 N = 40
 
 
@@ -35,65 +31,23 @@ def procs():
     """Collect the processes of one test, ended by pid: SIGINT, 5 s, then SIGKILL."""
     started = []
     yield started
-    for p in started:
-        if p.poll() is None:
-            p.send_signal(signal.SIGINT)
-            try:
-                p.wait(5.0)
-            except subprocess.TimeoutExpired:
-                p.kill()
-                p.wait(5.0)
-
-
-def _env(domain: int) -> dict:
-    env = os.environ.copy()
-    env.update(ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
-               PYTHONUNBUFFERED='1',
-               PYTHONPATH=str(ROOT) + os.pathsep + env.get('PYTHONPATH', ''))
-    return env
+    stop_processes(started)
 
 
 def start_recorder(procs, domain: int, tmp_path: Path, *ros_args: str):
     """Start the recorder process with --ros-args; stderr to a log file."""
     log = (tmp_path / f'recorder{len(procs)}.log').open('w')
     p = subprocess.Popen([sys.executable, '-m', 'mrac_altitude.recorder_node', '--ros-args',
-                          *ros_args], env=_env(domain), cwd=tmp_path, stdout=log,
+                          *ros_args], env=ros_env(domain), cwd=tmp_path, stdout=log,
                          stderr=subprocess.STDOUT)
     procs.append(p)
     return p
 
 
-class Publisher:
-    """An rclpy node of the test process in its own context and domain."""
-
-    def __init__(self, domain: int, monkeypatch) -> None:
-        monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-        self.context = Context()
-        rclpy.init(context=self.context, domain_id=domain)
-        self.node = rclpy.create_node('test_publisher', context=self.context)
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
-
-    def spin_until(self, condition, timeout: float = WAIT_S) -> bool:
-        """Spin until condition() or the timeout."""
-        end = time.monotonic() + timeout
-        while time.monotonic() < end:
-            if condition():
-                return True
-            self.executor.spin_once(timeout_sec=0.05)
-        return condition()
-
-    def close(self) -> None:
-        """Destroy the node and shut the context down."""
-        self.executor.shutdown()
-        self.node.destroy_node()
-        rclpy.try_shutdown(context=self.context)
-
-
 @pytest.fixture
-def pub(domain, monkeypatch):
+def pub(domain):
     """Give the test's publishing node."""
-    p = Publisher(domain, monkeypatch)
+    p = Probe(domain, 'test_publisher')
     yield p
     p.close()
 
