@@ -26,13 +26,14 @@ setup(
     tests_require=['pytest'],
     entry_points={
         'console_scripts': [
-            'simulate = mrac_altitude.simulate:main',
-            'plant = mrac_altitude.plant_node:main',
-            'baseline = mrac_altitude.baseline_node:main',
-            'augmenter = mrac_altitude.augmenter_node:main',
-            'recorder = mrac_altitude.recorder_node:main',
-            'analyze = mrac_altitude.analyze:main',
-            'bringup = mrac_altitude.bringup:main',
+            'simulate = mrac_altitude.tools.simulate:main',
+            'plant = mrac_altitude.nodes.plant:main',
+            'baseline = mrac_altitude.nodes.baseline:main',
+            'augmenter = mrac_altitude.nodes.augmenter:main',
+            'recorder = mrac_altitude.nodes.recorder:main',
+            'analyze = mrac_altitude.tools.analyze:main',
+            'bringup = mrac_altitude.tools.bringup:main',
+            'demo = mrac_altitude.tools.demo:main',
         ],
     },
 )

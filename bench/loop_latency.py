@@ -13,7 +13,7 @@ At each rate it runs, one after the other:
   with no maths.
 
 An observer process (``--role observer``, a node of its own) subscribes to
-state, thrust/baseline and thrust/adaptive with interface.LOOP_QOS, like the
+state, thrust/baseline and thrust/adaptive with qos.LOOP_QOS, like the
 plant, and records the wall time (time.time_ns) of each callback.  Latency of a
 sample is the arrival of its later answer minus the state's header stamp (the
 plant's sample time on the system clock).  Everything runs under its own
@@ -38,9 +38,10 @@ import threading
 import time
 from typing import Dict, List, Optional
 
+from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import WrenchStamped
-from mrac_altitude import interface as itf
-from mrac_altitude.node_main import run
+from mrac_altitude.nodes.main import run
+from mrac_altitude.ros import messages as msgs, qos, topics
 from nav_msgs.msg import Odometry
 import numpy as np
 from rclpy.node import Node
@@ -52,7 +53,7 @@ END = '<!-- loop_latency results: end -->'
 NS = 1_000_000_000
 WARMUP_S = 2.0
 DRAIN_S = 0.5
-TOPICS = (itf.STATE, itf.THRUST_BASELINE, itf.THRUST_ADAPTIVE)
+TOPICS = (topics.STATE, topics.THRUST_BASELINE, topics.THRUST_ADAPTIVE)
 
 
 # --- the observer (its own process) ------------------------------------------------
@@ -73,12 +74,12 @@ class Observer(Node):
         self.window = [0, 0]
         self.pub_counts: Dict[str, int] = dict.fromkeys(TOPICS, 0)
         for topic in TOPICS:
-            kind = Odometry if topic == itf.STATE else WrenchStamped
+            kind = Odometry if topic == topics.STATE else WrenchStamped
             self.create_subscription(kind, topic,
                                      lambda msg, info, topic=topic: self._on(topic, msg, info),
-                                     itf.LOOP_QOS)
-        self.create_subscription(itf.DiagnosticArray, itf.DIAGNOSTICS, self._on_diagnostics,
-                                 itf.DIAGNOSTICS_QOS)
+                                     qos.LOOP_QOS)
+        self.create_subscription(DiagnosticArray, topics.DIAGNOSTICS, self._on_diagnostics,
+                                 qos.DIAGNOSTICS_QOS)
         self.create_timer(0.05, self._phases)
 
     def _on(self, topic: str, msg, info) -> None:
@@ -86,13 +87,13 @@ class Observer(Node):
         self.first_ns.setdefault(topic, now)
         if self.phase not in ('measure', 'drain'):
             return
-        if topic == itf.STATE and self.phase != 'measure':
+        if topic == topics.STATE and self.phase != 'measure':
             return
         seq = int(info.get('publication_sequence_number', 0) or 0)
         if seq and self.last_seq[topic] and seq > self.last_seq[topic] + 1:
             self.seq_gaps[topic] += seq - self.last_seq[topic] - 1
         self.last_seq[topic] = max(seq, self.last_seq[topic])
-        stamp = itf.stamp_to_ns(msg.header.stamp)
+        stamp = msgs.stamp_to_ns(msg.header.stamp)
         # first arrival per stamp: [callback wall ns, rmw reception ns]
         self.arrivals[topic].setdefault(stamp, [now, int(info.get('received_timestamp', 0))])
 
@@ -245,17 +246,18 @@ def analyse(raw: dict, rate: float) -> dict:
     period_ns = NS / rate
     arr = {t: {int(k): v for k, v in raw['arrivals'][t]} for t in TOPICS}
     start, end = raw['window']
-    stamps = np.array(sorted(arr[itf.STATE]), dtype=np.int64)
-    state_cb = np.array([arr[itf.STATE][s][0] for s in stamps], dtype=np.int64)
+    stamps = np.array(sorted(arr[topics.STATE]), dtype=np.int64)
+    state_cb = np.array([arr[topics.STATE][s][0] for s in stamps], dtype=np.int64)
     nan = float('nan')
 
     def answer(topic: str, use: int) -> np.ndarray:
         return np.array([arr[topic].get(int(s), [nan, nan])[use] for s in stamps], dtype=float)
 
-    both = np.fmax(answer(itf.THRUST_BASELINE, 0), answer(itf.THRUST_ADAPTIVE, 0))
-    lost = np.isnan(answer(itf.THRUST_BASELINE, 0)) | np.isnan(answer(itf.THRUST_ADAPTIVE, 0))
+    both = np.fmax(answer(topics.THRUST_BASELINE, 0), answer(topics.THRUST_ADAPTIVE, 0))
+    lost = (np.isnan(answer(topics.THRUST_BASELINE, 0))
+            | np.isnan(answer(topics.THRUST_ADAPTIVE, 0)))
     both[lost] = nan
-    both_rx = np.maximum(answer(itf.THRUST_BASELINE, 1), answer(itf.THRUST_ADAPTIVE, 1))
+    both_rx = np.maximum(answer(topics.THRUST_BASELINE, 1), answer(topics.THRUST_ADAPTIVE, 1))
     lat = (both - stamps) / 1e6
     ok = ~lost
     q = (lambda x, p: float(np.percentile(x, p)) if x.size else nan)

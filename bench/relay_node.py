@@ -5,7 +5,7 @@ Bare rclpy relay of the loop's three hops, no maths: the reference for loop_late
     python bench/relay_node.py baseline             # state -> thrust/baseline, same stamp
     python bench/relay_node.py augmenter            # state + thrust/baseline -> thrust/adaptive
 
-Same topics, types and QoS (interface.LOOP_QOS) as the real nodes, the same
+Same topics, types and QoS (qos.LOOP_QOS) as the real nodes, the same
 spin (node_main.run), the same subscriptions on the hops the loop uses (the
 relay plant takes both answers and keeps the latest, like the plant), and
 nothing else: no parameters, telemetry, diagnostics or computation.
@@ -16,8 +16,8 @@ import sys
 from typing import Dict, List, Optional
 
 from geometry_msgs.msg import WrenchStamped
-from mrac_altitude import interface as itf
-from mrac_altitude.node_main import run
+from mrac_altitude.nodes.main import run
+from mrac_altitude.ros import messages as msgs, qos, topics
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
 
@@ -25,7 +25,7 @@ from rclpy.node import Node
 def _answer(stamp) -> WrenchStamped:
     msg = WrenchStamped()
     msg.header.stamp = stamp
-    msg.header.frame_id = itf.BODY_FRAME
+    msg.header.frame_id = topics.BODY_FRAME
     return msg
 
 
@@ -36,12 +36,12 @@ class RelayPlant(Node):
         """Start the timer at ``rate_hz``."""
         super().__init__('relay_plant')
         self.latest: Dict[str, Optional[WrenchStamped]] = {
-            itf.THRUST_BASELINE: None, itf.THRUST_ADAPTIVE: None}
-        self.pub_state = self.create_publisher(Odometry, itf.STATE, itf.LOOP_QOS)
+            topics.THRUST_BASELINE: None, topics.THRUST_ADAPTIVE: None}
+        self.pub_state = self.create_publisher(Odometry, topics.STATE, qos.LOOP_QOS)
         for topic in self.latest:
             self.create_subscription(WrenchStamped, topic,
                                      lambda msg, topic=topic: self._keep(topic, msg),
-                                     itf.LOOP_QOS)
+                                     qos.LOOP_QOS)
         self.create_timer(1.0 / rate_hz, self._tick)
 
     def _keep(self, topic: str, msg: WrenchStamped) -> None:
@@ -50,8 +50,8 @@ class RelayPlant(Node):
     def _tick(self) -> None:
         msg = Odometry()
         msg.header.stamp = self.get_clock().now().to_msg()
-        msg.header.frame_id = itf.WORLD_FRAME
-        msg.child_frame_id = itf.BODY_FRAME
+        msg.header.frame_id = topics.WORLD_FRAME
+        msg.child_frame_id = topics.BODY_FRAME
         self.pub_state.publish(msg)
 
 
@@ -61,8 +61,8 @@ class RelayBaseline(Node):
     def __init__(self) -> None:
         """Wire state -> thrust/baseline."""
         super().__init__('relay_baseline')
-        self.pub = self.create_publisher(WrenchStamped, itf.THRUST_BASELINE, itf.LOOP_QOS)
-        self.create_subscription(Odometry, itf.STATE, self._on_state, itf.LOOP_QOS)
+        self.pub = self.create_publisher(WrenchStamped, topics.THRUST_BASELINE, qos.LOOP_QOS)
+        self.create_subscription(Odometry, topics.STATE, self._on_state, qos.LOOP_QOS)
 
     def _on_state(self, msg: Odometry) -> None:
         self.pub.publish(_answer(msg.header.stamp))
@@ -78,14 +78,14 @@ class RelayAugmenter(Node):
         super().__init__('relay_augmenter')
         self.pending: Dict[str, dict] = {'state': {}, 'baseline': {}}
         self.done_ns = -1
-        self.pub = self.create_publisher(WrenchStamped, itf.THRUST_ADAPTIVE, itf.LOOP_QOS)
-        self.create_subscription(Odometry, itf.STATE,
-                                 lambda msg: self._on('state', msg), itf.LOOP_QOS)
-        self.create_subscription(WrenchStamped, itf.THRUST_BASELINE,
-                                 lambda msg: self._on('baseline', msg), itf.LOOP_QOS)
+        self.pub = self.create_publisher(WrenchStamped, topics.THRUST_ADAPTIVE, qos.LOOP_QOS)
+        self.create_subscription(Odometry, topics.STATE,
+                                 lambda msg: self._on('state', msg), qos.LOOP_QOS)
+        self.create_subscription(WrenchStamped, topics.THRUST_BASELINE,
+                                 lambda msg: self._on('baseline', msg), qos.LOOP_QOS)
 
     def _on(self, what: str, msg) -> None:
-        t_ns = itf.stamp_to_ns(msg.header.stamp)
+        t_ns = msgs.stamp_to_ns(msg.header.stamp)
         if t_ns <= self.done_ns:
             return
         self.pending[what][t_ns] = msg.header.stamp

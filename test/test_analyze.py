@@ -3,9 +3,9 @@
 import json
 from pathlib import Path
 
-from mrac_altitude.analyze import main
 from mrac_altitude.core.analysis import analyse_flight
-from mrac_altitude.csvlog import read_csv
+from mrac_altitude.io.csvlog import read_csv
+from mrac_altitude.tools.analyze import main
 import pytest
 from test_bag_io import make_csv, REAL, write_bag, write_flight_bag
 
@@ -86,7 +86,7 @@ def test_unusable_inputs_exit_2_with_a_message(tmp_path, capsys):
 @pytest.mark.skipif(not REAL, reason='../shared/realbags not present')
 @pytest.mark.parametrize('bag', REAL, ids=[p.name for p in REAL])
 def test_real_bags_exit_2_listing_their_topics(bag, tmp_path, capsys):
-    from mrac_altitude.bag_io import summarise
+    from mrac_altitude.io.bags import summarise
     assert main([str(bag), '--out', str(tmp_path / 'o')]) == 2
     err = capsys.readouterr().err
     assert 'Traceback' not in err and 'no state topic' in err

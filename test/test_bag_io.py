@@ -2,9 +2,9 @@
 
 from pathlib import Path
 
-from mrac_altitude import simulate
-from mrac_altitude.bag_io import (BagContentError, BagReadError, load_flight, summarise)
-from mrac_altitude.csvlog import read_csv
+from mrac_altitude.io.bags import (BagContentError, BagReadError, load_flight, summarise)
+from mrac_altitude.io.csvlog import read_csv
+from mrac_altitude.tools import simulate
 import numpy as np
 import pytest
 from rosbags.rosbag2 import Writer

@@ -52,7 +52,7 @@ def test_colcon_build_installs_executables_and_share(tmp_path):
                           env=run_env, capture_output=True, text=True, timeout=120)
     assert done.returncode == 0, done.stderr
     assert out.read_text().startswith('t,altitude,vertical_speed')
-    probe = subprocess.run([sys.executable, '-c', 'from mrac_altitude.paths import share_file;'
+    probe = subprocess.run([sys.executable, '-c', 'from mrac_altitude.ros.paths import share_file;'
                             'print(share_file("config", "mrac_altitude.yaml"))'],
                            env=run_env, capture_output=True, text=True, timeout=60)
     assert probe.stdout.strip() == str(share / 'config' / 'mrac_altitude.yaml'), probe.stderr

@@ -9,10 +9,10 @@ import math
 from pathlib import Path
 
 from geometry_msgs.msg import WrenchStamped
-from mrac_altitude import interface as itf
 from mrac_altitude.core.frames import ned_z_to_altitude
 from mrac_altitude.core.scenario import load_scenario
 from mrac_altitude.core.simulation import simulate
+from mrac_altitude.ros import messages as msgs, qos, topics
 from nav_msgs.msg import Odometry
 import numpy as np
 import pytest
@@ -71,9 +71,9 @@ def test_loop_reaches_setpoint_and_adaptation_switches_at_runtime(loop):
     start_loop(procs, write(tmp, 's.yaml', HOLD_SCENARIO.format(rate=250.0, alt=1.0)),
                extra_plant=['-p', 'initial_altitude:=0.8', '-p', 'wait_subscribers:=3'],
                extra_aug=['-p', 'gamma:=[300.0, 300.0, 300.0, 300.0, 300.0]'])
-    states = probe.record(Odometry, itf.STATE, itf.LOOP_QOS)
-    adaptive = probe.record(WrenchStamped, itf.THRUST_ADAPTIVE, itf.LOOP_QOS)
-    enabled = probe.record(Bool, itf.ADAPTATION_ENABLED, itf.LATCHED_QOS)
+    states = probe.record(Odometry, topics.STATE, qos.LOOP_QOS)
+    adaptive = probe.record(WrenchStamped, topics.THRUST_ADAPTIVE, qos.LOOP_QOS)
+    enabled = probe.record(Bool, topics.ADAPTATION_ENABLED, qos.LATCHED_QOS)
     assert probe.spin_until(lambda: len(adaptive) > 50, 20.0), procs.log('augmenter')
     # The loop climbs to 1 m and holds it through the mass change and the push.
     assert probe.spin_until(
@@ -129,7 +129,7 @@ def test_invalid_gains_are_refused_with_a_reason_and_nothing_changes(loop):
 def test_lockstep_reproduces_the_offline_simulator(loop):
     procs, probe, tmp = loop
     scenario = write(tmp, 'ls.yaml', LOCKSTEP_SCENARIO)
-    states = probe.record(Odometry, itf.STATE, itf.LOOP_QOS)
+    states = probe.record(Odometry, topics.STATE, qos.LOOP_QOS)
     procs.start('plant_node', '-p', f'scenario:={scenario}', '-p', 'lockstep:=true',
                 '-p', 'wait_subscribers:=3', '-p', 'exit_at_end:=true', name='plant')
     procs.start('baseline_node', '-p', 'use_sim_time:=true')
@@ -141,7 +141,7 @@ def test_lockstep_reproduces_the_offline_simulator(loop):
     probe.spin_for(0.5)
     by_stamp = {}
     for m in states:
-        by_stamp[itf.stamp_to_ns(m.header.stamp)] = m.pose.pose.position.z
+        by_stamp[msgs.stamp_to_ns(m.header.stamp)] = m.pose.pose.position.z
     stamps = sorted(by_stamp)
     assert len(stamps) == n, f'{len(stamps)} samples, offline {n}'
     altitude = np.array([by_stamp[s] for s in stamps])
@@ -157,8 +157,8 @@ def test_namespaced_loop_runs_beside_the_default_one(loop):
     procs, probe, tmp = loop
     files = {'': write(tmp, 'a.yaml', LOCKSTEP_SCENARIO),
              '/uav1': write(tmp, 'b.yaml', LOCKSTEP_SCENARIO.replace('1.5]]', '2.5]]'))}
-    states = {ns: probe.record(Odometry, f'{ns}/state', itf.LOOP_QOS) for ns in files}
-    adaptive = {ns: probe.record(WrenchStamped, f'{ns}/thrust/adaptive', itf.LOOP_QOS)
+    states = {ns: probe.record(Odometry, f'{ns}/state', qos.LOOP_QOS) for ns in files}
+    adaptive = {ns: probe.record(WrenchStamped, f'{ns}/thrust/adaptive', qos.LOOP_QOS)
                 for ns in files}
     for ns, scenario in files.items():
         sim = ['-p', 'use_sim_time:=true']
@@ -170,12 +170,12 @@ def test_namespaced_loop_runs_beside_the_default_one(loop):
     probe.spin_for(0.5)
     for ns, scenario in files.items():
         offline = ned_z_to_altitude(simulate(load_scenario(scenario)).x[:, 0])
-        by_stamp = {itf.stamp_to_ns(m.header.stamp): m.pose.pose.position.z
+        by_stamp = {msgs.stamp_to_ns(m.header.stamp): m.pose.pose.position.z
                     for m in states[ns]}
         altitude = np.array([by_stamp[t] for t in sorted(by_stamp)])
         assert altitude.shape == offline.shape, ns
         assert np.max(np.abs(altitude - offline)) < 1e-6, ns
-        answered = {itf.stamp_to_ns(m.header.stamp) for m in adaptive[ns]}
+        answered = {msgs.stamp_to_ns(m.header.stamp) for m in adaptive[ns]}
         assert answered <= set(by_stamp), ns
     assert abs(states['/uav1'][-1].pose.pose.position.z - 2.5) < 0.05
     assert abs(states[''][-1].pose.pose.position.z - 1.5) < 0.05
@@ -185,9 +185,9 @@ def test_nan_on_state_never_reaches_a_thrust_topic(loop):
     procs, probe, tmp = loop
     procs.start('baseline_node')
     procs.start('augmenter_node')
-    pub = probe.node.create_publisher(Odometry, itf.STATE, itf.LOOP_QOS)
-    base = probe.record(WrenchStamped, itf.THRUST_BASELINE, itf.LOOP_QOS)
-    adaptive = probe.record(WrenchStamped, itf.THRUST_ADAPTIVE, itf.LOOP_QOS)
+    pub = probe.node.create_publisher(Odometry, topics.STATE, qos.LOOP_QOS)
+    base = probe.record(WrenchStamped, topics.THRUST_BASELINE, qos.LOOP_QOS)
+    adaptive = probe.record(WrenchStamped, topics.THRUST_ADAPTIVE, qos.LOOP_QOS)
     assert probe.spin_until(lambda: pub.get_subscription_count() >= 2, 20.0)
     probe.spin_for(1.0)
     t0 = probe.node.get_clock().now().nanoseconds
@@ -196,20 +196,20 @@ def test_nan_on_state_never_reaches_a_thrust_topic(loop):
     for k in range(12):
         t_ns = t0 + k * 4_000_000
         alt, speed = bad.get(k, (0.01 * k, 0.0))
-        msg = itf.make_state(t_ns, alt, speed)
+        msg = msgs.make_state(t_ns, alt, speed)
         if k == 9:
             msg.header.frame_id = 'map'      # wrong frame: rejected too
         else:
             sent_good.extend([] if k in bad else [t_ns])
         pub.publish(msg)
         probe.spin_for(0.05)
-    stale = itf.make_state(t0 + 2 * 4_000_000 - 1, 0.0, 0.0)     # out of order
+    stale = msgs.make_state(t0 + 2 * 4_000_000 - 1, 0.0, 0.0)     # out of order
     pub.publish(stale)
     assert probe.spin_until(lambda: len(adaptive) >= len(sent_good), 10.0), \
         procs.log('augmenter_node')
     probe.spin_for(0.5)
     for store in (base, adaptive):
         assert all(math.isfinite(m.wrench.force.z) for m in store)
-        assert sorted(itf.stamp_to_ns(m.header.stamp) for m in store) == sent_good
+        assert sorted(msgs.stamp_to_ns(m.header.stamp) for m in store) == sent_good
     assert 'rejected state' in procs.log('baseline_node')
     assert 'non-finite' in procs.log('augmenter_node')

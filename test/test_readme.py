@@ -4,7 +4,7 @@ import os
 from pathlib import Path
 import re
 
-from mrac_altitude.topics import TOPIC_TYPES
+from mrac_altitude.ros.topics import TOPIC_TYPES
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -36,10 +36,10 @@ def declared(tmp_path_factory):
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     import rclpy
     from rclpy.parameter import Parameter
-    from mrac_altitude.augmenter_node import AugmenterNode
-    from mrac_altitude.baseline_node import BaselineNode
-    from mrac_altitude.plant_node import PlantNode
-    from mrac_altitude.recorder_node import RecorderNode
+    from mrac_altitude.nodes.augmenter import AugmenterNode
+    from mrac_altitude.nodes.baseline import BaselineNode
+    from mrac_altitude.nodes.plant import PlantNode
+    from mrac_altitude.nodes.recorder import RecorderNode
     rclpy.init(domain_id=97)
     out = {}
     try:

@@ -7,7 +7,7 @@ import sys
 import time
 import zlib
 
-from mrac_altitude import interface
+from mrac_altitude.ros import messages as msgs, qos
 import pytest
 from ros_harness import Probe, ros_env, stop_processes
 from rosbags.highlevel import AnyReader
@@ -76,22 +76,22 @@ def record_and_stop(procs, pub, domain, tmp_path, storage, sig, ns=''):
                   'augmenter/adaptation_enabled,plant/mass,late_topic,/diagnostics]']
     if ns:
         args += ['-r', f'__ns:={ns}']
-    latched = pub.node.create_publisher(type(interface.make_bool(True)),
+    latched = pub.node.create_publisher(type(msgs.make_bool(True)),
                                         f'{ns}/augmenter/adaptation_enabled',
-                                        interface.LATCHED_QOS)
-    latched.publish(interface.make_bool(True))          # before the recorder exists
+                                        qos.LATCHED_QOS)
+    latched.publish(msgs.make_bool(True))          # before the recorder exists
     rec = start_recorder(procs, domain, tmp_path, *args)
     n = pub.node
     pubs = {
-        'state': n.create_publisher(type(interface.make_state(1, 0.0, 0.0)), f'{ns}/state',
-                                    interface.LOOP_QOS),
-        'thrust/baseline': n.create_publisher(type(interface.make_force(1, 0.0, 'x')),
-                                              f'{ns}/thrust/baseline', interface.LOOP_QOS),
-        'altitude_setpoint': n.create_publisher(type(interface.make_setpoint(1, 0.0)),
+        'state': n.create_publisher(type(msgs.make_state(1, 0.0, 0.0)), f'{ns}/state',
+                                    qos.LOOP_QOS),
+        'thrust/baseline': n.create_publisher(type(msgs.make_force(1, 0.0, 'x')),
+                                              f'{ns}/thrust/baseline', qos.LOOP_QOS),
+        'altitude_setpoint': n.create_publisher(type(msgs.make_setpoint(1, 0.0)),
                                                 f'{ns}/altitude_setpoint',
-                                                interface.SETPOINT_QOS),
-        'plant/mass': n.create_publisher(type(interface.make_float(1.0)), f'{ns}/plant/mass',
-                                         interface.TELEMETRY_QOS),
+                                                qos.SETPOINT_QOS),
+        'plant/mass': n.create_publisher(type(msgs.make_float(1.0)), f'{ns}/plant/mass',
+                                         qos.TELEMETRY_QOS),
     }
     assert pub.spin_until(lambda: all(p.get_subscription_count() > 0 for p in pubs.values())
                           and latched.get_subscription_count() > 0), \
@@ -101,12 +101,12 @@ def record_and_stop(procs, pub, domain, tmp_path, storage, sig, ns=''):
     assert pub.spin_until(lambda: late.get_subscription_count() > 0), 'late topic missed'
     pub.spin_until(lambda: False, 0.3)
     for k in range(N):
-        pubs['state'].publish(interface.make_state(stamp(k), 0.01 * k, 0.5))
-        pubs['thrust/baseline'].publish(interface.make_force(stamp(k), 14.8 + k, 'base_link'))
-        pubs['plant/mass'].publish(interface.make_float(1.5 + 0.01 * k))
+        pubs['state'].publish(msgs.make_state(stamp(k), 0.01 * k, 0.5))
+        pubs['thrust/baseline'].publish(msgs.make_force(stamp(k), 14.8 + k, 'base_link'))
+        pubs['plant/mass'].publish(msgs.make_float(1.5 + 0.01 * k))
         late.publish(String(data=f'late {k}'))
         if k % 10 == 0:
-            pubs['altitude_setpoint'].publish(interface.make_setpoint(stamp(k), 1.0 + k))
+            pubs['altitude_setpoint'].publish(msgs.make_setpoint(stamp(k), 1.0 + k))
         pub.executor.spin_once(timeout_sec=0.002)
     pub.spin_until(lambda: False, 1.0)                    # let reliable delivery finish
     rec.send_signal(sig)
@@ -164,18 +164,18 @@ def test_every_message_is_in_the_bag_after_a_signal(procs, pub, domain, tmp_path
 def test_sigterm_mid_stream_leaves_a_readable_bag(procs, pub, domain, tmp_path):
     bag = tmp_path / 'stream'
     rec = start_recorder(procs, domain, tmp_path, '-p', f'output:={bag}')
-    p = pub.node.create_publisher(type(interface.make_state(1, 0.0, 0.0)), 'state',
-                                  interface.LOOP_QOS)
+    p = pub.node.create_publisher(type(msgs.make_state(1, 0.0, 0.0)), 'state',
+                                  qos.LOOP_QOS)
     assert pub.spin_until(lambda: p.get_subscription_count() > 0)
     k = 0
     end = time.monotonic() + 1.0
     while time.monotonic() < end:                        # publishing while it stops
-        p.publish(interface.make_state(stamp(k), 1.0, 0.0))
+        p.publish(msgs.make_state(stamp(k), 1.0, 0.0))
         k += 1
         pub.executor.spin_once(timeout_sec=0.001)
     rec.send_signal(signal.SIGTERM)
     for _ in range(200):
-        p.publish(interface.make_state(stamp(k), 1.0, 0.0))
+        p.publish(msgs.make_state(stamp(k), 1.0, 0.0))
         k += 1
     assert rec.wait(10.0) == 0
     state = read_bag(bag)['/state'][1]

@@ -2,9 +2,9 @@
 
 from pathlib import Path
 
-from mrac_altitude.core.frames import CSV_COLUMNS
-from mrac_altitude.csvlog import read_csv
-from mrac_altitude.simulate import main
+from mrac_altitude.io.csvlog import CSV_COLUMNS
+from mrac_altitude.io.csvlog import read_csv
+from mrac_altitude.tools.simulate import main
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]

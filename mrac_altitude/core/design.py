@@ -39,6 +39,8 @@ THESIS_BASELINE_POLES = (-5.0, -10.0, -20.0)
 
 REGRESSOR_LABELS = ('g', 'z', 'w', 'u_b', '1')
 """Order of the regressor f = [g, z, w, u_b, 1] and of the weights (3.16)."""
+WEIGHT_COLUMNS = ('w_g', 'w_z', 'w_w', 'w_ub', 'w_1')
+"""Column names of What in CSVs and flight tables, in REGRESSOR_LABELS order."""
 
 
 class DesignError(ValueError):

@@ -17,6 +17,8 @@ from typing import Union
 
 import numpy as np
 
+from .design import WEIGHT_COLUMNS
+
 ArrayLike = Union[float, np.ndarray]
 
 
@@ -61,19 +63,8 @@ def state_ned_to_enu(x: np.ndarray) -> tuple:
     return float(ned_z_to_altitude(x[0])), float(ned_w_to_vertical_speed(x[1]))
 
 
-CSV_COLUMNS = ('t', 'altitude', 'vertical_speed', 'ref_altitude', 'ref_vertical_speed',
-               'thrust_baseline', 'thrust_adaptive', 'mass', 'disturbance', 'setpoint')
-"""The simulator CSV's required columns, in order (ENU, SI)."""
-
-EXTRA_COLUMNS = ('thrust_total', 'adaptation_enabled', 'disturbance_estimate',
-                 'true_matched_uncertainty', 'w_g', 'w_z', 'w_w', 'w_ub', 'w_1')
-"""
-Further columns: applied thrust (up), 0/1 state, What^T f and W^T f as upward
-force (N), and the raw weights (coefficients of the NED regressor f)."""
-
-
 def simulation_to_enu(result) -> dict:
-    """Per-sample ENU columns (CSV_COLUMNS + EXTRA_COLUMNS) from a SimulationResult."""
+    """Per-sample ENU columns (the simulator CSV's, see io.csvlog) from a SimulationResult."""
     cols = {
         't': result.t,
         'altitude': ned_z_to_altitude(result.x[:, 0]),
@@ -90,6 +81,6 @@ def simulation_to_enu(result) -> dict:
         'disturbance_estimate': ned_to_force_up(result.matched_uncertainty),
         'true_matched_uncertainty': ned_to_force_up(result.true_matched_uncertainty),
     }
-    for i, name in enumerate(('w_g', 'w_z', 'w_w', 'w_ub', 'w_1')):
+    for i, name in enumerate(WEIGHT_COLUMNS):
         cols[name] = result.weights[:, i]
     return cols

@@ -19,16 +19,15 @@ from rosbags.interfaces import MessageDefinitionFormat
 from rosbags.rosbag2 import Reader as Rosbag2Reader
 from rosbags.typesys import get_types_from_msg, get_typestore, Stores
 
-from .core.design import ideal_weights, make_design, regressor
-from .core.frames import force_up_to_ned, ned_to_force_up, state_enu_to_ned
-from .topics import (ADAPTATION_ENABLED, DISTURBANCE_ESTIMATE, PLANT_DISTURBANCE,
-                     PLANT_MASS, REFERENCE, SETPOINT, STATE, THRUST_ADAPTIVE,
-                     THRUST_BASELINE, THRUST_TOTAL, TOPIC_TYPES, WEIGHTS)
+from ..core.design import ideal_weights, make_design, regressor, WEIGHT_COLUMNS
+from ..core.frames import force_up_to_ned, ned_to_force_up, state_enu_to_ned
+from ..ros.topics import (ADAPTATION_ENABLED, DISTURBANCE_ESTIMATE, PLANT_DISTURBANCE,
+                          PLANT_MASS, REFERENCE, SETPOINT, STATE, THRUST_ADAPTIVE,
+                          THRUST_BASELINE, THRUST_TOTAL, TOPIC_TYPES, WEIGHTS)
 
 STORAGE_SUFFIXES = ('.mcap', '.db3')
 
 STATE_TYPE = TOPIC_TYPES[STATE]
-WEIGHT_COLUMNS = ('w_g', 'w_z', 'w_w', 'w_ub', 'w_1')
 
 Progress = Optional[Callable[[int, int], None]]
 

@@ -6,7 +6,9 @@ from typing import Dict, Mapping
 
 import numpy as np
 
-from .core.frames import CSV_COLUMNS
+CSV_COLUMNS = ('t', 'altitude', 'vertical_speed', 'ref_altitude', 'ref_vertical_speed',
+               'thrust_baseline', 'thrust_adaptive', 'mass', 'disturbance', 'setpoint')
+"""The simulator CSV's required columns, in order (ENU, SI); further columns may follow."""
 
 
 class CsvFormatError(ValueError):

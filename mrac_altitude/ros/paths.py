@@ -12,4 +12,4 @@ def share_file(*parts: str) -> str:
             return str(candidate)
     except (ImportError, LookupError, ValueError, OSError):
         pass
-    return str(Path(__file__).resolve().parents[1].joinpath(*parts))
+    return str(Path(__file__).resolve().parents[2].joinpath(*parts))

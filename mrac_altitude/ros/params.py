@@ -11,9 +11,9 @@ from typing import Optional, Sequence
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.node import Node
 
-from .core.design import (Design, make_design, THESIS_BASELINE_POLES, THESIS_K1,
-                          THESIS_NOMINAL_MASS, THESIS_OBSERVER_GAIN)
 from .paths import share_file
+from ..core.design import (Design, make_design, THESIS_BASELINE_POLES, THESIS_K1,
+                           THESIS_NOMINAL_MASS, THESIS_OBSERVER_GAIN)
 
 
 def declare(node: Node, name: str, default, description: str, *,

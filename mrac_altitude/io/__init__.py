@@ -1,0 +1,1 @@
+"""Flight data in and out: rosbag2 bags and the simulator CSV."""  # noqa: A005

@@ -1,0 +1,1 @@
+"""The rclpy nodes (plant, baseline, augmenter, recorder) and the way each runs."""

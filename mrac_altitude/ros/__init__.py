@@ -1,0 +1,1 @@
+"""ROS plumbing of the nodes: topics, QoS, messages, diagnostics and parameters."""
