@@ -15,7 +15,31 @@ from typing import Callable, Dict, List, Optional
 
 ROOT = Path(__file__).resolve().parents[1]
 PARAMS = str(ROOT / 'config' / 'mrac_altitude.yaml')
-_next_domain = [40 + (os.getpid() % 20)]
+DOMAIN_RANGE = (1, 101)
+"""Domain ids ROS 2 documents as safe on Linux are 0-101; 0 is left to the user's own graph."""
+
+
+def _domain_range() -> range:
+    """Domains this test run may use: MRAC_TEST_DOMAINS='LO-HI' (inclusive) or 1-101.
+
+    Two test runs on one machine at once (two developers, or CI beside a
+    benchmark) stay apart when each is given its own slice.
+    """
+    text = os.environ.get('MRAC_TEST_DOMAINS', '')
+    lo, hi = DOMAIN_RANGE
+    if text:
+        try:
+            lo, hi = (int(v) for v in text.split('-'))
+        except ValueError:
+            raise SystemExit(f"MRAC_TEST_DOMAINS must be 'LO-HI', got {text!r}")
+        if not (DOMAIN_RANGE[0] <= lo <= hi <= DOMAIN_RANGE[1]):
+            raise SystemExit(f'MRAC_TEST_DOMAINS must lie within {DOMAIN_RANGE[0]}-'
+                             f'{DOMAIN_RANGE[1]}, got {text!r}')
+    return range(lo, hi + 1)
+
+
+_domains = _domain_range()
+_handed_out = [0]
 
 
 def ros_env(domain: int) -> Dict[str, str]:
@@ -29,9 +53,10 @@ def ros_env(domain: int) -> Dict[str, str]:
 
 
 def new_domain() -> int:
-    """Return a domain id not used by another test of this run."""
-    _next_domain[0] += 1
-    return _next_domain[0]
+    """Return the next domain id of this run's range (the one allocator of the tests)."""
+    domain = _domains[_handed_out[0] % len(_domains)]
+    _handed_out[0] += 1
+    return domain
 
 
 class Processes:
@@ -55,7 +80,7 @@ class Processes:
         log = self.log_dir / f'{label}.log'
         fh = log.open('w')
         proc = subprocess.Popen(cmd, env=ros_env(self.domain), stdout=fh,
-                                stderr=subprocess.STDOUT)
+                                stderr=subprocess.STDOUT, start_new_session=True)
         self.procs.append(proc)
         self.logs[label] = log
         return proc
@@ -69,18 +94,31 @@ class Processes:
         stop_processes(self.procs)
 
 
+def _signal_group(p: subprocess.Popen, sig: int) -> None:
+    """Signal the process's group if it leads one (started with a new session), else it."""
+    try:
+        if os.getpgid(p.pid) == p.pid:
+            os.killpg(p.pid, sig)
+        else:
+            p.send_signal(sig)
+    except ProcessLookupError:
+        pass
+
+
 def stop_processes(procs: List[subprocess.Popen]) -> None:
-    """End processes by pid: SIGINT, up to 5 s, then SIGKILL."""
+    """End processes by pid (and their session's group): SIGINT, up to 5 s, then SIGKILL."""
     for p in procs:
         if p.poll() is None:
-            p.send_signal(signal.SIGINT)
+            _signal_group(p, signal.SIGINT)
     deadline = time.monotonic() + 5.0
     for p in procs:
         try:
             p.wait(max(0.1, deadline - time.monotonic()))
         except subprocess.TimeoutExpired:
-            p.kill()
+            _signal_group(p, signal.SIGKILL)
             p.wait(5.0)
+        else:
+            _signal_group(p, signal.SIGKILL)     # anything the process left in its group
 
 
 class Probe:

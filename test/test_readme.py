@@ -6,6 +6,7 @@ import re
 
 from mrac_altitude.ros.topics import TOPIC_TYPES
 import pytest
+from ros_harness import new_domain
 
 ROOT = Path(__file__).resolve().parents[1]
 README = (ROOT / 'README.md').read_text()
@@ -40,7 +41,7 @@ def declared(tmp_path_factory):
     from mrac_altitude.nodes.baseline import BaselineNode
     from mrac_altitude.nodes.plant import PlantNode
     from mrac_altitude.nodes.recorder import RecorderNode
-    rclpy.init(domain_id=97)
+    rclpy.init(domain_id=new_domain())
     out = {}
     try:
         for cls in (PlantNode, BaselineNode, AugmenterNode):

@@ -5,11 +5,10 @@ import signal
 import subprocess
 import sys
 import time
-import zlib
 
 from mrac_altitude.ros import messages as msgs, qos
 import pytest
-from ros_harness import Probe, ros_env, stop_processes
+from ros_harness import new_domain, Probe, ros_env, stop_processes
 from rosbags.highlevel import AnyReader
 from rosbags.typesys import get_typestore, Stores
 from std_msgs.msg import String
@@ -21,9 +20,9 @@ N = 40
 
 
 @pytest.fixture
-def domain(request):
-    """Give a ROS domain id in 100-140 from the test's name, with loopback discovery."""
-    return 100 + zlib.crc32(request.node.name.encode()) % 41
+def domain():
+    """Give the test its own ROS domain id (the harness's one allocator)."""
+    return new_domain()
 
 
 @pytest.fixture
@@ -39,7 +38,7 @@ def start_recorder(procs, domain: int, tmp_path: Path, *ros_args: str):
     log = (tmp_path / f'recorder{len(procs)}.log').open('w')
     p = subprocess.Popen([sys.executable, '-m', 'mrac_altitude.recorder_node', '--ros-args',
                           *ros_args], env=ros_env(domain), cwd=tmp_path, stdout=log,
-                         stderr=subprocess.STDOUT)
+                         stderr=subprocess.STDOUT, start_new_session=True)
     procs.append(p)
     return p
 

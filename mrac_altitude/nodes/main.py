@@ -8,8 +8,24 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 
 
+EXIT_COULD_NOT_START = 1
+"""Exit code of a node that could not start (unwritable output, missing resource)."""
+EXIT_BAD_INPUT = 2
+"""Exit code of a node refused at start for bad input (a parameter, a scenario file)."""
+
+
 class NodeStartError(RuntimeError):
-    """A node that cannot start (bad parameter, existing output, ...); logged, exit 1."""
+    """
+    A node that cannot start: logged as one line, no traceback, exit ``code``.
+
+    ``code`` is EXIT_BAD_INPUT (2) for bad input the user can fix (a parameter,
+    a scenario) and EXIT_COULD_NOT_START (1) for anything else.
+    """
+
+    def __init__(self, message: str, code: int = EXIT_COULD_NOT_START) -> None:
+        """Carry the one-line reason and the exit code."""
+        super().__init__(message)
+        self.code = int(code)
 
 
 def _sigint_only_shuts_down(signum, frame) -> None:
@@ -40,7 +56,7 @@ def run(make_node: Callable[[], Node], args: Optional[List[str]] = None,
         code = int(exc.code or 0)
     except NodeStartError as exc:
         rclpy.logging.get_logger(name).error(str(exc))
-        code = 1
+        code = exc.code
     except Exception:  # noqa: B902
         # A shutdown racing the executor (seen under load: RCLError 'context is not
         # valid', or a failed take during teardown) is a normal stop, not a failure.
