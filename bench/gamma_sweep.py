@@ -103,7 +103,7 @@ def main() -> None:
     start = time.monotonic()
     thesis = load_scenario(ROOT / 'config' / 'scenarios' / 'thesis.yaml')
     light = dataclasses.replace(thesis, mass=Profile([0.0, 5.0, 7.0], [1.51, 1.51, 1.0]))
-    baseline = {r: verdict(simulate(dataclasses.replace(thesis, rate_hz=r), adaptation=False))
+    baseline = {r: verdict(simulate(dataclasses.replace(thesis, rate_hz=r, adaptation=False)))
                 for r in RATES}
     parts = [
         '# Gamma sweep of the sampled MRAC-OBA', '',

@@ -20,7 +20,8 @@ DOMAIN_RANGE = (1, 101)
 
 
 def _domain_range() -> range:
-    """Domains this test run may use: MRAC_TEST_DOMAINS='LO-HI' (inclusive) or 1-101.
+    """
+    Domains this test run may use: MRAC_TEST_DOMAINS='LO-HI' (inclusive) or 1-101.
 
     Two test runs on one machine at once (two developers, or CI beside a
     benchmark) stay apart when each is given its own slice.

@@ -40,3 +40,24 @@ def test_bad_scenario_exits_2_naming_the_key(tmp_path, capsys):
     assert main([str(bad), '--csv', str(tmp_path / 'x.csv')]) == 2
     assert 'duration' in capsys.readouterr().err
     assert not (tmp_path / 'x.csv').exists()
+
+
+def test_faults_noise_and_limits_come_from_the_scenario_file(tmp_path):
+    faulty = tmp_path / 'faulty.yaml'
+    faulty.write_text(THESIS.read_text() + 'thrust_limits: [0.0, 40.0]\n'
+                      'faults: {adaptive_delay: 0.004, baseline_delay: 0.004}\n'
+                      'noise: {altitude_std: 0.001, seed: 2}\n')
+    out = tmp_path / 'f.csv'
+    assert main([str(faulty), '--csv', str(out), '--adaptation', 'off']) == 0
+    cols = read_csv(out)
+    assert np.max(cols['thrust_total']) == 40.0       # the limit bites on the 50 N push
+    # One sample late: the total applied is the previous sample's u_b (clipped).
+    k = np.flatnonzero(cols['thrust_total'] < 40.0)[5:10]
+    np.testing.assert_array_equal(cols['thrust_total'][k], cols['thrust_baseline'][k - 1])
+
+
+def test_bad_fault_key_exits_2_naming_it(tmp_path, capsys):
+    bad = tmp_path / 'bad.yaml'
+    bad.write_text(THESIS.read_text() + 'faults: {adaptive_drop: 2.0}\n')
+    assert main([str(bad), '--csv', str(tmp_path / 'x.csv')]) == 2
+    assert 'faults.adaptive_drop' in capsys.readouterr().err

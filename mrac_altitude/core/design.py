@@ -221,6 +221,26 @@ def ideal_weights(design: Design, mass: float, disturbance_ned: float) -> np.nda
                      1.0 - ratio * design.k2, disturbance_ned])
 
 
+def true_matched_uncertainty(design: Design, mass, disturbance_ned, x_ned,
+                             thrust_baseline_ned):
+    """
+    Return the true matched uncertainty W^T f (N, NED) for the true mass and disturbance.
+
+    W = ``ideal_weights(design, mass, disturbance_ned)`` and f =
+    ``regressor(x_ned, thrust_baseline_ned)``, vectorised: ``mass`` (kg),
+    ``disturbance_ned`` (N) and ``thrust_baseline_ned`` (N) are scalars or
+    arrays of N samples, ``x_ned`` is [z, w] or an N x 2 array.  NaN inputs
+    give NaN.
+    """
+    x = np.asarray(x_ned, dtype=float)
+    ratio = np.asarray(mass, dtype=float) / design.nominal_mass
+    shaped = ratio * (design.k1[0] * x[..., 0] + design.k1[1] * x[..., 1])
+    out = (np.asarray(mass, dtype=float) * GRAVITY + shaped
+           + (1.0 - ratio * design.k2) * np.asarray(thrust_baseline_ned, dtype=float)
+           + np.asarray(disturbance_ned, dtype=float))
+    return float(out) if np.ndim(out) == 0 else out
+
+
 def regressor(x_ned: np.ndarray, thrust_baseline_ned: float) -> np.ndarray:
     """Regressor f = [g, z, w, u_b, 1] (3.16), NED."""
     return np.array([GRAVITY, x_ned[0], x_ned[1], thrust_baseline_ned, 1.0])

@@ -17,6 +17,9 @@ from .design import GRAVITY
 
 Profile = Callable[[float], float]
 
+DEFAULT_THRUST_LIMITS = (0.0, 1000.0)
+"""Total thrust limits [min, max] (N, up) of the simulator and the plant node by default."""
+
 
 def plant_derivative(x_ned: np.ndarray, thrust_ned: float, mass: float,
                      disturbance_ned: float) -> np.ndarray:

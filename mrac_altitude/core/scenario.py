@@ -10,23 +10,45 @@ Schema (all SI, REP-103 ENU: altitude and forces positive up)::
     disturbance: [[0.0, 0.0], [10.0, 0.0], [10.0, -50.0]]   # [t s, N, + up]
     adaptation: true          # optional, default true
     gamma: [g, z, w, u_b, 1]  # optional: diagonal of Gamma
+    noise:                    # optional sensor noise (default none)
+      altitude_std: 0.005     #   m, >= 0
+      vertical_speed_std: 0.02  # m/s, >= 0
+      seed: 0                 #   0 .. 2**31 - 1
+    thrust_limits: [0.0, 1000.0]   # optional [min, max] total thrust (N, up)
+    faults:                   # optional (default none)
+      adaptive_delay: 0.008   #   s: u_a takes effect this long after its sample
+      baseline_delay: 0.0     #   s: the same for u_b
+      adaptive_drop: 0.1      #   0..1: share of u_a answers lost
+      seed: 0                 #   seed of the drops
 
 Profiles are breakpoints with linear interpolation, held constant before the
 first and after the last.  Two breakpoints at the same time make a step: from
 that time on the later value holds.
+
+Missing sub-keys of ``noise`` and ``faults`` take the defaults above (0).
+Without ``thrust_limits`` the simulator uses ``core.plant.DEFAULT_THRUST_LIMITS``,
+the plant node its ``thrust_min``/``thrust_max`` parameters (same default);
+without ``noise`` the plant node uses its noise parameters (default none).
+How faults act (pairing, hold, timeout, delay, drop) is ``core.answers``.
 """
 
 import bisect
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Mapping, Optional, Sequence, Union
+from typing import Any, Mapping, Optional, Sequence, Tuple, Union
 
 import numpy as np
 import yaml
 
 REQUIRED_KEYS = ('duration', 'rate_hz', 'setpoint', 'mass', 'disturbance')
-OPTIONAL_KEYS = ('adaptation', 'gamma')
+OPTIONAL_KEYS = ('adaptation', 'gamma', 'noise', 'thrust_limits', 'faults')
 MAX_RATE_HZ = 10000.0
+MAX_SEED = 2 ** 31 - 1
+"""Largest seed (the plant node's noise_seed range)."""
+MAX_THRUST_N = 1.0e5
+"""Largest total thrust limit (N), the plant node's thrust_max range."""
+MAX_DELAY_S = 10.0
+"""Largest answer delay fault (s)."""
 
 
 class ScenarioError(ValueError):
@@ -81,6 +103,38 @@ class Profile:
 
 
 @dataclass(frozen=True)
+class Noise:
+    """Additive white Gaussian sensor noise on the measured state (seeded)."""
+
+    altitude_std: float = 0.0
+    """Standard deviation of the measured altitude (m)."""
+    vertical_speed_std: float = 0.0
+    """Standard deviation of the measured vertical speed (m/s)."""
+    seed: int = 0
+
+
+@dataclass(frozen=True)
+class Faults:
+    """
+    Faults of the answer path, applied by the plant (see ``core.answers``).
+
+    A delay makes an answer take effect only that long (s of plant time)
+    after the state sample it answers; ``adaptive_drop`` is the share of u_a
+    answers lost (drawn per sample from ``seed``).
+    """
+
+    adaptive_delay: float = 0.0
+    baseline_delay: float = 0.0
+    adaptive_drop: float = 0.0
+    seed: int = 0
+
+    @property
+    def active(self) -> bool:
+        """Return True if any fault is set."""
+        return bool(self.adaptive_delay or self.baseline_delay or self.adaptive_drop)
+
+
+@dataclass(frozen=True)
 class Scenario:
     """A validated scenario (ENU)."""
 
@@ -94,6 +148,11 @@ class Scenario:
     """External vertical force (N, up)."""
     adaptation: bool = True
     gamma: Optional[tuple] = None
+    noise: Optional[Noise] = None
+    """Sensor noise; None: not given (no noise offline, the plant node's parameters)."""
+    thrust_limits: Optional[Tuple[float, float]] = None
+    """Total thrust [min, max] (N, up); None: not given (``DEFAULT_THRUST_LIMITS``)."""
+    faults: Faults = Faults()
 
     @property
     def sample_time(self) -> float:
@@ -115,6 +174,58 @@ def _number(key: str, value: Any, positive: bool = False) -> float:
     if positive and v <= 0.0:
         raise ScenarioError(f'{key}: must be positive, got {value!r}')
     return v
+
+
+def _seed(key: str, value: Any) -> int:
+    if isinstance(value, bool) or not isinstance(value, int) or not 0 <= value <= MAX_SEED:
+        raise ScenarioError(f'{key}: must be an integer 0..{MAX_SEED}, got {value!r}')
+    return int(value)
+
+
+def _section(key: str, value: Any, fields: dict) -> dict:
+    """Check a mapping sub-section: known sub-keys only, each through its checker."""
+    if not isinstance(value, Mapping):
+        raise ScenarioError(f'{key}: must be a mapping with keys {", ".join(fields)}, '
+                            f'got {value!r}')
+    unknown = sorted(set(map(str, value)) - set(fields))
+    if unknown:
+        raise ScenarioError(f'{key}.{unknown[0]}: unknown key; allowed: {", ".join(fields)}')
+    return {name: check(f'{key}.{name}', value[name])
+            for name, check in fields.items() if name in value}
+
+
+def _non_negative(key: str, value: Any, upper: float = float('inf')) -> float:
+    v = _number(key, value)
+    if not 0.0 <= v <= upper:
+        raise ScenarioError(f'{key}: must be within 0..{upper:g}, got {value!r}')
+    return v
+
+
+def _noise(value: Any) -> Noise:
+    return Noise(**_section('noise', value, {
+        'altitude_std': _non_negative, 'vertical_speed_std': _non_negative, 'seed': _seed}))
+
+
+def _faults(value: Any) -> Faults:
+    def delay(key: str, v: Any) -> float:
+        return _non_negative(key, v, MAX_DELAY_S)
+
+    def share(key: str, v: Any) -> float:
+        return _non_negative(key, v, 1.0)
+
+    return Faults(**_section('faults', value, {
+        'adaptive_delay': delay, 'baseline_delay': delay, 'adaptive_drop': share,
+        'seed': _seed}))
+
+
+def _thrust_limits(value: Any) -> Tuple[float, float]:
+    if not isinstance(value, list) or len(value) != 2:
+        raise ScenarioError(f'thrust_limits: must be [min, max] (N, up), got {value!r}')
+    lo = _non_negative('thrust_limits[0] (min)', value[0], MAX_THRUST_N)
+    hi = _non_negative('thrust_limits[1] (max)', value[1], MAX_THRUST_N)
+    if not lo < hi:
+        raise ScenarioError(f'thrust_limits: min must be below max, got {value!r}')
+    return (lo, hi)
 
 
 def _profile(key: str, value: Any, positive: bool = False) -> Profile:
@@ -171,7 +282,11 @@ def parse_scenario(data: Any) -> Scenario:
                     setpoint=_profile('setpoint', data['setpoint']),
                     mass=_profile('mass', data['mass'], positive=True),
                     disturbance=_profile('disturbance', data['disturbance']),
-                    adaptation=adaptation, gamma=gamma)
+                    adaptation=adaptation, gamma=gamma,
+                    noise=_noise(data['noise']) if 'noise' in data else None,
+                    thrust_limits=(_thrust_limits(data['thrust_limits'])
+                                   if 'thrust_limits' in data else None),
+                    faults=_faults(data['faults']) if 'faults' in data else Faults())
 
 
 def load_scenario(path: Union[str, Path]) -> Scenario:

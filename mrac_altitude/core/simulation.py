@@ -1,23 +1,63 @@
 """
 Offline closed loop: plant + baseline + MRAC-OBA augmenter at the controller rate.
 
-Per sample k (t_k = k / rate_hz): measure x_k, the baseline computes u_b[k],
-the augmenter computes u_a[k] from (x_k, u_b[k]), and the plant integrates
-with u_b[k] + u_a[k] held until t_{k+1} (RK4 with substeps).  The ROS nodes
-call exactly these core objects, one per node, in the same order.
+Per sample k (t_k = k / rate_hz): measure x_k (with the scenario's sensor
+noise), the baseline computes u_b[k], the augmenter computes u_a[k] from
+(x_k, u_b[k]), both answers go to the plant's answer rule
+(``core.answers.AnswerRule``: pairing, hold, timeout and the scenario's
+faults), and the plant integrates the total thrust it selects, after the
+thrust limits, held until t_{k+1} (RK4 with substeps).  The ROS nodes call
+exactly these core objects, one per node, in the same order, so a lockstep
+run over ROS reproduces this one sample for sample, faults included.
 """
 
 from dataclasses import dataclass
-from typing import Optional, Sequence
+from typing import Optional, Sequence, Tuple
 
 import numpy as np
 
+from .answers import AnswerRule, DEFAULT_ANSWER_LIMIT, DEFAULT_COMMAND_TIMEOUT
 from .augmenter import DEFAULT_GAMMA, MracObaAugmenter
 from .baseline import BaselineController
-from .design import Design, ideal_weights, make_design, regressor
+from .design import Design, make_design, true_matched_uncertainty
 from .frames import altitude_to_ned_z, force_up_to_ned
-from .plant import SensorNoise, VerticalPlant
+from .plant import DEFAULT_THRUST_LIMITS, SensorNoise, VerticalPlant
 from .scenario import Scenario
+from .units import NS_PER_S, ns_to_seconds
+
+
+@dataclass(frozen=True)
+class LoopConfig:
+    """
+    How the loop runs around a scenario: what the nodes' parameters set over ROS.
+
+    The defaults are the nodes' defaults, so ``simulate(scenario)`` is what a
+    lockstep flight of the shipped configuration gives.
+    """
+
+    substeps: int = 4
+    """RK4 substeps per sample (plant ``substeps``)."""
+    initial_altitude: float = 0.0
+    """Altitude at t = 0 (m, up; plant ``initial_altitude``)."""
+    command_timeout: float = DEFAULT_COMMAND_TIMEOUT
+    """u_a answering a sample older than this (s) counts as 0 (plant ``command_timeout``)."""
+    answer_limit: float = DEFAULT_ANSWER_LIMIT
+    """Answers with |force| beyond this (N) are refused (plant ``thrust_answer_limit``)."""
+    baseline_thrust_limits: Optional[Tuple[float, float]] = None
+    """[min, max] (N, up) clamping u_b with anti-windup (baseline ``thrust_limits_enabled``
+    with ``thrust_min``/``thrust_max``); None: unclamped, the baseline node's default."""
+
+    def __post_init__(self) -> None:
+        """Refuse settings the nodes' parameter ranges would refuse."""
+        if isinstance(self.substeps, bool) or not isinstance(self.substeps, int) \
+                or self.substeps < 1:
+            raise ValueError(f'substeps must be an integer >= 1, got {self.substeps!r}')
+        if not np.isfinite(self.initial_altitude):
+            raise ValueError(f'initial_altitude must be finite, got {self.initial_altitude!r}')
+        limits = self.baseline_thrust_limits
+        if limits is not None and not (len(limits) == 2 and 0.0 <= limits[0] < limits[1]):
+            raise ValueError(f'baseline_thrust_limits must be [min, max] with 0 <= min < max, '
+                             f'got {limits!r}')
 
 
 @dataclass
@@ -30,8 +70,11 @@ class SimulationResult:
     x_ref: np.ndarray
     """Observer / reference-model state (N x 2)."""
     thrust_baseline: np.ndarray
+    """u_b answered at each sample (N, NED)."""
     thrust_adaptive: np.ndarray
+    """u_a answered at each sample (N, NED)."""
     thrust_applied: np.ndarray
+    """Total thrust the plant applied over [t_k, t_k+1] after the answer rule and limits."""
     mass: np.ndarray
     disturbance: np.ndarray
     """True external force (N, NED)."""
@@ -43,76 +86,113 @@ class SimulationResult:
     true_matched_uncertainty: np.ndarray
     """Ideal W^T f for the true mass and disturbance (N, NED)."""
     adaptation_enabled: np.ndarray
+    answer_lag: np.ndarray
+    """t_k minus the stamp of the sample whose u_b was applied over [t_k, t_k+1] (s)."""
+    adaptive_applied: np.ndarray
+    """Whether a u_a (paired with that u_b) was applied, or it counted as 0."""
+    counts: dict
+    """The answer rule's counts (drops, stale intervals, ...)."""
+
+
+def sample_period_ns(rate_hz: float) -> int:
+    """Sample period (integer ns) at a rate (Hz), as the plant node stamps its samples."""
+    return int(round(NS_PER_S / rate_hz))
+
+
+def _augmenter(scenario: Scenario, design: Design,
+               augmenter: Optional[MracObaAugmenter]) -> MracObaAugmenter:
+    if augmenter is None:
+        return MracObaAugmenter(design, gamma=scenario.gamma or DEFAULT_GAMMA,
+                                enabled=scenario.adaptation)
+    if scenario.gamma is not None:
+        raise ValueError("simulate: the scenario sets 'gamma' but a ready-made augmenter was "
+                         'given; build the augmenter with that gamma, or drop the key')
+    if bool(augmenter.enabled) != scenario.adaptation:
+        given = 'enabled' if augmenter.enabled else 'disabled'
+        raise ValueError(f'simulate: the scenario says adaptation: '
+                         f'{str(scenario.adaptation).lower()} but the augmenter given is '
+                         f'{given}; build it '
+                         f'with enabled={scenario.adaptation}, or change the scenario')
+    return augmenter
 
 
 def simulate(scenario: Scenario, design: Optional[Design] = None,
-             adaptation: Optional[bool] = None, gamma: Optional[Sequence[float]] = None,
-             on_disable: str = 'freeze', substeps: int = 4,
-             initial_altitude: float = 0.0,
-             thrust_min_up: float = 0.0, thrust_max_up: float = float('inf'),
-             adaptation_schedule: Optional[Sequence[tuple]] = None,
-             noise: Optional[SensorNoise] = None,
+             loop: LoopConfig = LoopConfig(),
+             schedule: Optional[Sequence[Tuple[float, bool]]] = None,
              augmenter: Optional[MracObaAugmenter] = None) -> SimulationResult:
     """
     Run a scenario in closed loop and return per-sample arrays (NED).
 
-    ``adaptation`` and ``gamma`` override the scenario's; ``adaptation_schedule``
-    is an optional list of (t, enabled) switches applied at the first sample at
-    or after t, as a live parameter change would.  ``noise`` corrupts the
-    measurement the controllers see (the recorded x is the true state).  A
-    ready-made ``augmenter`` replaces the default one (for comparisons).
+    The scenario is the experiment (profiles, adaptation, gamma, noise, thrust
+    limits, faults); ``loop`` is how the loop runs (the nodes' parameters).
+    ``schedule`` is an optional list of (t, enabled) switches of the adaptive
+    term, applied at the first sample at or after t, as a live parameter
+    change would be.  ``augmenter`` replaces the default one (another law, or
+    another ``on_disable``); it must agree with the scenario's ``adaptation``,
+    and the scenario must not set ``gamma`` (ValueError otherwise, instead of
+    silently ignoring either).  The recorded x is the true state; the
+    controllers see it with the scenario's noise.
     """
     design = design or make_design()
-    enabled = scenario.adaptation if adaptation is None else bool(adaptation)
-    gains = gamma if gamma is not None else (scenario.gamma or DEFAULT_GAMMA)
+    augmenter = _augmenter(scenario, design, augmenter)
     dt = scenario.sample_time
+    period_ns = sample_period_ns(scenario.rate_hz)
     n = scenario.num_samples
-    baseline = BaselineController(
-        design, thrust_min_up=None if thrust_min_up <= 0.0 else thrust_min_up,
-        thrust_max_up=None if not np.isfinite(thrust_max_up) else thrust_max_up)
-    if augmenter is None:
-        augmenter = MracObaAugmenter(design, gamma=gains, on_disable=on_disable,
-                                     enabled=enabled)
+    limits = loop.baseline_thrust_limits
+    baseline = BaselineController(design, *(limits if limits is not None else (None, None)))
+    thrust_min_up, thrust_max_up = scenario.thrust_limits or DEFAULT_THRUST_LIMITS
     plant = VerticalPlant(scenario.mass, lambda t: force_up_to_ned(scenario.disturbance(t)),
-                          x0_ned=(altitude_to_ned_z(initial_altitude), 0.0),
-                          substeps=substeps, thrust_min_up=thrust_min_up,
+                          x0_ned=(altitude_to_ned_z(loop.initial_altitude), 0.0),
+                          substeps=loop.substeps, thrust_min_up=thrust_min_up,
                           thrust_max_up=thrust_max_up)
-    switches = sorted(adaptation_schedule or [])
-    noise = noise or SensorNoise()
+    noise_spec = scenario.noise
+    noise = (SensorNoise(noise_spec.altitude_std, noise_spec.vertical_speed_std, noise_spec.seed)
+             if noise_spec is not None else SensorNoise())
+    rule = AnswerRule(scenario.faults, loop.command_timeout, answer_limit=loop.answer_limit)
+    switches = sorted(schedule or [])
 
     rec = {name: np.zeros(n) for name in (
         't', 'thrust_baseline', 'thrust_adaptive', 'thrust_applied', 'mass', 'disturbance',
-        'setpoint_z', 'matched_uncertainty', 'true_matched_uncertainty')}
+        'setpoint_z', 'matched_uncertainty', 'answer_lag')}
     rec_x = np.zeros((n, 2))
     rec_ref = np.zeros((n, 2))
     rec_w = np.zeros((n, 5))
     rec_en = np.zeros(n, dtype=bool)
+    rec_paired = np.zeros(n, dtype=bool)
     for k in range(n):
         t = k * dt
+        t_ns = k * period_ns
         while switches and switches[0][0] <= t + 1e-12:
             augmenter.set_enabled(switches.pop(0)[1])
         x = plant.x.copy()
         y = noise.measure(x)
+        rule.publish(t_ns)
         z_ref = altitude_to_ned_z(scenario.setpoint(t))
         u_b = baseline.step(y, z_ref, dt)
         out = augmenter.step(y, u_b, dt)
-        u = plant.applied_thrust(u_b, out.thrust_adaptive)
-        m = scenario.mass(t)
-        d_ned = force_up_to_ned(scenario.disturbance(t))
+        rule.offer_baseline(t_ns, u_b)
+        rule.offer_adaptive(t_ns, out.thrust_adaptive)
+        applied = rule.select(t_ns)
+        u = plant.applied_thrust(applied.thrust_baseline, applied.thrust_adaptive)
         rec['t'][k] = t
         rec_x[k] = x
         rec_ref[k] = out.x_ref
         rec_w[k] = out.weights
         rec_en[k] = out.enabled
+        rec_paired[k] = applied.paired
         rec['thrust_baseline'][k] = u_b
         rec['thrust_adaptive'][k] = out.thrust_adaptive
         rec['thrust_applied'][k] = u
-        rec['mass'][k] = m
-        rec['disturbance'][k] = d_ned
         rec['setpoint_z'][k] = z_ref
         rec['matched_uncertainty'][k] = out.matched_uncertainty
-        rec['true_matched_uncertainty'][k] = ideal_weights(design, m, d_ned) @ regressor(x, u_b)
+        rec['answer_lag'][k] = (np.nan if applied.baseline_stamp_ns is None
+                                else ns_to_seconds(t_ns - applied.baseline_stamp_ns))
         if k + 1 < n:
             plant.step(u, dt)
+    rec['mass'] = np.asarray(scenario.mass(rec['t']), dtype=float)
+    rec['disturbance'] = force_up_to_ned(np.asarray(scenario.disturbance(rec['t']), float))
+    true_w = true_matched_uncertainty(design, rec['mass'], rec['disturbance'], rec_x,
+                                      rec['thrust_baseline'])
     return SimulationResult(x=rec_x, x_ref=rec_ref, weights=rec_w, adaptation_enabled=rec_en,
-                            **rec)
+                            true_matched_uncertainty=true_w, adaptive_applied=rec_paired,
+                            counts=dict(rule.counts), **rec)

@@ -19,8 +19,10 @@ from rosbags.interfaces import MessageDefinitionFormat
 from rosbags.rosbag2 import Reader as Rosbag2Reader
 from rosbags.typesys import get_types_from_msg, get_typestore, Stores
 
-from ..core.design import ideal_weights, make_design, regressor, WEIGHT_COLUMNS
-from ..core.frames import force_up_to_ned, ned_to_force_up, state_enu_to_ned
+from ..core.design import make_design, WEIGHT_COLUMNS
+from ..core.design import true_matched_uncertainty as design_matched_uncertainty
+from ..core.frames import (altitude_to_ned_z, force_up_to_ned, ned_to_force_up,
+                           vertical_speed_to_ned_w)
 from ..ros.topics import (ADAPTATION_ENABLED, DISTURBANCE_ESTIMATE, PLANT_DISTURBANCE,
                           PLANT_MASS, REFERENCE, SETPOINT, STATE, THRUST_ADAPTIVE,
                           THRUST_BASELINE, THRUST_TOTAL, TOPIC_TYPES, WEIGHTS)
@@ -418,16 +420,9 @@ def _columns(rows: Dict[str, List[tuple]], state_rx: List[tuple]) -> Dict[str, n
 
 
 def true_matched_uncertainty(cols: Dict[str, np.ndarray]) -> np.ndarray:
-    """W^T f (N, up) per sample from ENU mass, disturbance, state and u_b."""
-    design = make_design()
-    out = np.full(len(cols['t']), np.nan)
-    for k in range(out.size):
-        values = (cols['mass'][k], cols['disturbance'][k], cols['altitude'][k],
-                  cols['vertical_speed'][k], cols['thrust_baseline'][k])
-        if not np.all(np.isfinite(values)):
-            continue
-        w = ideal_weights(design, cols['mass'][k], force_up_to_ned(cols['disturbance'][k]))
-        f = regressor(state_enu_to_ned(cols['altitude'][k], cols['vertical_speed'][k]),
-                      force_up_to_ned(cols['thrust_baseline'][k]))
-        out[k] = ned_to_force_up(w @ f)
-    return out
+    """W^T f (N, up) per sample from ENU mass, disturbance, state and u_b (NaN where missing)."""
+    x_ned = np.column_stack([altitude_to_ned_z(cols['altitude']),
+                             vertical_speed_to_ned_w(cols['vertical_speed'])])
+    return ned_to_force_up(design_matched_uncertainty(
+        make_design(), cols['mass'], force_up_to_ned(cols['disturbance']), x_ned,
+        force_up_to_ned(cols['thrust_baseline'])))

@@ -8,6 +8,7 @@ Also ``ros2 run mrac_altitude simulate ...``.  Exit code 2 on a bad scenario.
 """
 
 import argparse
+import dataclasses
 from pathlib import Path
 import sys
 from typing import List, Optional
@@ -15,7 +16,7 @@ from typing import List, Optional
 from ..core.analysis import analyse_flight
 from ..core.frames import simulation_to_enu
 from ..core.scenario import load_scenario, ScenarioError
-from ..core.simulation import simulate
+from ..core.simulation import LoopConfig, simulate
 from ..io.csvlog import write_csv
 
 
@@ -52,8 +53,9 @@ def main(args: Optional[List[str]] = None) -> int:
     if ns.substeps < 1:
         print('simulate: error: --substeps must be >= 1', file=sys.stderr)
         return 2
-    adaptation = None if ns.adaptation is None else ns.adaptation == 'on'
-    result = simulate(scenario, adaptation=adaptation, substeps=ns.substeps)
+    if ns.adaptation is not None:
+        scenario = dataclasses.replace(scenario, adaptation=ns.adaptation == 'on')
+    result = simulate(scenario, loop=LoopConfig(substeps=ns.substeps))
     cols = simulation_to_enu(result)
     write_csv(cols, ns.csv)
     label = 'adaptation on' if result.adaptation_enabled.any() else 'adaptation off'

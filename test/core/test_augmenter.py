@@ -66,8 +66,8 @@ def test_constant_unknowns_error_vanishes_and_estimate_converges():
 
 def test_thesis_scenario_adaptation_cuts_the_disturbance_peak_tenfold():
     sc = parse_scenario(THESIS)
-    without = peak_after(simulate(sc, adaptation=False), 10.0)
-    with_mrac = peak_after(simulate(sc, adaptation=True), 10.0)
+    without = peak_after(simulate(dataclasses.replace(sc, adaptation=False)), 10.0)
+    with_mrac = peak_after(simulate(sc), 10.0)
     assert 0.09 < without < 0.12          # about 105 mm (THESIS-NOTES.md)
     assert with_mrac <= without / 10.0
 
@@ -93,7 +93,7 @@ def test_lighter_than_nominal_mass_stays_stable_at_50_hz():
 
 def test_disable_zeroes_u_a_and_reenable_starts_from_frozen_weights():
     sc = parse_scenario(THESIS)
-    r = simulate(sc, adaptation_schedule=[(12.0, False), (15.0, True)])
+    r = simulate(sc, schedule=[(12.0, False), (15.0, True)])
     k_off = int(round(12.0 * 250))
     k_on = int(round(15.0 * 250))
     assert np.all(r.thrust_adaptive[k_off:k_on] == 0.0)

@@ -39,8 +39,9 @@ def test_baseline_alone_tracks_with_zero_steady_state_error():
     # Unknown mass and a constant push: the integral removes the offset.
     sc = parse_scenario({'duration': 15.0, 'rate_hz': 250.0,
                          'setpoint': [[0.0, 1.0], [3.0, 1.0], [3.0, 2.0]],
-                         'mass': [[0.0, 1.9]], 'disturbance': [[0.0, -10.0]]})
-    r = simulate(sc, adaptation=False)
+                         'mass': [[0.0, 1.9]], 'disturbance': [[0.0, -10.0]],
+                         'adaptation': False})
+    r = simulate(sc)
     assert np.all(r.thrust_adaptive == 0.0)
     assert abs(r.x[-1, 0] - (-2.0)) < 1e-6
     assert abs(r.thrust_baseline[-1] - (-(1.9 * GRAVITY + 10.0))) < 1e-4

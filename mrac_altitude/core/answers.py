@@ -1,0 +1,252 @@
+"""
+Which answer the plant applies at which sample: pairing, hold, timeout and faults.
+
+The plant publishes a state sample (stamp t_k) and receives two answers to
+it: u_b from the baseline and u_a from the augmenter, each stamped with the
+state stamp it answers.  Over the interval [t_k, t_k+1] it applies one total
+thrust.  This module is the one rule that picks it, shared by the offline
+simulator (``core.simulation``) and the plant node, in lockstep and real time.
+
+The rule, for the interval that starts at t:
+
+1. *Own stamps only.*  An answer counts only if its stamp is one the plant
+   published (``publish``).  A stamp after the newest published one is
+   ``FUTURE``, one between published ones ``FOREIGN``, one older than the
+   kept window ``EXPIRED``; all are counted and ignored, so no single message
+   (a rogue, a clock jump) can block later valid answers.  The first answer
+   to a stamp decides, whatever its value; later ones are ``REPEAT`` (the
+   lockstep retry) and change nothing.  A non-finite answer, or one beyond ``answer_limit``, is
+   ``IMPLAUSIBLE``.
+2. *Faults.*  An answer takes effect only ``baseline_delay`` (u_b) or
+   ``adaptive_delay`` (u_a) after the sample it answers, as if its message
+   arrived that much later; the plant only changes thrust at samples, so a
+   delay that is not a whole number of periods acts as the next whole number.
+   The answers to the very first sample take effect at once (the vehicle
+   starts on its controllers' first answer rather than on nothing), so the
+   first few intervals of a delayed run apply the first answer.  A share
+   ``adaptive_drop`` of the u_a answers is lost: decided per published sample
+   from a generator seeded with ``seed``, so a run is repeatable and the
+   simulator and the plant node lose the same samples.
+3. *Pairing.*  u_b and u_a are applied as a pair answering the same state
+   sample (the thesis's u = u_b + u_a, and u_a depends on u_b through the
+   regressor): the newest sample both of whose answers are in effect.
+4. *Timeout and hold.*  If that pair answers a sample more than
+   ``command_timeout`` older than t (or there is none), u_a counts as 0 and
+   the newest u_b in effect is applied alone, held; it is flagged stale when
+   it too is older than ``command_timeout``.  The timeout counts from the
+   sample's stamp, so an injected delay beyond it turns u_a off, as a link
+   that slow would.
+
+Lockstep readiness (``ready``) counts answers *received* for a stamp, whatever
+their value or fate (implausible, dropped): a lost or refused answer never
+stalls lockstep, and the rule above decides what is applied.
+
+Stamps are integer nanoseconds; forces are passed through unchanged (the
+simulator offers NED, and so does the plant node after ``core.frames``).
+"""
+
+from collections import Counter, deque
+from dataclasses import dataclass
+from enum import Enum
+import math
+from typing import Deque, Dict, Optional, Set
+
+import numpy as np
+
+from .scenario import Faults
+from .units import seconds_to_ns
+
+DEFAULT_COMMAND_TIMEOUT = 0.05
+"""Default ``command_timeout`` (s), the plant node's parameter default."""
+DEFAULT_ANSWER_LIMIT = 1.0e5
+"""Default largest plausible |answer| (N): the largest total thrust a scenario may allow."""
+HISTORY_MARGIN_NS = seconds_to_ns(0.25)
+"""Answers are kept this long beyond the longest delay or timeout (late real-time answers)."""
+
+
+class Verdict(Enum):
+    """What happened to one offered answer."""
+
+    ACCEPTED = 'accepted'
+    DROPPED = 'dropped'
+    """Received for a published stamp, then lost to the ``adaptive_drop`` fault."""
+    REPEAT = 'repeat'
+    """A second answer to a stamp already answered: the first one stays."""
+    FUTURE = 'future'
+    """Stamped after the newest sample the plant published."""
+    FOREIGN = 'foreign'
+    """Not the stamp of any sample the plant published."""
+    EXPIRED = 'expired'
+    """The stamp of a sample older than the kept window."""
+    IMPLAUSIBLE = 'implausible'
+    """Non-finite, or |value| beyond ``answer_limit``."""
+
+    @property
+    def rejected(self) -> bool:
+        """Return True for an answer refused as bad input (not a repeat or a drop)."""
+        return self in (Verdict.FUTURE, Verdict.FOREIGN, Verdict.EXPIRED,
+                        Verdict.IMPLAUSIBLE)
+
+
+@dataclass(frozen=True)
+class AppliedAnswer:
+    """The answers applied over one interval (forces as offered, e.g. NED)."""
+
+    thrust_baseline: float
+    """u_b applied (0 before any u_b arrived)."""
+    thrust_adaptive: float
+    """u_a applied (0 when it counts as 0)."""
+    baseline_stamp_ns: Optional[int]
+    """Stamp of the state sample the applied u_b answered (None: no u_b yet)."""
+    adaptive_stamp_ns: Optional[int]
+    """Stamp of the sample the applied u_a answered; None when u_a counts as 0."""
+    baseline_stale: bool
+    """The applied u_b answers a sample older than ``command_timeout`` (held), or none."""
+    adaptive_stale: bool
+    """No pair within ``command_timeout``: u_a counts as 0."""
+
+    @property
+    def paired(self) -> bool:
+        """Return True when u_b and u_a answer the same state sample."""
+        return self.adaptive_stamp_ns is not None
+
+
+class AnswerRule:
+    """
+    The plant's answer bookkeeping: publish stamps, offer answers, select per interval.
+
+    ``faults`` (delays in s, drop share, seed), ``command_timeout`` (s),
+    ``wait_adaptive`` (lockstep also waits for u_a) and ``answer_limit`` (N,
+    the largest plausible |answer|).  Counts of every verdict and of stale
+    intervals are kept in ``counts`` (keys ``baseline_<verdict>``,
+    ``adaptive_<verdict>``, ``stale_baseline_samples``, ``stale_adaptive_samples``).
+    """
+
+    def __init__(self, faults: Faults = Faults(),
+                 command_timeout: float = DEFAULT_COMMAND_TIMEOUT,
+                 wait_adaptive: bool = True,
+                 answer_limit: float = DEFAULT_ANSWER_LIMIT) -> None:
+        """Validate the settings; raises ValueError naming the bad one."""
+        for name, value in (('adaptive_delay', faults.adaptive_delay),
+                            ('baseline_delay', faults.baseline_delay),
+                            ('command_timeout', command_timeout)):
+            if not (math.isfinite(value) and value >= 0.0):
+                raise ValueError(f'{name} must be finite and >= 0 s, got {value!r}')
+        if not 0.0 <= faults.adaptive_drop <= 1.0:
+            raise ValueError(f'adaptive_drop must be within 0..1, got {faults.adaptive_drop!r}')
+        if not (math.isfinite(answer_limit) and answer_limit > 0.0):
+            raise ValueError(f'answer_limit must be positive and finite, got {answer_limit!r}')
+        self.faults = faults
+        self.wait_adaptive = bool(wait_adaptive)
+        self.answer_limit = float(answer_limit)
+        self._timeout_ns = seconds_to_ns(command_timeout)
+        self._delay_ns = {'baseline': seconds_to_ns(faults.baseline_delay),
+                          'adaptive': seconds_to_ns(faults.adaptive_delay)}
+        self._horizon_ns = max(self._timeout_ns, *self._delay_ns.values()) + HISTORY_MARGIN_NS
+        self._rng = np.random.default_rng(faults.seed)
+        self._stamps: Deque[int] = deque()          # published, increasing
+        self._lost: Dict[int, bool] = {}            # published stamp -> its u_a is lost
+        self._values: Dict[str, Dict[int, float]] = {'baseline': {}, 'adaptive': {}}
+        self._received: Dict[str, Set[int]] = {'baseline': set(), 'adaptive': set()}
+        self._first: Optional[int] = None
+        self._held: Optional[tuple] = None          # (stamp, u_b) newest u_b in effect
+        self._adaptive_seen = False
+        self.counts: Counter = Counter()
+
+    # --- the plant's side -----------------------------------------------------
+    def publish(self, stamp_ns: int) -> None:
+        """
+        Record that the plant published the state sample stamped ``stamp_ns``.
+
+        Publishing the newest stamp again (a retry) changes nothing; an older
+        one is a programming error (ValueError).
+        """
+        stamp_ns = int(stamp_ns)
+        if self._stamps:
+            if stamp_ns == self._stamps[-1]:
+                return
+            if stamp_ns < self._stamps[-1]:
+                raise ValueError(f'stamps must increase: {stamp_ns} after {self._stamps[-1]}')
+        else:
+            self._first = stamp_ns
+        self._stamps.append(stamp_ns)
+        drop = self.faults.adaptive_drop
+        self._lost[stamp_ns] = bool(drop) and bool(self._rng.random() < drop)
+        while self._stamps[0] < stamp_ns - self._horizon_ns:
+            old = self._stamps.popleft()
+            del self._lost[old]
+            for which in ('baseline', 'adaptive'):
+                self._values[which].pop(old, None)
+                self._received[which].discard(old)
+
+    def offer_baseline(self, stamp_ns: int, thrust: float) -> Verdict:
+        """Offer a u_b answer to the sample stamped ``stamp_ns``; returns its verdict."""
+        return self._offer('baseline', int(stamp_ns), float(thrust))
+
+    def offer_adaptive(self, stamp_ns: int, thrust: float) -> Verdict:
+        """Offer a u_a answer to the sample stamped ``stamp_ns``; returns its verdict."""
+        return self._offer('adaptive', int(stamp_ns), float(thrust))
+
+    def _offer(self, which: str, stamp_ns: int, thrust: float) -> Verdict:
+        verdict = self._judge(which, stamp_ns, thrust)
+        self.counts[f'{which}_{verdict.value}'] += 1
+        return verdict
+
+    def _judge(self, which: str, stamp_ns: int, thrust: float) -> Verdict:
+        if not self._stamps or stamp_ns > self._stamps[-1]:
+            return Verdict.FUTURE
+        if stamp_ns not in self._lost:
+            return Verdict.EXPIRED if stamp_ns < self._stamps[0] else Verdict.FOREIGN
+        received = self._received[which]
+        if stamp_ns in received:
+            return Verdict.REPEAT
+        received.add(stamp_ns)
+        self._adaptive_seen = self._adaptive_seen or which == 'adaptive'
+        if not math.isfinite(thrust) or abs(thrust) > self.answer_limit:
+            return Verdict.IMPLAUSIBLE
+        if which == 'adaptive' and self._lost[stamp_ns]:
+            return Verdict.DROPPED
+        self._values[which][stamp_ns] = thrust
+        return Verdict.ACCEPTED
+
+    def ready(self, stamp_ns: int) -> bool:
+        """Lockstep: return True once the sample's answers were received (any verdict)."""
+        return (stamp_ns in self._received['baseline']
+                and (not self.wait_adaptive or stamp_ns in self._received['adaptive']))
+
+    @property
+    def adaptive_seen(self) -> bool:
+        """Return True once any u_a answer to a published stamp was received."""
+        return self._adaptive_seen
+
+    def _in_effect(self, which: str, stamp_ns: int, t_ns: int) -> bool:
+        return stamp_ns == self._first or stamp_ns + self._delay_ns[which] <= t_ns
+
+    def select(self, t_ns: int) -> AppliedAnswer:
+        """Return the answers to apply over the interval that starts at ``t_ns`` (module doc)."""
+        t_ns = int(t_ns)
+        baseline, adaptive = self._values['baseline'], self._values['adaptive']
+        newest_b: Optional[int] = None
+        pair: Optional[int] = None
+        for s in reversed(self._stamps):
+            if s > t_ns or s not in baseline or not self._in_effect('baseline', s, t_ns):
+                continue
+            if newest_b is None:
+                newest_b = s
+            if t_ns - s > self._timeout_ns:
+                break                       # older pairs are stale anyway
+            if s in adaptive and self._in_effect('adaptive', s, t_ns):
+                pair = s
+                break
+        if newest_b is not None and (self._held is None or newest_b > self._held[0]):
+            self._held = (newest_b, baseline[newest_b])
+        if pair is not None:
+            applied = AppliedAnswer(baseline[pair], adaptive[pair], pair, pair, False, False)
+        else:
+            b_stamp, u_b = self._held if self._held is not None else (None, 0.0)
+            stale = b_stamp is None or t_ns - b_stamp > self._timeout_ns
+            applied = AppliedAnswer(u_b, 0.0, b_stamp, None, stale, True)
+            self.counts['stale_adaptive_samples'] += 1
+        if applied.baseline_stale:
+            self.counts['stale_baseline_samples'] += 1
+        return applied
