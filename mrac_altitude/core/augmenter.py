@@ -8,69 +8,81 @@ Continuous law (thesis 3.17, 3.18, 3.28)::
     What' = Gamma f e^T P Bo,   f = [g, z, w, u_b, 1]
     u_a   = -What^T f
 
-Discretisation, and why
------------------------
-*Observer.*  Between samples u_b is held by the plant (zero-order hold) and
-the measurement y is known only at the samples.  The observer is advanced
-with the exact solution of its linear ODE over the actual sample time dt,
-u_b held and y taken linear between the two samples it lies between (a
-first-order hold: at sample k both y[k-1] and y[k] are known)::
+The augmenter is three separable parts: the observer (core/observer.py, its
+exact sampling), the update law (core/adaptive_law.py, the normalised
+semi-implicit step and the robust modifications) and, here, how they are
+joined: which input the observer sees, the authority fade, the output limits
+and the fault rule.
 
-    xhat[k] = Phi xhat[k-1] + G_u u_b[k-1] + G_y0 y[k-1] + G_y1 (y[k] - y[k-1])
-    Phi = expm((Ar - L C) dt)
+The observer is fed the thrust actually applied, and why
+--------------------------------------------------------
+The vertical plant with its matched uncertainty (thesis 3.16) is::
 
-It is stable for any dt because Phi's eigenvalues are exp(lambda dt) with
-lambda the (Hurwitz) observer poles; forward Euler needs |1 + lambda dt| < 1,
-which the printed L (-143.8) breaks below 72 Hz.  Holding y constant instead
-(plain ZOH) lags the reference model by half a sample; at 50 Hz that lag
-alone made the adaptive loop diverge for a vehicle lighter than nominal,
-while the first-order hold stays stable there.
+    x' = Ar x + Br u_b + B (u_a + W^T f),   B = Bo m_nom / m
 
-*Weights.*  The update law closes a fast loop: a weight change moves u_a,
-which moves the plant, which moves e, which moves the weights.  Its per-sample
-loop gain is::
+so, with ``observer_input='applied'`` (default), the observer is::
 
-    kappa = dt (f^T Gamma f) (P Bo)^T G_e,   G_e = int_0^dt expm((Ar - L C) s) ds Bo
+    xhat' = Ar xhat + Br u_b + Bo (u_a,applied + What^T f) + L (y - xhat)
 
-(G_e is how much one newton of held mismatch moves e in one sample.)  With
-u_b near 60 N at 1 m altitude, f^T Gamma f is about 3.7e7 for Gamma = 1e4 I;
-forward Euler, which also waits one sample for e, then has complex loop poles
-outside the unit circle at 250 Hz and diverges (THESIS-NOTES.md).  We use
+with u_a,applied = (total thrust the plant applied) - u_b over the interval.
+The error then obeys (B = Bo for brevity)::
 
-    What[k] = What[k-1] + dt Gamma f[k] e[k]^T P Bo / (1 + kappa[k])
+    e' = (Ar - L C) e + Bo (W - What)^T f
 
-1. *Semi-implicit*: the update at sample k uses the newest error e[k] and
-   regressor f[k] before u_a[k] is formed, which removes a sample of delay
-   from the adaptive loop.
-2. *Normalised*: dividing by (1 + kappa) bounds the effective per-sample loop
-   gain to kappa / (1 + kappa) < 1 for any Gamma and any rate, the discrete
-   counterpart of the normalised gradient law (Ioannou & Sun, 1996).  Since
-   kappa = O(dt^2), the scheme converges to the thesis's continuous law as
-   dt -> 0, and at 1 kHz with the default Gamma it is within a few percent.
-   The Lyapunov argument is unchanged in direction (the step is the thesis's
-   gradient scaled by a positive factor), only its length is limited.
+driven by the estimation error alone: the delay between u_a and its effect,
+and thrust the actuator could not give, are seen by both plant and observer
+and cancel.  The adaptive loop (What -> e -> What) then no longer passes
+through the transport delay, so a high Gamma does not eat the delay margin;
+u_a acts as a (delayed) cancellation of the estimated uncertainty, which at
+What = W* makes the vehicle behave like the reference model with its K1 and
+u_b applied late, i.e. the baseline's loop with K1 added (a margin computed
+in core/margins.py, printed by ``robust_report``).  Linearised at hover the
+closed loop is block-triangular: the estimator (e, What) is autonomous and
+stable for any delay, the plant is the delayed reference-model loop.  With
+m != m_nom a coupling (m_nom/m - 1) Bo u_a,applied remains, about 20 % of
+the thesis's at the thesis's 1.9 kg.  When the commanded thrust is applied at
+once and unclipped, u_a,applied = -What^T f and the term vanishes: exactly
+the thesis's observer (checked in test/core/test_augmenter.py).  For thrust
+clipped by the actuator the same term is the pseudo-control hedge of
+Johnson & Calise (2003): the reference model is moved by what the vehicle
+really did, so e does not wind the weights up.  The caller passes the applied
+total thrust (``thrust_applied_ned``: the plant's thrust/total, or an
+autopilot's reported setpoint); without it, the commanded u_a is assumed.
+``observer_input='commanded'`` keeps the thesis's observer.
 
-Enable / disable
-----------------
-Disabled means u_a = 0.  The observer keeps running; the weights are either
-frozen or reset to their initial values (``on_disable``).  The interval after
-a re-enable is not integrated retroactively: the first enabled sample outputs
-exactly -What_frozen^T f, so there is no jump beyond what the frozen weights
-imply.
+Enable / disable, freeze, faults
+--------------------------------
+Disabled means u_a = 0: ``set_enabled`` moves the authority (the factor on u_a)
+linearly to 0 or 1 over ``transition_time`` (0: at once).  The observer keeps
+running; the weights are frozen while disabled (or fading out), or, with
+``on_disable='reset'``, reset to their initial values once u_a has faded out.
+The first enabled sample does not adapt, so with transition_time 0 it outputs
+exactly -What_frozen^T f.  ``set_frozen`` holds the weights with u_a applied.
+
+Fault rule: if e leaves ``error_limit``, |What| the projection bound, or e,
+What or u_a turn non-finite, ``step`` resets the weights to the initial ones,
+disables adaptation at once (authority 0, no fade), restarts the observer
+and returns a non-empty ``fault``.  Then nothing adapts until ``set_enabled``.
 """
 
 from dataclasses import dataclass
 from typing import Optional, Sequence
 
 import numpy as np
-from scipy.linalg import expm
 
+from .adaptive_law import NormalisedGradientLaw, RobustConfig
 from .design import Design, regressor
+from .observer import discretise_observer, ReferenceObserver
+
+__all__ = ['AugmenterOutput', 'check_gamma', 'DEFAULT_GAMMA', 'DEFAULT_TRANSITION_TIME',
+           'discretise_observer', 'MracObaAugmenter', 'ON_DISABLE_MODES', 'RobustConfig']
 
 ON_DISABLE_MODES = ('freeze', 'reset')
 
 DEFAULT_GAMMA = (1.0e4, 1.0e4, 1.0e4, 1.0e4, 1.0e4)
 """Default diagonal of Gamma (order g, z, w, u_b, 1); see README for the choice."""
+DEFAULT_TRANSITION_TIME = 0.5
+"""Default fade time (s) of u_a when adaptation is switched."""
 
 
 @dataclass(frozen=True)
@@ -84,148 +96,263 @@ class AugmenterOutput:
     weights: np.ndarray
     """What used for this sample's u_a (order g, z, w, u_b, 1)."""
     thrust_adaptive: float
-    """u_a (N, NED); 0 when disabled."""
+    """u_a (N, NED) after fade and limits; 0 when disabled."""
     matched_uncertainty: float
     """What^T f (N, NED): the estimated total matched uncertainty."""
     enabled: bool
+    """Adaptation switched on (u_a may still be fading in)."""
     loop_gain: float
-    """kappa of the normalised update at this sample (0 on the first sample)."""
+    """kappa of the normalised update at this sample (0 when it did not adapt)."""
+    fault: str = ''
+    """Why the fault rule fired at this sample ('' when it did not)."""
+    saturated: bool = False
+    """u_b - What^T f lay beyond the thrust limits or |u_a| beyond its limit."""
+    authority: float = 1.0
+    """Fade factor (0..1) applied to -What^T f."""
+    frozen: bool = False
+    """The weights were held at this sample (set_frozen, disabled or fading out)."""
 
 
-@dataclass(frozen=True)
-class _Discrete:
-    dt: float
-    phi: np.ndarray
-    g_u: np.ndarray
-    g_y0: np.ndarray
-    g_y1: np.ndarray
-    g_e: np.ndarray
-
-
-def discretise_observer(design: Design, dt: float) -> tuple:
-    """
-    Exact sampled observer over dt (s): u_b held, y linear between samples.
-
-    Returns (Phi, G_u, G_y0, G_y1, G_e) such that
-    xhat[k] = Phi xhat[k-1] + G_u u_b[k-1] + G_y0 y[k-1] + G_y1 (y[k] - y[k-1]),
-    and G_e, the response of e to one newton of held matched mismatch over dt.
-    """
-    if not np.isfinite(dt) or dt <= 0.0:
-        raise ValueError(f'sample time must be positive and finite, got {dt!r}')
-    F = design.error_matrix
-    held = np.hstack([design.Br, design.Bo, design.L])     # 2 x 4: u_b, mismatch, y
-    n, m, p = F.shape[0], held.shape[1], design.L.shape[1]
-    # [x; v; a] with x' = F x + [Br Bo L] v, v_y' = a / dt, a' = 0 gives the
-    # zero-order hold (v) and the first-order ramp (a) responses in one expm.
-    M = np.zeros((n + m + p, n + m + p))
-    M[:n, :n] = F
-    M[:n, n:n + m] = held
-    M[n + 2:n + m, n + m:] = np.eye(p) / dt
-    E = expm(M * dt)
-    phi = E[:n, :n]
-    g_held = E[:n, n:n + m]
-    g_y1 = E[:n, n + m:]
-    return phi, g_held[:, 0:1], g_held[:, 2:4], g_y1, g_held[:, 1:2]
+def check_gamma(gamma: Sequence[float]) -> np.ndarray:
+    """Return Gamma's diagonal as an array; ValueError unless 5 finite values >= 0."""
+    try:
+        g = np.asarray(gamma, dtype=float).ravel()
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f'gamma must be 5 finite non-negative values, got {gamma!r}') from exc
+    if g.shape != (5,) or not np.all(np.isfinite(g)) or np.any(g < 0.0):
+        raise ValueError(f'gamma must be 5 finite non-negative values, got {gamma!r}')
+    return g
 
 
 class MracObaAugmenter:
-    """Sampled MRAC-OBA augmenter: observer, update law and u_a (NED)."""
+    """Sampled MRAC-OBA augmenter: observer, update law, u_a, fade, limits, faults (NED)."""
 
     def __init__(self, design: Design, gamma: Sequence[float] = DEFAULT_GAMMA,
                  on_disable: str = 'freeze', enabled: bool = True,
-                 initial_weights: Optional[Sequence[float]] = None) -> None:
-        """Build the augmenter; ``gamma`` is the diagonal of Gamma (5 positive values)."""
-        self.design = design
-        self.gamma = self._check_gamma(gamma)
+                 initial_weights: Optional[Sequence[float]] = None,
+                 robust: RobustConfig = RobustConfig(),
+                 transition_time: float = DEFAULT_TRANSITION_TIME,
+                 law: Optional[NormalisedGradientLaw] = None,
+                 observer: Optional[ReferenceObserver] = None) -> None:
+        """
+        Build the augmenter; ``gamma`` is the diagonal of Gamma (5 values >= 0).
+
+        ``law`` and ``observer`` replace the package's update law and observer (for
+        comparisons, bench/gamma_sweep.py); they take ``robust`` as they are given.
+        """
+        if not isinstance(robust, RobustConfig):
+            raise ValueError(f'robust must be a RobustConfig, got {robust!r}')
+        self.robust = robust
+        self.law = law if law is not None else NormalisedGradientLaw(robust)
+        self.observer = observer if observer is not None else ReferenceObserver(design)
+        self.gamma = check_gamma(gamma)
         if on_disable not in ON_DISABLE_MODES:
             raise ValueError(f'on_disable must be one of {ON_DISABLE_MODES}, got {on_disable!r}')
         self.on_disable = on_disable
-        w0 = np.zeros(5) if initial_weights is None else np.asarray(initial_weights, float)
-        if w0.shape != (5,) or not np.all(np.isfinite(w0)):
-            raise ValueError(f'initial_weights must be 5 finite values, got {initial_weights!r}')
+        self.set_transition_time(transition_time)
+        self.design = design
+        self._configure(design)
+        w0 = np.zeros(5) if initial_weights is None else self._check_weights(initial_weights)
         self.initial_weights = w0
         self.weights = w0.copy()
         self.enabled = bool(enabled)
+        self.frozen = False
+        self.authority = 1.0 if self.enabled else 0.0
         self._enabled_last_sample = self.enabled
-        self._pbo = (design.P @ design.Bo).ravel()
-        self._x_ref: Optional[np.ndarray] = None
-        self._last_y: Optional[np.ndarray] = None
+        self._reset_pending = False
         self._last_u_b = 0.0
-        self._cache: Optional[_Discrete] = None
+        self._last_u_a = 0.0
+        self._last_matched = 0.0
+
+    # --- configuration ---------------------------------------------------------
+    def _configure(self, design: Design) -> None:
+        self._pbo = (design.P @ design.Bo).ravel()
+        self.law.configure(design)
+        lo_up, hi_up = (float(v) for v in self.robust.thrust_limits)
+        margin = self.robust.saturation_margin
+        # NED: thrust up T is u = -T, so [min, max] up is [-max, -min] in NED.
+        self._limits_ned = (-hi_up, -lo_up)
+        self._clip_ned = (-hi_up - margin, -lo_up + margin)
+
+    @property
+    def weight_bound(self) -> float:
+        """Projection radius W_max (inf without projection)."""
+        return self.law.weight_bound
+
+    def _check_weights(self, weights: Sequence[float]) -> np.ndarray:
+        try:
+            w = np.asarray(weights, dtype=float).ravel()
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f'weights must be 5 finite values, got {weights!r}') from exc
+        if w.shape != (5,) or not np.all(np.isfinite(w)):
+            raise ValueError(f'weights must be 5 finite values, got {weights!r}')
+        if np.linalg.norm(w) > self.weight_bound:
+            raise ValueError(f'weights {w.tolist()} lie outside the projection bound '
+                             f'|W| <= {self.weight_bound:.4g}')
+        return w
 
     @staticmethod
     def _check_gamma(gamma: Sequence[float]) -> np.ndarray:
-        g = np.asarray(gamma, dtype=float).ravel()
-        if g.shape != (5,) or not np.all(np.isfinite(g)) or np.any(g < 0.0):
-            raise ValueError(f'gamma must be 5 finite non-negative values, got {gamma!r}')
-        return g
+        """Validate gamma (kept for callers of the old name; use ``check_gamma``)."""
+        return check_gamma(gamma)
 
     def set_gamma(self, gamma: Sequence[float]) -> None:
         """Change the adaptation gains (diagonal of Gamma) from the next sample."""
-        self.gamma = self._check_gamma(gamma)
+        self.gamma = check_gamma(gamma)
+
+    def set_transition_time(self, transition_time: float) -> None:
+        """Fade time (s, >= 0) of u_a after ``set_enabled``; 0 switches at once."""
+        t = float(transition_time)
+        if not (np.isfinite(t) and t >= 0.0):
+            raise ValueError(f'transition_time must be finite and >= 0, got {transition_time!r}')
+        self.transition_time = t
 
     def set_design(self, design: Design) -> None:
         """Swap the design (gains, L, P) from the next sample; state and weights stay."""
         self.design = design
-        self._pbo = (design.P @ design.Bo).ravel()
-        self._cache = None
+        self.observer.set_design(design)
+        self._configure(design)
 
     def set_enabled(self, enabled: bool) -> None:
-        """Switch the adaptive term; takes effect at the next sample."""
+        """Switch the adaptive term; u_a fades over transition_time from the next sample."""
         enabled = bool(enabled)
         if self.enabled and not enabled and self.on_disable == 'reset':
-            self.weights = self.initial_weights.copy()
+            self._reset_pending = True
+        if enabled:
+            self._reset_pending = False
         self.enabled = enabled
+
+    def set_frozen(self, frozen: bool) -> None:
+        """Hold the weights (True) or let them adapt again (False); u_a stays applied."""
+        self.frozen = bool(frozen)
+
+    def set_weights(self, weights: Sequence[float]) -> None:
+        """Warm start: What from now on (5 finite values within the projection bound)."""
+        self.weights = self._check_weights(weights)
 
     def reset(self) -> None:
         """Forget the observer state (next sample restarts it); weights are kept."""
-        self._x_ref = None
-        self._last_y = None
+        self.observer.reset()
 
-    @property
-    def initialised(self) -> bool:
-        """Return True once a sample has started the observer."""
-        return self._x_ref is not None
-
-    def _discrete(self, dt: float) -> _Discrete:
-        cached = self._cache
-        if cached is None or abs(cached.dt - dt) > 1e-12 * max(1.0, dt):
-            cached = _Discrete(dt, *discretise_observer(self.design, dt))
-            self._cache = cached
-        return cached
-
-    def step(self, y_ned: np.ndarray, thrust_baseline_ned: float, dt: float) -> AugmenterOutput:
+    # --- the sample --------------------------------------------------------------
+    def step(self, y_ned: np.ndarray, thrust_baseline_ned: float, dt: float,
+             thrust_applied_ned: Optional[float] = None) -> AugmenterOutput:
         """
         Process one sample: y = [z, w] measured, u_b at this sample, dt since last.
 
-        On the first sample (or after ``reset``) the observer starts at y and dt
-        is ignored.
+        ``thrust_applied_ned`` is the total thrust (u_b + u_a, N, NED) the plant
+        applied over the interval that ended at this sample; None assumes the
+        commanded one.  On the first sample (or after ``reset``) the observer
+        starts at y and dt is ignored.  Raises ValueError for non-finite inputs.
         """
         y = np.asarray(y_ned, dtype=float).reshape(2)
         u_b = float(thrust_baseline_ned)
-        if not (np.all(np.isfinite(y)) and np.isfinite(u_b)):
+        if not (np.isfinite(y[0]) and np.isfinite(y[1]) and np.isfinite(u_b)):
             raise ValueError('augmenter inputs must be finite')
-        kappa = 0.0
-        f = regressor(y, u_b)
-        if self._x_ref is None:
-            x_ref = y.copy()
-        else:
-            d = self._discrete(dt)
-            x_ref = (d.phi @ self._x_ref + d.g_u.ravel() * self._last_u_b
-                     + d.g_y0 @ self._last_y + d.g_y1 @ (y - self._last_y))
-            error = y - x_ref
-            if self.enabled and self._enabled_last_sample:
-                gf = self.gamma * f
-                kappa = float(dt * (f @ gf) * (self._pbo @ d.g_e.ravel()))
-                step = dt * gf * float(error @ self._pbo) / (1.0 + kappa)
-                self.weights = self.weights + step
+        if thrust_applied_ned is not None and not np.isfinite(thrust_applied_ned):
+            raise ValueError('thrust_applied_ned must be finite')
+        observer = self.observer
+        started = observer.started
+        matched_input = 0.0
+        if started and self.robust.observer_input == 'applied':
+            applied = (self._last_u_a if thrust_applied_ned is None
+                       else float(thrust_applied_ned) - self._last_u_b)
+            matched_input = self.robust.applied_share * (applied + self._last_matched)
+        x_ref = observer.advance(y, dt, matched_input)
         error = y - x_ref
-        matched = float(self.weights @ f)
-        u_a = -matched if self.enabled else 0.0
-        self._x_ref = x_ref
-        self._last_y = y
+        f = regressor(y, u_b)
+        kappa = 0.0
+        self._fade(dt if started else 0.0)
+        weights = self.weights
+        matched = float(weights @ f)
+        adapting = (started and self.enabled and self._enabled_last_sample
+                    and not self.frozen)
+        raw = -matched
+        push = self._push(u_b, raw)
+        if adapting:
+            d = observer.discrete(dt)
+            weights, kappa = self.law.update(weights, f, error, dt, self.gamma, self._pbo,
+                                             d.g_e, self.initial_weights, push)
+            self.weights = weights
+            matched = float(weights @ f)
+            raw = -matched
+        saturated = push != 0 or self._push(u_b, raw) != 0
+        u_a = raw if self.authority == 1.0 else self.authority * raw
+        u_a = self._limit(u_b, u_a)
+        fault = self._fault(error, weights, raw)
+        if fault:
+            self.weights = self.initial_weights.copy()
+            self.enabled = False
+            self.authority = 0.0
+            self._reset_pending = False
+            observer.reset()
+            u_a = 0.0
+            matched = float(self.weights @ f)
+            weights = self.weights
+        else:
+            observer.hold(y, u_b)
         self._last_u_b = u_b
+        self._last_u_a = u_a
+        self._last_matched = matched
         self._enabled_last_sample = self.enabled
-        return AugmenterOutput(x_ref=x_ref, error=error, weights=self.weights.copy(),
-                               thrust_adaptive=u_a, matched_uncertainty=matched,
-                               enabled=self.enabled, loop_gain=kappa)
+        return AugmenterOutput(
+            x_ref=x_ref, error=error, weights=weights.copy(), thrust_adaptive=u_a,
+            matched_uncertainty=matched, enabled=self.enabled, loop_gain=kappa,
+            fault=fault, saturated=saturated, authority=self.authority,
+            frozen=not adapting and (self.frozen or not self.enabled))
+
+    def _push(self, u_b: float, raw: float) -> int:
+        """Sign of a u_a change that drives a saturated output deeper (0: none)."""
+        lo, hi = self._limits_ned
+        total = u_b + raw
+        limit = self.robust.adaptive_thrust_limit
+        if total > hi or raw > limit:
+            return 1
+        if total < lo or raw < -limit:
+            return -1
+        return 0
+
+    def _fade(self, dt: float) -> None:
+        """Move the authority towards 1 (enabled) or 0 over transition_time."""
+        target = 1.0 if self.enabled else 0.0
+        if self.authority != target:
+            if self.transition_time <= 0.0:
+                self.authority = target
+            else:
+                move = dt / self.transition_time
+                self.authority = (min(target, self.authority + move) if target > self.authority
+                                  else max(target, self.authority - move))
+        if self._reset_pending and self.authority == 0.0:
+            self.weights = self.initial_weights.copy()
+            self._reset_pending = False
+
+    def _limit(self, u_b: float, u_a: float) -> float:
+        """Clip u_a: u_b + u_a within the limits plus margin, then |u_a| <= its limit."""
+        lo, hi = self._clip_ned
+        total = u_b + u_a
+        if total > hi:
+            u_a = hi - u_b
+        elif total < lo:
+            u_a = lo - u_b
+        limit = self.robust.adaptive_thrust_limit
+        if u_a > limit:
+            return limit
+        if u_a < -limit:
+            return -limit
+        return u_a
+
+    def _fault(self, error: np.ndarray, weights: np.ndarray, raw: float) -> str:
+        """Return the fault rule's reason, '' when e, What and u_a are finite and in bounds."""
+        if not (np.all(np.isfinite(error)) and np.all(np.isfinite(weights))
+                and np.isfinite(raw)):
+            return 'non-finite estimation error, weights or u_a'
+        if not self.robust.fault_checks:
+            return ''
+        limit = self.robust.error_limit
+        if abs(error[0]) > limit[0] or abs(error[1]) > limit[1]:
+            return (f'estimation error e = [{error[0]:.4g} m, {error[1]:.4g} m/s] beyond '
+                    f'[{limit[0]:g} m, {limit[1]:g} m/s]')
+        norm = float(np.sqrt(weights @ weights))
+        if norm > self.weight_bound * (1.0 + 1e-9):
+            return f'|What| = {norm:.4g} beyond the projection bound {self.weight_bound:.4g}'
+        return ''

@@ -224,3 +224,27 @@ def ideal_weights(design: Design, mass: float, disturbance_ned: float) -> np.nda
 def regressor(x_ned: np.ndarray, thrust_baseline_ned: float) -> np.ndarray:
     """Regressor f = [g, z, w, u_b, 1] (3.16), NED."""
     return np.array([GRAVITY, x_ned[0], x_ned[1], thrust_baseline_ned, 1.0])
+
+
+def ideal_weight_norm_bound(design: Design, mass_range: Sequence[float],
+                            max_disturbance: float) -> float:
+    """
+    Largest |W| (3.16) over a stated box of uncertainty: m in mass_range (kg), |d| <= max.
+
+    W(m, d) = [m, (m/m_nom) K1, 1 - (m/m_nom) K2, d] is affine in m and d, so |W|^2
+    is convex in (m, d) and its maximum over the box is at one of the four corners.
+    Raises DesignError for a mass range that is not 0 < m_min <= m_max or a negative
+    disturbance bound.
+    """
+    try:
+        m_lo, m_hi = (float(v) for v in mass_range)
+        d_max = float(max_disturbance)
+    except (TypeError, ValueError) as exc:
+        raise DesignError(f'mass_range must be two numbers and max_disturbance one, got '
+                          f'{mass_range!r}, {max_disturbance!r}') from exc
+    if not (np.isfinite(m_lo) and np.isfinite(m_hi) and 0.0 < m_lo <= m_hi):
+        raise DesignError(f'mass_range must satisfy 0 < m_min <= m_max, got {mass_range!r}')
+    if not np.isfinite(d_max) or d_max < 0.0:
+        raise DesignError(f'max_disturbance must be finite and >= 0, got {max_disturbance!r}')
+    return float(max(np.linalg.norm(ideal_weights(design, m, d))
+                     for m in (m_lo, m_hi) for d in (-d_max, d_max)))

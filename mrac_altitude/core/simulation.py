@@ -87,6 +87,7 @@ def simulate(scenario: Scenario, design: Optional[Design] = None,
     rec_ref = np.zeros((n, 2))
     rec_w = np.zeros((n, 5))
     rec_en = np.zeros(n, dtype=bool)
+    applied = None          # total thrust over the interval that ended at sample k
     for k in range(n):
         t = k * dt
         while switches and switches[0][0] <= t + 1e-12:
@@ -95,8 +96,9 @@ def simulate(scenario: Scenario, design: Optional[Design] = None,
         y = noise.measure(x)
         z_ref = altitude_to_ned_z(scenario.setpoint(t))
         u_b = baseline.step(y, z_ref, dt)
-        out = augmenter.step(y, u_b, dt)
+        out = augmenter.step(y, u_b, dt, thrust_applied_ned=applied)
         u = plant.applied_thrust(u_b, out.thrust_adaptive)
+        applied = u
         m = scenario.mass(t)
         d_ned = force_up_to_ned(scenario.disturbance(t))
         rec['t'][k] = t

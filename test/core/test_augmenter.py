@@ -93,7 +93,9 @@ def test_lighter_than_nominal_mass_stays_stable_at_50_hz():
 
 def test_disable_zeroes_u_a_and_reenable_starts_from_frozen_weights():
     sc = parse_scenario(THESIS)
-    r = simulate(sc, adaptation_schedule=[(12.0, False), (15.0, True)])
+    # transition_time 0: the instant switch (the fade has its own test).
+    r = simulate(sc, adaptation_schedule=[(12.0, False), (15.0, True)],
+                 augmenter=MracObaAugmenter(make_design(), transition_time=0.0))
     k_off = int(round(12.0 * 250))
     k_on = int(round(15.0 * 250))
     assert np.all(r.thrust_adaptive[k_off:k_on] == 0.0)
@@ -111,7 +113,8 @@ def test_disable_zeroes_u_a_and_reenable_starts_from_frozen_weights():
 
 def test_reset_mode_restores_initial_weights_on_disable():
     d = make_design()
-    aug = MracObaAugmenter(d, on_disable='reset', initial_weights=[1.0, 0, 0, 0, 0])
+    aug = MracObaAugmenter(d, on_disable='reset', initial_weights=[1.0, 0, 0, 0, 0],
+                           transition_time=0.0)
     for k in range(50):
         aug.step([0.01 * k, 0.2], -30.0, 0.004)
     assert not np.allclose(aug.weights, [1.0, 0, 0, 0, 0])

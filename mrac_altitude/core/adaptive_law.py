@@ -1,0 +1,246 @@
+"""
+The MRAC-OBA update law, sampled, with its robust modifications (NED).
+
+Continuous law (thesis 3.28): What' = Gamma f e^T P Bo, f = [g, z, w, u_b, 1].
+
+Sampled step, and why
+---------------------
+The update law closes a fast loop: a weight change moves the observer's (or
+the plant's) matched input, which moves e, which moves the weights.  Its
+per-sample loop gain is::
+
+    kappa = dt (f^T Gamma f) (P Bo)^T G_e,   G_e = int_0^dt expm((Ar - L C) s) ds Bo
+
+(G_e is how much one newton of held mismatch moves e in one sample.)  With
+u_b near 60 N at 1 m altitude, f^T Gamma f is about 3.7e7 for Gamma = 1e4 I;
+forward Euler, which also waits one sample for e, then has complex loop poles
+outside the unit circle at 250 Hz and diverges (docs/GAMMA_SWEEP.md).  We use::
+
+    What[k] = What[k-1] + dt Gamma f[k] s[k] / (1 + kappa[k]),   s = e^T P Bo
+
+1. *Semi-implicit*: the update at sample k uses the newest error e[k] and
+   regressor f[k] before u_a[k] is formed, which removes a sample of delay
+   from the adaptive loop.
+2. *Normalised*: dividing by (1 + kappa) bounds the effective per-sample loop
+   gain to kappa / (1 + kappa) < 1 for any Gamma and any rate, the discrete
+   counterpart of the normalised gradient law (Ioannou & Sun, *Robust
+   Adaptive Control*, 1996, ch. 4.3 and 8.5).  Since kappa = O(dt^2), the
+   scheme converges to the thesis's continuous law as dt -> 0.
+
+Robust modifications (``RobustConfig``), applied in this order
+---------------------------------------------------------------
+The thesis's Lyapunov proof bounds e and What only with exact matching, no
+noise, no delay and unlimited thrust.  Without persistent excitation (a hover:
+f nearly constant) noise makes What drift in the directions f does not see
+(W_g against W_1: g and 1 are both constant), without bound (Ioannou & Sun,
+ch. 8.3).  Each modification below restores boundedness under bounded
+disturbances; each has a parameter.
+
+* **Smooth projection** (on by default; Lavretsky & Wise, *Robust and Adaptive
+  Control*, 2013, ch. 11.4).  With the convex function
+  ``p(W) = ((1 + eps) |W|^2 - W_max^2) / (eps W_max^2)``, the step Delta is
+  replaced by ``Delta - p Gamma grad_p (grad_p^T Delta) / (grad_p^T Gamma grad_p)``
+  where ``p > 0`` (the outer boundary layer, W_max / sqrt(1 + eps) < |W|) and the
+  step points outwards.  It leaves the step untouched inside the layer and
+  removes its outward part at |W| = W_max, so |What| <= W_max always (a radial
+  clamp catches the finite step's overshoot); it keeps the Lyapunov
+  derivative non-positive, since W* is inside the set.  W_max comes from the
+  stated uncertainty: the ideal weights W*(m, d) (design.ideal_weights) are
+  bounded over the stated mass range and largest disturbance
+  (design.ideal_weight_norm_bound), and a relative tolerance is added.  Costs
+  nothing in the thesis scenario (|What| < 1 there, W_max ~ 177).
+* **Leakage** (option, off): sigma-modification ``-sigma Gamma (What - W0)`` or
+  e-modification ``-sigma |s| Gamma (What - W0)`` (Ioannou & Sun ch. 8.4.1;
+  Narendra & Annaswamy 1987), integrated implicitly so any sigma is stable.
+  Bounds the drift without a set, at the price of a bias: it pulls What back
+  towards W0 (the initial weights) also when What is right.
+* **Dead-zone** on s = e^T P Bo (option, off): no adaptation while |s| is below
+  what the sensor noise alone produces, ``n_sigma`` standard deviations of
+  (P Bo)^T noise (Ioannou & Sun ch. 8.4.4), applied continuously
+  (s - width sign(s)) so the law does not chatter at the edge.
+* **Saturation awareness**: when u_b + u_a would lie beyond the vehicle's total
+  thrust limits, or u_a beyond ``adaptive_thrust_limit``, the part of the step
+  that would push u_a deeper into that limit (its component along Gamma f,
+  the only direction that moves u_a at this f) is removed: the weights do not
+  wind up on an output the actuator cannot give (the "freeze" of
+  Lavretsky & Wise ch. 12; the observer's applied-thrust input is the hedge,
+  see core/augmenter.py).
+"""
+
+from dataclasses import dataclass
+from typing import Optional, Tuple
+
+import numpy as np
+
+from .design import Design, DesignError, ideal_weight_norm_bound
+
+LEAKAGE_MODES = ('none', 'sigma', 'e')
+OBSERVER_INPUTS = ('applied', 'commanded')
+DEFAULT_MASS_RANGE_RATIO = (0.5, 2.0)
+"""Default stated mass range, as multiples of the nominal mass."""
+
+
+@dataclass(frozen=True)
+class RobustConfig:
+    """
+    Robust modifications of the MRAC-OBA and the limits they act on (SI).
+
+    Thrust limits are total vehicle thrust in N, positive up (ENU, as the plant's
+    ``thrust_min``/``thrust_max``); the core converts them to NED.
+    """
+
+    projection: bool = True
+    """Smooth projection of What onto |What| <= weight_bound."""
+    mass_range: Optional[Tuple[float, float]] = None
+    """Stated mass range (kg) for the bound; None: DEFAULT_MASS_RANGE_RATIO x m_nom."""
+    max_disturbance: float = 60.0
+    """Largest external force |d| (N) the bound must cover."""
+    projection_tolerance: float = 0.25
+    """Relative margin added to max |W*| over the stated box."""
+    projection_epsilon: float = 0.1
+    """Width of the projection's boundary layer (Lavretsky & Wise's epsilon)."""
+    leakage: str = 'none'
+    """'none', 'sigma' (sigma-modification) or 'e' (e-modification)."""
+    leakage_gain: float = 0.0
+    """sigma (1/s for 'sigma', per unit of |e^T P Bo| for 'e'), >= 0."""
+    dead_zone_noise: Optional[Tuple[float, float]] = None
+    """Sensor noise std (m, m/s) that sizes the dead-zone on e; None: no dead-zone."""
+    dead_zone_sigmas: float = 3.0
+    """Dead-zone half-width in standard deviations of the noise's e^T P Bo."""
+    thrust_limits: Tuple[float, float] = (0.0, float('inf'))
+    """Total thrust limits [min, max] (N, up) of the vehicle."""
+    saturation_margin: float = 1.0
+    """u_a never takes u_b + u_a more than this (N) beyond thrust_limits."""
+    adaptive_thrust_limit: float = 100.0
+    """|u_a| <= this (N)."""
+    observer_input: str = 'applied'
+    """'applied': observer fed u_a,applied + What^T f; 'commanded': the thesis's observer."""
+    applied_share: float = 1.0
+    """Share (0..1) of the applied-input term fed to the observer (1: all, 0: thesis)."""
+    error_limit: Tuple[float, float] = (2.0, 10.0)
+    """|e| beyond this (m, m/s) is a fault (see MracObaAugmenter)."""
+    fault_checks: bool = True
+    """Apply the bound checks of the fault rule (non-finite values always fault)."""
+
+    def __post_init__(self) -> None:
+        """Refuse inconsistent values with a reason (ValueError)."""
+        if self.leakage not in LEAKAGE_MODES:
+            raise ValueError(f'leakage must be one of {LEAKAGE_MODES}, got {self.leakage!r}')
+        if self.observer_input not in OBSERVER_INPUTS:
+            raise ValueError(f'observer_input must be one of {OBSERVER_INPUTS}, got '
+                             f'{self.observer_input!r}')
+        for name in ('max_disturbance', 'projection_tolerance', 'leakage_gain',
+                     'dead_zone_sigmas', 'saturation_margin'):
+            value = getattr(self, name)
+            if not (np.isfinite(value) and value >= 0.0):
+                raise ValueError(f'{name} must be finite and >= 0, got {value!r}')
+        if not (np.isfinite(self.projection_epsilon) and 0.0 < self.projection_epsilon):
+            raise ValueError(f'projection_epsilon must be > 0, got {self.projection_epsilon!r}')
+        if not self.adaptive_thrust_limit > 0.0:
+            raise ValueError('adaptive_thrust_limit must be > 0, got '
+                             f'{self.adaptive_thrust_limit!r}')
+        lo, hi = (float(v) for v in self.thrust_limits)
+        if np.isnan(lo) or np.isnan(hi) or not lo <= hi:
+            raise ValueError(f'thrust_limits must be [min, max] with min <= max, got '
+                             f'{self.thrust_limits!r}')
+        for name in ('dead_zone_noise', 'error_limit'):
+            value = getattr(self, name)
+            if value is not None and (len(value) != 2 or not all(
+                    np.isfinite(v) and v >= 0.0 for v in value)):
+                raise ValueError(f'{name} must be two finite values >= 0, got {value!r}')
+
+    @classmethod
+    def thesis(cls) -> 'RobustConfig':
+        """Return the thesis's law as printed: no projection, no limits, the commanded observer."""
+        return cls(projection=False, thrust_limits=(-float('inf'), float('inf')),
+                   adaptive_thrust_limit=float('inf'), observer_input='commanded',
+                   fault_checks=False)
+
+    def mass_range_for(self, design: Design) -> Tuple[float, float]:
+        """Return the stated mass range (kg) for a design."""
+        if self.mass_range is not None:
+            return (float(self.mass_range[0]), float(self.mass_range[1]))
+        lo, hi = DEFAULT_MASS_RANGE_RATIO
+        return (lo * design.nominal_mass, hi * design.nominal_mass)
+
+    def weight_bound(self, design: Design) -> float:
+        """W_max = (1 + tolerance) max |W*| over the stated box (inf without projection)."""
+        if not self.projection:
+            return float('inf')
+        try:
+            w_star = ideal_weight_norm_bound(design, self.mass_range_for(design),
+                                             self.max_disturbance)
+        except DesignError as exc:
+            raise ValueError(str(exc)) from exc
+        return (1.0 + self.projection_tolerance) * w_star
+
+    def dead_zone_width(self, design: Design) -> float:
+        """Half-width of the dead-zone on s = e^T P Bo (0 when off)."""
+        if self.dead_zone_noise is None:
+            return 0.0
+        pbo = (design.P @ design.Bo).ravel()
+        return float(self.dead_zone_sigmas * np.hypot(pbo[0] * self.dead_zone_noise[0],
+                                                      pbo[1] * self.dead_zone_noise[1]))
+
+
+class NormalisedGradientLaw:
+    """
+    The package's update law: semi-implicit, normalised gradient with the robust terms.
+
+    ``update`` returns the new weights and kappa.  ``push`` is the sign of a change
+    of u_a (NED) that would drive a saturated output deeper (0: not saturated).
+    """
+
+    def __init__(self, robust: RobustConfig = RobustConfig()) -> None:
+        """Law with the modifications of ``robust`` (bounds computed in ``configure``)."""
+        self.robust = robust
+        self.weight_bound = float('inf')
+        self.dead_zone = 0.0
+
+    def configure(self, design: Design) -> None:
+        """Compute the design-dependent bounds (projection radius, dead-zone width)."""
+        self.weight_bound = self.robust.weight_bound(design)
+        self.dead_zone = self.robust.dead_zone_width(design)
+
+    def update(self, weights: np.ndarray, f: np.ndarray, error: np.ndarray, dt: float,
+               gamma: np.ndarray, pbo: np.ndarray, g_e: np.ndarray, target: np.ndarray,
+               push: int = 0) -> Tuple[np.ndarray, float]:
+        """One step of What from sample k-1 to k (see the module docstring)."""
+        rb = self.robust
+        gf = gamma * f
+        fgf = float(f @ gf)
+        kappa = float(dt * fgf * (pbo @ g_e))
+        s = float(error @ pbo)
+        if self.dead_zone > 0.0:
+            s = float(np.sign(s) * max(abs(s) - self.dead_zone, 0.0))
+        scale = dt / (1.0 + kappa)
+        new = weights + (scale * s) * gf
+        if rb.leakage != 'none' and rb.leakage_gain > 0.0:
+            sigma = rb.leakage_gain * (abs(float(error @ pbo)) if rb.leakage == 'e' else 1.0)
+            c = scale * sigma * gamma
+            new = (new + c * target) / (1.0 + c)
+        if push and fgf > 0.0:
+            du_a = -float(f @ (new - weights))
+            if du_a * push > 0.0:
+                new = new - gf * (float(f @ (new - weights)) / fgf)
+        if np.isfinite(self.weight_bound):
+            new = self._project(weights, new, gamma)
+        return new, kappa
+
+    def _project(self, weights: np.ndarray, new: np.ndarray, gamma: np.ndarray) -> np.ndarray:
+        """Lavretsky-Wise smooth projection of the step, then a radial clamp."""
+        w_max, eps = self.weight_bound, self.robust.projection_epsilon
+        step = new - weights
+        norm2 = float(weights @ weights)
+        p = ((1.0 + eps) * norm2 - w_max ** 2) / (eps * w_max ** 2)
+        if p > 0.0:
+            grad = weights                       # direction of grad p (scale cancels)
+            outward = float(grad @ step)
+            if outward > 0.0:
+                g_grad = gamma * grad
+                step = step - min(p, 1.0) * g_grad * (outward / float(grad @ g_grad))
+        new = weights + step
+        norm = float(np.sqrt(new @ new))
+        if norm > w_max:
+            new = new * (w_max / norm)
+        return new
