@@ -159,6 +159,7 @@ def simulate(scenario: Scenario, design: Optional[Design] = None,
     rec_w = np.zeros((n, 5))
     rec_en = np.zeros(n, dtype=bool)
     rec_paired = np.zeros(n, dtype=bool)
+    thrust_applied = None   # total thrust (NED) over the interval that ended at sample k
     for k in range(n):
         t = k * dt
         t_ns = k * period_ns
@@ -169,11 +170,12 @@ def simulate(scenario: Scenario, design: Optional[Design] = None,
         rule.publish(t_ns)
         z_ref = altitude_to_ned_z(scenario.setpoint(t))
         u_b = baseline.step(y, z_ref, dt)
-        out = augmenter.step(y, u_b, dt)
+        out = augmenter.step(y, u_b, dt, thrust_applied_ned=thrust_applied)
         rule.offer_baseline(t_ns, u_b)
         rule.offer_adaptive(t_ns, out.thrust_adaptive)
         applied = rule.select(t_ns)
         u = plant.applied_thrust(applied.thrust_baseline, applied.thrust_adaptive)
+        thrust_applied = u
         rec['t'][k] = t
         rec_x[k] = x
         rec_ref[k] = out.x_ref

@@ -107,7 +107,7 @@ def test_a_ready_made_augmenter_refuses_what_it_would_silently_ignore():
 
 
 def test_reset_mode_through_a_ready_made_augmenter_and_a_schedule():
-    aug = MracObaAugmenter(make_design(), on_disable='reset')
+    aug = MracObaAugmenter(make_design(), on_disable='reset', transition_time=0.0)
     r = simulate(scenario(), augmenter=aug, schedule=[(2.5, False)])
     k = int(2.5 * 250)
     np.testing.assert_array_equal(r.weights[k:], 0.0)
