@@ -3,7 +3,7 @@ In-air detection for the augmenter (scenario key ``land_detector``).
 
 Like an autopilot's land detector (PX4's MulticopterLandDetector).
 
-Landed -> in air as soon as the thrust command reaches ``takeoff_thrust_share``
+Landed -> in air as soon as the thrust command exceeds ``takeoff_thrust_share``
 of the nominal hover thrust (m_nom g) or the vehicle moves vertically faster
 than ``speed_max``.  In air -> landed once the thrust stays below
 ``land_thrust_share`` of hover (PX4: LNDMC_LOW_T_THR = 0.3) with the vertical
@@ -28,7 +28,7 @@ class LandDetectorParams:
 
     land_thrust_share: float = option(0.3, '-', 'thrust below this share of hover counts '
                                       'as low (LNDMC_LOW_T_THR)', minimum=0.0)
-    takeoff_thrust_share: float = option(1.0, '-', 'thrust at or above this share of hover '
+    takeoff_thrust_share: float = option(1.0, '-', 'thrust above this share of hover '
                                          'means in air', minimum=0.0)
     speed_max: float = option(0.5, 'm/s', 'vertical speed above this means in air '
                                           '(LNDMC_Z_VEL_MAX)', minimum=0.0)
@@ -52,7 +52,7 @@ def land_detector_step(landed, low_time, thrust_up, vertical_speed_up, dt: float
     moving = np.abs(vertical_speed_up) > p.speed_max
     quiet = (thrust_up < p.land_thrust_share * hover_thrust_up) & ~moving
     low_time = np.where(quiet, low_time + dt, 0.0)
-    takeoff = (thrust_up >= p.takeoff_thrust_share * hover_thrust_up) | moving
+    takeoff = (thrust_up > p.takeoff_thrust_share * hover_thrust_up) | moving
     landed = np.where(landed, ~takeoff, low_time >= p.trigger_time)
     return landed, low_time
 

@@ -20,6 +20,8 @@ Schema (all SI, REP-103 ENU: altitude and forces positive up)::
       baseline_delay: 0.0     #   s: the same for u_b
       adaptive_drop: 0.1      #   0..1: share of u_a answers lost
       seed: 0                 #   seed of the drops
+    model: linear             # optional, and vehicle, baseline, cascade, state_filter,
+                              # land_detector, reference_model: see core.models
 
 Profiles are breakpoints with linear interpolation, held constant before the
 first and after the last.  Two breakpoints at the same time make a step: from
@@ -40,8 +42,11 @@ from typing import Any, Mapping, Optional, Sequence, Tuple, Union
 import numpy as np
 import yaml
 
+from .models import MODEL_KEYS, ModelOptions, parse_model_options
+from .options import OptionError
+
 REQUIRED_KEYS = ('duration', 'rate_hz', 'setpoint', 'mass', 'disturbance')
-OPTIONAL_KEYS = ('adaptation', 'gamma', 'noise', 'thrust_limits', 'faults')
+OPTIONAL_KEYS = ('adaptation', 'gamma', 'noise', 'thrust_limits', 'faults') + MODEL_KEYS
 MAX_RATE_HZ = 10000.0
 MAX_SEED = 2 ** 31 - 1
 """Largest seed (the plant node's noise_seed range)."""
@@ -153,6 +158,8 @@ class Scenario:
     thrust_limits: Optional[Tuple[float, float]] = None
     """Total thrust [min, max] (N, up); None: not given (``DEFAULT_THRUST_LIMITS``)."""
     faults: Faults = Faults()
+    models: ModelOptions = ModelOptions()
+    """Vehicle model, baseline and sensor chain (core.models)."""
 
     @property
     def sample_time(self) -> float:
@@ -278,7 +285,11 @@ def parse_scenario(data: Any) -> Scenario:
         gamma = tuple(_number(f'gamma[{i}]', g) for i, g in enumerate(gamma))
         if any(g < 0.0 for g in gamma):
             raise ScenarioError(f'gamma: values must be >= 0, got {list(gamma)}')
-    return Scenario(duration=duration, rate_hz=rate_hz,
+    try:
+        models = parse_model_options(data)
+    except OptionError as exc:
+        raise ScenarioError(str(exc)) from exc
+    return Scenario(duration=duration, rate_hz=rate_hz, models=models,
                     setpoint=_profile('setpoint', data['setpoint']),
                     mass=_profile('mass', data['mass'], positive=True),
                     disturbance=_profile('disturbance', data['disturbance']),

@@ -17,11 +17,13 @@ from typing import Optional, Sequence, Tuple
 import numpy as np
 
 from .answers import AnswerRule, DEFAULT_ANSWER_LIMIT, DEFAULT_COMMAND_TIMEOUT
+from .adaptive_law import RobustConfig
 from .augmenter import DEFAULT_GAMMA, MracObaAugmenter
-from .baseline import BaselineController
-from .design import Design, make_design, true_matched_uncertainty
+from .design import Design, true_matched_uncertainty
 from .frames import altitude_to_ned_z, force_up_to_ned
-from .plant import DEFAULT_THRUST_LIMITS, SensorNoise, VerticalPlant
+from .models import (baseline_limits, make_baseline, make_land_detector, make_plant,
+                     SensorChain)
+from .plant import DEFAULT_THRUST_LIMITS, SensorNoise
 from .scenario import Scenario
 from .units import NS_PER_S, ns_to_seconds
 
@@ -92,6 +94,10 @@ class SimulationResult:
     """Whether a u_a (paired with that u_b) was applied, or it counted as 0."""
     counts: dict
     """The answer rule's counts (drops, stale intervals, ...)."""
+    x_measured: Optional[np.ndarray] = None
+    """What the controllers saw [z, w] (N x 2): measurement, after the state filter if any."""
+    landed: Optional[np.ndarray] = None
+    """Land detector's verdict per sample (all False without one): adaptation frozen."""
 
 
 def sample_period_ns(rate_hz: float) -> int:
@@ -102,8 +108,13 @@ def sample_period_ns(rate_hz: float) -> int:
 def _augmenter(scenario: Scenario, design: Design,
                augmenter: Optional[MracObaAugmenter]) -> MracObaAugmenter:
     if augmenter is None:
+        # With the nominal reference model the augmenter sees u_b + m_nom g (core.models):
+        # its thrust limits (RobustConfig's default [0, inf]) move by the same amount.
+        shift = scenario.models.augmenter_input_offset(design)
+        lo, hi = RobustConfig().thrust_limits
         return MracObaAugmenter(design, gamma=scenario.gamma or DEFAULT_GAMMA,
-                                enabled=scenario.adaptation)
+                                enabled=scenario.adaptation,
+                                robust=RobustConfig(thrust_limits=(lo - shift, hi - shift)))
     if scenario.gamma is not None:
         raise ValueError("simulate: the scenario sets 'gamma' but a ready-made augmenter was "
                          'given; build the augmenter with that gamma, or drop the key')
@@ -133,18 +144,22 @@ def simulate(scenario: Scenario, design: Optional[Design] = None,
     silently ignoring either).  The recorded x is the true state; the
     controllers see it with the scenario's noise.
     """
-    design = design or make_design()
+    design = design or scenario.models.design()
+    models = scenario.models
     augmenter = _augmenter(scenario, design, augmenter)
     dt = scenario.sample_time
     period_ns = sample_period_ns(scenario.rate_hz)
     n = scenario.num_samples
-    limits = loop.baseline_thrust_limits
-    baseline = BaselineController(design, *(limits if limits is not None else (None, None)))
+    baseline = make_baseline(models, design, *baseline_limits(models,
+                                                              loop.baseline_thrust_limits))
     thrust_min_up, thrust_max_up = scenario.thrust_limits or DEFAULT_THRUST_LIMITS
-    plant = VerticalPlant(scenario.mass, lambda t: force_up_to_ned(scenario.disturbance(t)),
-                          x0_ned=(altitude_to_ned_z(loop.initial_altitude), 0.0),
-                          substeps=loop.substeps, thrust_min_up=thrust_min_up,
-                          thrust_max_up=thrust_max_up)
+    plant = make_plant(models, scenario.mass, lambda t: force_up_to_ned(scenario.disturbance(t)),
+                       x0_ned=(altitude_to_ned_z(loop.initial_altitude), 0.0),
+                       substeps=loop.substeps, thrust_min_up=thrust_min_up,
+                       thrust_max_up=thrust_max_up)
+    sensors = SensorChain(models, dt, n)
+    detector = make_land_detector(models, design)
+    input_offset = models.augmenter_input_offset(design)
     noise_spec = scenario.noise
     noise = (SensorNoise(noise_spec.altitude_std, noise_spec.vertical_speed_std, noise_spec.seed)
              if noise_spec is not None else SensorNoise())
@@ -159,6 +174,8 @@ def simulate(scenario: Scenario, design: Optional[Design] = None,
     rec_w = np.zeros((n, 5))
     rec_en = np.zeros(n, dtype=bool)
     rec_paired = np.zeros(n, dtype=bool)
+    rec_y = np.zeros((n, 2))
+    rec_landed = np.zeros(n, dtype=bool)
     thrust_applied = None   # total thrust (NED) over the interval that ended at sample k
     for k in range(n):
         t = k * dt
@@ -166,11 +183,19 @@ def simulate(scenario: Scenario, design: Optional[Design] = None,
         while switches and switches[0][0] <= t + 1e-12:
             augmenter.set_enabled(switches.pop(0)[1])
         x = plant.x.copy()
-        y = noise.measure(x)
+        y = sensors.observe(x, noise.measure(x))
         rule.publish(t_ns)
         z_ref = altitude_to_ned_z(scenario.setpoint(t))
         u_b = baseline.step(y, z_ref, dt)
-        out = augmenter.step(y, u_b, dt, thrust_applied_ned=thrust_applied)
+        if detector is not None:
+            # The detector sees the last thrust applied (this sample's u_b at the start).
+            thrust_up = -u_b if thrust_applied is None else -thrust_applied
+            rec_landed[k] = detector.update(thrust_up, -y[1], dt)
+            augmenter.set_frozen(bool(rec_landed[k]))
+        out = augmenter.step(y, u_b + input_offset, dt,
+                             thrust_applied_ned=(None if thrust_applied is None
+                                                 else thrust_applied + input_offset))
+        rec_y[k] = y
         rule.offer_baseline(t_ns, u_b)
         rule.offer_adaptive(t_ns, out.thrust_adaptive)
         applied = rule.select(t_ns)
@@ -194,7 +219,8 @@ def simulate(scenario: Scenario, design: Optional[Design] = None,
     rec['mass'] = np.asarray(scenario.mass(rec['t']), dtype=float)
     rec['disturbance'] = force_up_to_ned(np.asarray(scenario.disturbance(rec['t']), float))
     true_w = true_matched_uncertainty(design, rec['mass'], rec['disturbance'], rec_x,
-                                      rec['thrust_baseline'])
+                                      rec['thrust_baseline'] + input_offset) - input_offset
     return SimulationResult(x=rec_x, x_ref=rec_ref, weights=rec_w, adaptation_enabled=rec_en,
                             true_matched_uncertainty=true_w, adaptive_applied=rec_paired,
-                            counts=dict(rule.counts), **rec)
+                            counts=dict(rule.counts), x_measured=rec_y, landed=rec_landed,
+                            **rec)

@@ -94,7 +94,8 @@ def test_land_detector_takeoff_and_landing():
     hover = 1.51 * GRAVITY
     assert det.landed
     assert det.update(0.5 * hover, 0.0, DT)              # below takeoff share: still landed
-    assert not det.update(1.0 * hover, 0.0, DT)          # hover thrust: in air
+    assert det.update(1.0 * hover, 0.0, DT)              # exactly hover: not yet
+    assert not det.update(1.01 * hover, 0.0, DT)         # above hover: in air
     for _ in range(int(0.9 / DT)):                       # low thrust, still: 0.9 s not yet
         assert not det.update(0.2 * hover, 0.0, DT)
     for _ in range(int(0.2 / DT)):
@@ -102,7 +103,7 @@ def test_land_detector_takeoff_and_landing():
     assert det.landed
     assert not det.update(0.0, 0.6, DT)                   # moving: in air again
     det2 = LandDetector(1.51, LandDetectorParams(trigger_time=0.5))
-    det2.update(hover, 0.0, DT)
+    det2.update(1.1 * hover, 0.0, DT)
     for _ in range(int(0.4 / DT)):
         det2.update(0.1 * hover, 0.0, DT)
     det2.update(0.1 * hover, 0.8, DT)                     # motion resets the timer

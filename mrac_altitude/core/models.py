@@ -1,0 +1,177 @@
+"""
+Which vehicle, baseline and sensors a scenario flies: the scenario keys
+``model``, ``vehicle``, ``baseline``, ``cascade``, ``state_filter`` and
+``land_detector``, and the factories the simulator and the nodes build from them.
+
+    model: linear            # linear (thesis 3.1-3.2, default) | nonlinear (core.vehicle)
+    vehicle: {...}           # nonlinear vehicle parameters (core.vehicle.VehicleParams)
+    baseline: thesis         # thesis (integral state feedback, default) | cascade (PX4-style)
+    cascade: {...}           # cascade gains (core.cascade.CascadeGains)
+    state_filter: {...}      # optional: Kalman filter between sensors and controllers
+    land_detector: {...}     # in-air detection freezing adaptation on the ground;
+                             # default on with the nonlinear model, off with the linear one
+                             # (false / true / a mapping of thresholds)
+    reference_model: thesis  # thesis | nominal; default thesis with the thesis baseline,
+                             # nominal with the cascade
+
+Reference model.  The thesis's reference model Ar = A - Bo K1 (K1 = [60.4,
+21.14]) has no gravity and a spring towards z = 0; its own baseline was designed
+on it.  A user's baseline (the cascade) is designed for the vehicle itself and
+carries a hover-thrust feedforward.  On such a baseline the thesis reference
+model pulls the vehicle away from the setpoint (measured: 1 m setpoint, the
+cascade with MRAC settles at 0.31 m).  ``reference_model: nominal`` makes the
+reference model the nominal vehicle: K1 = 0 and the augmenter fed the baseline
+thrust relative to the nominal hover thrust, u_b + m_nom g (NED).  The ideal
+weights keep the thesis's regressor, W = [m - m_nom, 0, 0, 1 - m/m_nom, d], so
+the nominal vehicle needs u_a = 0 and the augmenter only removes the mismatch.
+"""
+
+from dataclasses import dataclass, field
+from typing import Any, Mapping, Optional
+
+import numpy as np
+
+from .baseline import BaselineController
+from .cascade import CascadeController, CascadeGains
+from .design import Design, GRAVITY, make_design
+from .land_detector import LandDetector, LandDetectorParams
+from .options import OptionError, options_to_dict, parse_options
+from .plant import VerticalPlant
+from .state_filter import accelerometer_noise, StateFilter, StateFilterParams
+from .vehicle import NonlinearVehicle, VehicleParams
+
+MODELS = ('linear', 'nonlinear')
+BASELINES = ('thesis', 'cascade')
+REFERENCE_MODELS = ('thesis', 'nominal')
+MODEL_KEYS = ('model', 'vehicle', 'baseline', 'cascade', 'state_filter', 'land_detector',
+              'reference_model')
+
+
+@dataclass(frozen=True)
+class ModelOptions:
+    """The vehicle model, baseline and sensor chain of a scenario."""
+
+    model: str = 'linear'
+    vehicle: VehicleParams = field(default_factory=VehicleParams)
+    baseline: str = 'thesis'
+    cascade: CascadeGains = field(default_factory=CascadeGains)
+    state_filter: Optional[StateFilterParams] = None
+    land_detector: Optional[LandDetectorParams] = None
+    reference_model: str = 'thesis'
+
+    def design(self) -> Design:
+        """Default design for this reference model (thesis: the thesis's; nominal: K1 = 0)."""
+        return make_design(k1=(0.0, 0.0)) if self.reference_model == 'nominal' else make_design()
+
+    def augmenter_input_offset(self, design: Design) -> float:
+        """Add this to u_b (NED) before the augmenter: m_nom g for the nominal model, else 0."""
+        return design.nominal_mass * GRAVITY if self.reference_model == 'nominal' else 0.0
+
+    def to_dict(self) -> dict:
+        """Scenario keys that reproduce these options (YAML-ready)."""
+        out = {'model': self.model, 'vehicle': options_to_dict(self.vehicle),
+               'baseline': self.baseline, 'reference_model': self.reference_model,
+               'cascade': options_to_dict(self.cascade),
+               'land_detector': (False if self.land_detector is None
+                                 else options_to_dict(self.land_detector))}
+        if self.state_filter is not None:
+            out['state_filter'] = options_to_dict(self.state_filter)
+        return out
+
+
+def parse_model_options(data: Mapping[str, Any]) -> ModelOptions:
+    """Read the model keys of a scenario mapping; OptionError names the key."""
+    model = data.get('model', 'linear')
+    if model not in MODELS:
+        raise OptionError(f'model: must be one of {", ".join(MODELS)}, got {model!r}')
+    baseline = data.get('baseline', 'thesis')
+    if baseline not in BASELINES:
+        raise OptionError(f'baseline: must be one of {", ".join(BASELINES)}, got {baseline!r}')
+    reference = data.get('reference_model', 'nominal' if baseline == 'cascade' else 'thesis')
+    if reference not in REFERENCE_MODELS:
+        raise OptionError(f'reference_model: must be one of {", ".join(REFERENCE_MODELS)}, '
+                          f'got {reference!r}')
+    state_filter = data.get('state_filter')
+    if state_filter is not None and state_filter is not False:
+        state_filter = parse_options('state_filter', {} if state_filter is True
+                                     else state_filter, StateFilterParams)
+    else:
+        state_filter = None
+    detector = data.get('land_detector', model == 'nonlinear')
+    if detector is False or detector is None:
+        detector = None
+    else:
+        detector = parse_options('land_detector', {} if detector is True else detector,
+                                 LandDetectorParams)
+    return ModelOptions(model=model, baseline=baseline, state_filter=state_filter,
+                        vehicle=parse_options('vehicle', data.get('vehicle'), VehicleParams),
+                        cascade=parse_options('cascade', data.get('cascade'), CascadeGains),
+                        land_detector=detector, reference_model=reference)
+
+
+def make_plant(options: ModelOptions, mass, disturbance_ned, x0_ned=(0.0, 0.0),
+               substeps: int = 4, thrust_min_up: float = 0.0,
+               thrust_max_up: float = float('inf')):
+    """Plant of the scenario's model (the nonlinear one starts landed, ignoring x0)."""
+    if options.model == 'nonlinear':
+        return NonlinearVehicle(mass, disturbance_ned, options.vehicle, substeps=substeps)
+    return VerticalPlant(mass, disturbance_ned, x0_ned=x0_ned, substeps=substeps,
+                         thrust_min_up=thrust_min_up, thrust_max_up=thrust_max_up)
+
+
+def baseline_limits(options: ModelOptions, limits: Optional[tuple]) -> tuple:
+    """
+    Thrust limits (N, up, or None) the baseline is told about for its anti-windup.
+
+    ``limits`` are the loop's (LoopConfig.baseline_thrust_limits, None: unclamped);
+    the nonlinear vehicle's baseline always knows the rotors' range.
+    """
+    if options.model == 'nonlinear':
+        return options.vehicle.thrust_min_up, options.vehicle.thrust_max_up
+    return tuple(limits) if limits is not None else (None, None)
+
+
+def make_baseline(options: ModelOptions, design: Design, thrust_min_up: Optional[float],
+                  thrust_max_up: Optional[float]):
+    """Baseline of the scenario: the thesis's integral feedback or the cascade."""
+    if options.baseline == 'cascade':
+        return CascadeController(design, options.cascade, thrust_min_up, thrust_max_up)
+    return BaselineController(design, thrust_min_up=thrust_min_up, thrust_max_up=thrust_max_up)
+
+
+class SensorChain:
+    """
+    What the controllers see of the true state: measurement (noise), then the state filter.
+
+    Without a filter the measurement is passed on.  With one, the altitude
+    measurement and the accelerometer (delta velocity over the last sample plus
+    its seeded noise) feed the filter and its estimate [z, w] is passed on.
+    """
+
+    def __init__(self, options: ModelOptions, dt: float, num_samples: int) -> None:
+        """Chain for a run of num_samples samples dt (s) apart."""
+        self.dt = float(dt)
+        self.filter = (None if options.state_filter is None
+                       else StateFilter(options.state_filter, self.dt))
+        self.accel_noise = (None if options.state_filter is None
+                            else accelerometer_noise(options.state_filter, num_samples))
+        self._last_w: Optional[float] = None
+        self._k = 0
+
+    def observe(self, x_true_ned: np.ndarray, measured_ned: np.ndarray) -> np.ndarray:
+        """Controllers' view [z, w] (NED) of one sample, given true and measured states."""
+        k = self._k
+        self._k += 1
+        if self.filter is None:
+            return measured_ned
+        w = float(x_true_ned[1])
+        accel = 0.0 if self._last_w is None else (w - self._last_w) / self.dt
+        self._last_w = w
+        return self.filter.step(measured_ned[0], accel + self.accel_noise[k])
+
+
+def make_land_detector(options: ModelOptions, design: Design) -> Optional[LandDetector]:
+    """The land detector of the scenario, or None when it is off."""
+    if options.land_detector is None:
+        return None
+    return LandDetector(design.nominal_mass, options.land_detector)
