@@ -1,7 +1,9 @@
 """
-Which vehicle, baseline and sensors a scenario flies: the scenario keys
-``model``, ``vehicle``, ``baseline``, ``cascade``, ``state_filter`` and
-``land_detector``, and the factories the simulator and the nodes build from them.
+Which vehicle, baseline and sensors a scenario flies.
+
+The scenario keys ``model``, ``vehicle``, ``baseline``, ``cascade``,
+``state_filter``, ``land_detector`` and ``reference_model``, and the factories
+the simulator and the nodes build from them.
 
     model: linear            # linear (thesis 3.1-3.2, default) | nonlinear (core.vehicle)
     vehicle: {...}           # nonlinear vehicle parameters (core.vehicle.VehicleParams)
@@ -60,7 +62,7 @@ class ModelOptions:
     reference_model: str = 'thesis'
 
     def design(self) -> Design:
-        """Default design for this reference model (thesis: the thesis's; nominal: K1 = 0)."""
+        """Return the default design for this reference model (thesis: the thesis's; nominal: K1 = 0)."""
         return make_design(k1=(0.0, 0.0)) if self.reference_model == 'nominal' else make_design()
 
     def augmenter_input_offset(self, design: Design) -> float:
@@ -159,7 +161,7 @@ class SensorChain:
         self._k = 0
 
     def observe(self, x_true_ned: np.ndarray, measured_ned: np.ndarray) -> np.ndarray:
-        """Controllers' view [z, w] (NED) of one sample, given true and measured states."""
+        """Return the controllers' view [z, w] (NED) of one sample, given true and measured states."""
         k = self._k
         self._k += 1
         if self.filter is None:
@@ -171,7 +173,7 @@ class SensorChain:
 
 
 def make_land_detector(options: ModelOptions, design: Design) -> Optional[LandDetector]:
-    """The land detector of the scenario, or None when it is off."""
+    """Return the land detector of the scenario, or None when it is off."""
     if options.land_detector is None:
         return None
     return LandDetector(design.nominal_mass, options.land_detector)
