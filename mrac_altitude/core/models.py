@@ -62,7 +62,7 @@ class ModelOptions:
     reference_model: str = 'thesis'
 
     def design(self) -> Design:
-        """Return the default design for this reference model (thesis: the thesis's; nominal: K1 = 0)."""
+        """Return the default design of this reference model (nominal: K1 = 0)."""
         return make_design(k1=(0.0, 0.0)) if self.reference_model == 'nominal' else make_design()
 
     def augmenter_input_offset(self, design: Design) -> float:
@@ -161,7 +161,7 @@ class SensorChain:
         self._k = 0
 
     def observe(self, x_true_ned: np.ndarray, measured_ned: np.ndarray) -> np.ndarray:
-        """Return the controllers' view [z, w] (NED) of one sample, given true and measured states."""
+        """Return what the controllers see, [z, w] (NED), from the true and measured states."""
         k = self._k
         self._k += 1
         if self.filter is None:
