@@ -24,20 +24,23 @@ computed online; ``scalar_metrics`` computes the same from a
 """
 
 from dataclasses import dataclass
-from typing import Dict, List, Optional, Sequence, Tuple
+from typing import Dict, List, Optional, Sequence
 
 import numpy as np
 
-from .augmenter import DEFAULT_GAMMA, discretise_observer
+from .adaptive_law import RobustConfig
+from .answers import DEFAULT_ANSWER_LIMIT
+from .augmenter import DEFAULT_GAMMA, discretise_observer, MracObaAugmenter
 from .cascade import cascade_step, CascadeGains
 from .design import GRAVITY
 from .land_detector import land_detector_step, LandDetectorParams
+from .plant import DEFAULT_THRUST_LIMITS
 from .scenario import Scenario
 from .state_filter import filter_step, kalman_gain
 from .vehicle import rotor_speed_command, vehicle_substep, VehicleParams
 
 METRICS = ('peak_deviation', 'rms_error', 'rms_reference', 'peak_after_step', 'final_error',
-           'max_thrust', 'diverged')
+           'max_thrust', 'diverged', 'fault')
 """Per-run metrics (ENU, SI): see ``scalar_metrics`` for the definitions."""
 
 DIVERGED_ALTITUDE = 1.0e4
@@ -49,12 +52,17 @@ CHUNK_ELEMENTS = 1 << 17
 
 @dataclass(frozen=True)
 class BatchRun:
-    """One run of a batch: a scenario, optional adaptation override and sensor noise."""
+    """One run of a batch: a scenario (its noise included) and optional adaptation override."""
 
     scenario: Scenario
     adaptation: Optional[bool] = None
-    noise: Tuple[float, float, int] = (0.0, 0.0, 0)
-    """(altitude_std m, vertical_speed_std m/s, seed) of core.plant.SensorNoise."""
+
+
+def batch_supported(scenario: Scenario) -> str:
+    """Return why the batch cannot run a scenario ('' when it can): answer faults."""
+    if scenario.faults.active:
+        return 'faults (answer delays and drops) run in the scalar simulator only'
+    return ''
 
 
 @dataclass
@@ -76,7 +84,8 @@ def scalar_metrics(result, scenario: Scenario, metrics_start: float = 3.0) -> Di
     altitude there; peak_after_step: max |altitude - setpoint| from the first
     disturbance step on (NaN without one); final_error: |altitude - setpoint| at
     the end; max_thrust: largest total thrust applied (N, up); diverged: 1.0 if
-    the altitude passed DIVERGED_ALTITUDE or turned non-finite.
+    the altitude passed DIVERGED_ALTITUDE or turned non-finite; fault: 1.0 if
+    the augmenter's fault rule switched adaptation off during the run.
     """
     dev = np.abs(result.x[:, 0] - result.setpoint_z)
     ref = result.x[:, 0] - result.x_ref[:, 0]
@@ -92,7 +101,9 @@ def scalar_metrics(result, scenario: Scenario, metrics_start: float = 3.0) -> Di
             'peak_after_step': float(np.max(dev[after])) if after.any() else float('nan'),
             'final_error': float(dev[-1]),
             'max_thrust': float(np.max(-result.thrust_applied)),
-            'diverged': float(diverged)}
+            'diverged': float(diverged),
+            'fault': float(bool(np.any(result.adaptation_enabled[:-1]
+                                       & ~result.adaptation_enabled[1:])))}
 
 
 class _Profiles:
@@ -161,6 +172,9 @@ def simulate_batch(runs: Sequence[BatchRun], substeps: int = 4, record: bool = F
     for r in runs:
         if (r.scenario.rate_hz, r.scenario.duration) != (first.rate_hz, first.duration):
             raise ValueError('runs of one batch must share rate_hz and duration')
+        why = batch_supported(r.scenario)
+        if why:
+            raise ValueError(f'simulate_batch: {why}')
     with np.errstate(all='ignore'):
         return _simulate(list(runs), substeps, record, metrics_start)
 
@@ -179,8 +193,27 @@ def _simulate(runs: List[BatchRun], substeps: int, record: bool,
     for m in models:
         if m.reference_model not in designs:
             d = m.design()
-            designs[m.reference_model] = (d, discretise_observer(d, dt))
+            shift = m.augmenter_input_offset(d)
+            lo, hi = RobustConfig().thrust_limits
+            robust = RobustConfig(thrust_limits=(lo - shift, hi - shift))
+            # The augmenter simulate builds: its limits and projection bound.
+            aug = MracObaAugmenter(d, robust=robust)
+            designs[m.reference_model] = (d, discretise_observer(d, dt), aug)
     des = [designs[m.reference_model] for m in models]
+    aug_lo = np.array([d[2]._limits_ned[0] for d in des])
+    aug_hi = np.array([d[2]._limits_ned[1] for d in des])
+    clip_lo = np.array([d[2]._clip_ned[0] for d in des])
+    clip_hi = np.array([d[2]._clip_ned[1] for d in des])
+    ua_limit = np.array([d[2].robust.adaptive_thrust_limit for d in des])
+    w_max = np.array([d[2].weight_bound for d in des])
+    proj_eps = np.array([d[2].robust.projection_epsilon for d in des])
+    err_lim = np.array([d[2].robust.error_limit for d in des])
+    applied_share = np.array([d[2].robust.applied_share for d in des])
+    for d in des:
+        rb = d[2].robust
+        if (rb.leakage != 'none' or rb.dead_zone_noise is not None
+                or rb.observer_input != 'applied' or not rb.fault_checks):
+            raise ValueError('simulate_batch: the default RobustConfig changed; update core.batch')
     phi = np.array([d[1][0] for d in des])
     g_u = np.array([d[1][1].ravel() for d in des])
     g_y0 = np.array([d[1][2] for d in des])
@@ -205,8 +238,10 @@ def _simulate(runs: List[BatchRun], substeps: int, record: bool,
     detector = _stack([m.land_detector or LandDetectorParams() for m in models],
                       LandDetectorParams)
     # Thrust limits: linear plant 0 .. inf (simulate's defaults), vehicle its rotor range.
-    plant_lo = np.where(nonlinear, vehicle.thrust_min_up, 0.0)
-    plant_hi = np.where(nonlinear, vehicle.thrust_max_up, np.inf)
+    lin_limits = np.array([r.scenario.thrust_limits or DEFAULT_THRUST_LIMITS for r in runs],
+                          dtype=float)
+    plant_lo = np.where(nonlinear, vehicle.thrust_min_up, lin_limits[:, 0])
+    plant_hi = np.where(nonlinear, vehicle.thrust_max_up, lin_limits[:, 1])
     base_lo = np.where(nonlinear, vehicle.thrust_min_up, -np.inf)     # None -> unbounded
     base_hi = np.where(nonlinear, vehicle.thrust_max_up, np.inf)
 
@@ -219,8 +254,10 @@ def _simulate(runs: List[BatchRun], substeps: int, record: bool,
             accel_rngs.append((i, p.acceleration_noise * p.acceleration_std,
                                np.random.default_rng(p.seed)))
     filt_gain_t = (filt_gain[:, 0], filt_gain[:, 1])
-    noise_std = np.array([r.noise[:2] for r in runs], dtype=float)
-    noise_rngs = [(i, noise_std[i], np.random.default_rng(int(runs[i].noise[2])))
+    noise_spec = [r.scenario.noise for r in runs]
+    noise_std = np.array([(0.0, 0.0) if ns is None else (ns.altitude_std, ns.vertical_speed_std)
+                          for ns in noise_spec], dtype=float)
+    noise_rngs = [(i, noise_std[i], np.random.default_rng(int(noise_spec[i].seed)))
                   for i in np.nonzero(np.any(noise_std != 0.0, axis=1))[0]]
     # The draws of each run's generators come chunk by chunk, in the order the scalar
     # simulator draws them (core.plant.SensorNoise, core.state_filter.accelerometer_noise).
@@ -251,6 +288,9 @@ def _simulate(runs: List[BatchRun], substeps: int, record: bool,
     last_y = np.zeros((N, 2))
     last_ub = np.zeros(N)
     weights = np.zeros((N, 5))
+    started = np.zeros(N, dtype=bool)
+    last_matched = np.zeros(N)
+    last_u = np.zeros(N)
     hover_up = m_nom * GRAVITY
 
     peak = np.zeros(N)
@@ -260,6 +300,7 @@ def _simulate(runs: List[BatchRun], substeps: int, record: bool,
     peak_step = np.full(N, np.nan)
     max_thrust = np.full(N, -np.inf)
     diverged = np.zeros(N, dtype=bool)
+    faulted = np.zeros(N, dtype=bool)
     trace = np.zeros((n, N, 2)) if record else None
 
     plant_t = 0.0
@@ -339,30 +380,78 @@ def _simulate(runs: List[BatchRun], substeps: int, record: bool,
             low_time = lt_new
             frozen = detected & landed
 
-        # MRAC-OBA augmenter.
+        # MRAC-OBA augmenter (core.augmenter with the default RobustConfig, no switching).
         ub_in = u_b + offset
         y = np.stack((y0, y1), axis=1)
         f = np.stack((np.full(N, GRAVITY), y0, y1, ub_in, np.ones(N)), axis=1)
-        if k == 0:
-            x_ref = y.copy()
-        else:
-            dy = y - last_y
-            x_ref = (_bmv(phi, x_ref) + g_u * last_ub[:, None] + _bmv(g_y0, last_y)
-                     + _bmv(g_y1, dy))
-            error = y - x_ref
-            gf = np.where((enabled & ~frozen)[:, None], gamma, 0.0) * f
-            kappa = dt * _bdot(f, gf) * pbo_ge
-            e_p = _bdot(error, pbo)
-            step = dt * gf * e_p[:, None] / (1.0 + kappa)[:, None]
-            weights = np.where(enabled[:, None], weights + step, weights)
+        applied_in = (last_u + offset) - last_ub
+        matched_input = np.where(started, applied_share * (applied_in + last_matched), 0.0)
+        advanced = (_bmv(phi, x_ref) + g_u * last_ub[:, None] + _bmv(g_y0, last_y)
+                    + _bmv(g_y1, y - last_y))
+        advanced = np.where((matched_input != 0.0)[:, None],
+                            advanced + g_e * matched_input[:, None], advanced)
+        x_ref = np.where(started[:, None], advanced, y)
+        error = y - x_ref
         matched = _bdot(weights, f)
-        u_a = np.where(enabled, -matched, 0.0)
+        adapting = started & enabled & ~frozen
+        raw = -matched
+        total = ub_in + raw
+        push = np.where((total > aug_hi) | (raw > ua_limit), 1.0,
+                        np.where((total < aug_lo) | (raw < -ua_limit), -1.0, 0.0))
+        if adapting.any():
+            gf = gamma * f
+            fgf = _bdot(f, gf)
+            kappa = dt * fgf * pbo_ge
+            s_err = _bdot(error, pbo)
+            scale = dt / (1.0 + kappa)
+            new = weights + (scale * s_err)[:, None] * gf
+            change = _bdot(f, new - weights)
+            hedge = (push != 0.0) & (fgf > 0.0) & (-change * push > 0.0)
+            new = np.where(hedge[:, None], new - gf * (change / fgf)[:, None], new)
+            step = new - weights
+            norm2 = _bdot(weights, weights)
+            p_proj = ((1.0 + proj_eps) * norm2 - w_max ** 2) / (proj_eps * w_max ** 2)
+            outward = _bdot(weights, step)
+            g_grad = gamma * weights
+            outer = (p_proj > 0.0) & (outward > 0.0)
+            step = np.where(outer[:, None], step - np.minimum(p_proj, 1.0)[:, None] * g_grad
+                            * (outward / _bdot(weights, g_grad))[:, None], step)
+            new = weights + step
+            norm = np.sqrt(_bdot(new, new))
+            new = np.where((norm > w_max)[:, None], new * (w_max / norm)[:, None], new)
+            weights = np.where(adapting[:, None], new, weights)
+            matched = np.where(adapting, _bdot(weights, f), matched)
+            raw = -matched
+        total = ub_in + raw
+        u_a = np.where(total > clip_hi, clip_hi - ub_in, np.where(total < clip_lo,
+                                                                  clip_lo - ub_in, raw))
+        u_a = np.clip(u_a, -ua_limit, ua_limit)
+        u_a = np.where(enabled, u_a, 0.0)
+        fault = (~np.isfinite(error).all(axis=1) | ~np.isfinite(weights).all(axis=1)
+                 | ~np.isfinite(raw) | (np.abs(error[:, 0]) > err_lim[:, 0])
+                 | (np.abs(error[:, 1]) > err_lim[:, 1])
+                 | (np.sqrt(_bdot(weights, weights)) > w_max * (1.0 + 1e-9)))
+        if fault.any():
+            # The fault rule: initial weights, adaptation off for good, observer restarted.
+            enabled = enabled & ~fault
+            weights = np.where(fault[:, None], 0.0, weights)
+            u_a = np.where(fault, 0.0, u_a)
+            matched = np.where(fault, _bdot(weights, f), matched)
+        faulted |= fault
+        started = ~fault
         last_y = y
         last_ub = ub_in
+        last_matched = matched
 
         # Thrust limits and plant.
+        # The answer rule without faults applies both answers of this sample, unless one
+        # is beyond its plausibility limit (only diverging runs get there: flagged).
+        implausible = (~(np.abs(u_b) <= DEFAULT_ANSWER_LIMIT)
+                       | ~(np.abs(u_a) <= DEFAULT_ANSWER_LIMIT))
+        diverged |= implausible
         u = np.clip(u_b + u_a, -plant_hi, -plant_lo)
         last_thrust_up = -u
+        last_u = u
 
         # Metrics and recording at this sample (true state).
         dev = np.abs(z - z_sp)
@@ -422,5 +511,6 @@ def _simulate(runs: List[BatchRun], substeps: int, record: bool,
         'final_error': final_dev,
         'max_thrust': max_thrust,
         'diverged': diverged.astype(float),
+        'fault': faulted.astype(float),
     }
     return BatchResult(metrics=metrics, t=np.arange(n) * dt, x=trace)

@@ -16,8 +16,8 @@ from typing import Optional, Sequence, Tuple
 
 import numpy as np
 
-from .answers import AnswerRule, DEFAULT_ANSWER_LIMIT, DEFAULT_COMMAND_TIMEOUT
 from .adaptive_law import RobustConfig
+from .answers import AnswerRule, DEFAULT_ANSWER_LIMIT, DEFAULT_COMMAND_TIMEOUT
 from .augmenter import DEFAULT_GAMMA, MracObaAugmenter
 from .design import Design, true_matched_uncertainty
 from .frames import altitude_to_ned_z, force_up_to_ned

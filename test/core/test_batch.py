@@ -1,7 +1,8 @@
 """The vectorised batch simulator equals the scalar simulate, run by run."""
 
+import dataclasses
+
 from mrac_altitude.core.batch import BatchRun, scalar_metrics, simulate_batch
-from mrac_altitude.core.plant import SensorNoise
 from mrac_altitude.core.scenario import parse_scenario
 from mrac_altitude.core.simulation import simulate
 import numpy as np
@@ -28,9 +29,12 @@ def random_runs(count: int, seed: int, duration: float = 4.0) -> list:
             data['vehicle'] = {'rotor_time_constant': float(rng.uniform(0.01, 0.05))}
         if i % 6 == 5:
             data['land_detector'] = {'trigger_time': 0.2}
-        noise = ((float(rng.uniform(0.0, 0.01)), float(rng.uniform(0.0, 0.05)), i)
-                 if i % 4 == 0 else (0.0, 0.0, 0))
-        runs.append(BatchRun(parse_scenario(data), adaptation=bool(i % 7), noise=noise))
+        if i % 4 == 0:
+            data['noise'] = {'altitude_std': float(rng.uniform(0.0, 0.01)),
+                             'vertical_speed_std': float(rng.uniform(0.0, 0.05)), 'seed': i}
+        if i % 5 == 2:
+            data['thrust_limits'] = [0.0, float(rng.uniform(40.0, 80.0))]
+        runs.append(BatchRun(parse_scenario(data), adaptation=bool(i % 7)))
     return runs
 
 
@@ -38,7 +42,7 @@ def test_twenty_random_draws_equal_the_scalar_simulator():
     runs = random_runs(20, seed=11)
     batch = simulate_batch(runs, record=True)
     for i, run in enumerate(runs):
-        scalar = simulate(run.scenario, adaptation=run.adaptation, noise=SensorNoise(*run.noise))
+        scalar = simulate(dataclasses.replace(run.scenario, adaptation=run.adaptation))
         assert np.max(np.abs(scalar.x - batch.x[:, i, :])) <= 1e-9, f'run {i}'
         metrics = scalar_metrics(scalar, run.scenario)
         for name, value in metrics.items():
