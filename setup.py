@@ -15,6 +15,7 @@ setup(
         ('share/' + package_name, ['package.xml']),
         ('share/' + package_name + '/config', glob('config/*.yaml')),
         ('share/' + package_name + '/config/scenarios', glob('config/scenarios/*.yaml')),
+        ('share/' + package_name + '/config/campaigns', glob('config/campaigns/*.yaml')),
         ('share/' + package_name + '/launch', glob('launch/*.launch.py')),
     ],
     install_requires=['setuptools'],
@@ -34,6 +35,7 @@ setup(
             'analyze = mrac_altitude.tools.analyze:main',
             'bringup = mrac_altitude.tools.bringup:main',
             'demo = mrac_altitude.tools.demo:main',
+            'campaign = mrac_altitude.tools.campaign:main',
         ],
     },
 )
