@@ -82,7 +82,7 @@ def third_party_imports(files: Iterable[Path], local: Set[str] = frozenset()) ->
 
 
 def package_files():
-    """The installed Python code: the package and the launch files."""
+    """Return the installed Python code: the package and the launch files."""
     return sorted((ROOT / PACKAGE).rglob('*.py')) + sorted((ROOT / 'launch').glob('*.py'))
 
 
