@@ -40,6 +40,7 @@ from typing import Dict, List, Optional
 
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import WrenchStamped
+from mrac_altitude.core.units import NS_PER_S, seconds_to_ns
 from mrac_altitude.nodes.main import run
 from mrac_altitude.ros import messages as msgs, qos, topics
 from nav_msgs.msg import Odometry
@@ -50,7 +51,6 @@ REPO = Path(__file__).resolve().parents[1]
 DOC = REPO / 'docs' / 'BENCHMARKS.md'
 BEGIN = '<!-- loop_latency results: begin -->'
 END = '<!-- loop_latency results: end -->'
-NS = 1_000_000_000
 WARMUP_S = 2.0
 DRAIN_S = 0.5
 TOPICS = (topics.STATE, topics.THRUST_BASELINE, topics.THRUST_ADAPTIVE)
@@ -109,16 +109,16 @@ class Observer(Node):
                                              self.count_publishers(topic))
         if self.phase == 'discovery' and len(self.first_ns) == len(TOPICS):
             self.phase = 'warmup'
-            self.window[0] = now + int(WARMUP_S * NS)
+            self.window[0] = now + seconds_to_ns(WARMUP_S)
         elif self.phase == 'warmup' and now >= self.window[0]:
             self.phase = 'measure'
             self.window[0] = now
             self._say('START')
-        elif self.phase == 'measure' and now >= self.window[0] + int(self.seconds * NS):
+        elif self.phase == 'measure' and now >= self.window[0] + seconds_to_ns(self.seconds):
             self.phase = 'drain'
             self.window[1] = now
             self._say('END')
-        elif self.phase == 'drain' and now >= self.window[1] + int(DRAIN_S * NS):
+        elif self.phase == 'drain' and now >= self.window[1] + seconds_to_ns(DRAIN_S):
             with open(self.out, 'w') as f:
                 json.dump({'window': self.window, 'seq_gaps': self.seq_gaps,
                            'publishers': self.pub_counts,
@@ -243,7 +243,7 @@ def run_once(kind: str, rate: float, seconds: float, env: dict, work: Path) -> d
 # --- analysis ----------------------------------------------------------------------
 def analyse(raw: dict, rate: float) -> dict:
     """Compute latency percentiles (ms), missed samples and rates from the observer's records."""
-    period_ns = NS / rate
+    period_ns = NS_PER_S / rate
     arr = {t: {int(k): v for k, v in raw['arrivals'][t]} for t in TOPICS}
     start, end = raw['window']
     stamps = np.array(sorted(arr[topics.STATE]), dtype=np.int64)
@@ -264,7 +264,7 @@ def analyse(raw: dict, rate: float) -> dict:
     missed = lost | ((both - stamps) > period_ns)
     res = {
         'samples': int(stamps.size),
-        'state_hz': stamps.size / ((end - start) / NS),
+        'state_hz': stamps.size / ((end - start) / NS_PER_S),
         'p50': q(lat[ok], 50), 'p99': q(lat[ok], 99),
         'max': float(lat[ok].max()) if ok.any() else nan,
         'p99_rx': q(((both_rx - stamps) / 1e6)[ok & (both_rx > 0)], 99),

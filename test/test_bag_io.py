@@ -2,6 +2,7 @@
 
 from pathlib import Path
 
+from mrac_altitude.core.units import NS_PER_S
 from mrac_altitude.io.bags import (BagContentError, BagReadError, load_flight, summarise)
 from mrac_altitude.io.csvlog import read_csv
 from mrac_altitude.tools import simulate
@@ -38,7 +39,7 @@ def make_csv(tmp_path: Path, adaptation: str = 'on') -> Path:
 
 # --- rosbags messages ---------------------------------------------------------
 def _t(ns: int):
-    return TS.types['builtin_interfaces/msg/Time'](sec=ns // 10**9, nanosec=ns % 10**9)
+    return TS.types['builtin_interfaces/msg/Time'](sec=ns // NS_PER_S, nanosec=ns % NS_PER_S)
 
 
 def _header(ns: int, frame: str = 'odom'):
@@ -120,7 +121,7 @@ def write_bag(path: Path, records, storage: str = 'mcap') -> Path:
 
 def flight_records(cols, ns: str = ''):
     """Return the bag records of a simulated flight as the nodes would publish them (ENU)."""
-    stamps = T0_NS + np.round(np.asarray(cols['t']) * 1e9).astype(np.int64)
+    stamps = T0_NS + np.round(np.asarray(cols['t']) * NS_PER_S).astype(np.int64)
     recs = []
     last_sp = last_on = None
     for k, s in enumerate(int(x) for x in stamps):

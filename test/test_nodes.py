@@ -12,6 +12,7 @@ from geometry_msgs.msg import WrenchStamped
 from mrac_altitude.core.frames import ned_z_to_altitude
 from mrac_altitude.core.scenario import load_scenario
 from mrac_altitude.core.simulation import simulate
+from mrac_altitude.core.units import ns_to_seconds
 from mrac_altitude.ros import messages as msgs, qos, topics
 from nav_msgs.msg import Odometry
 import numpy as np
@@ -147,7 +148,7 @@ def test_lockstep_reproduces_the_offline_simulator(loop):
     altitude = np.array([by_stamp[s] for s in stamps])
     expected = ned_z_to_altitude(offline.x[:, 0])
     assert np.max(np.abs(altitude - expected)) < 1e-6
-    assert np.isclose(1e-9 * (stamps[1] - stamps[0]), 0.004)
+    assert np.isclose(ns_to_seconds(stamps[1] - stamps[0]), 0.004)
     assert procs.procs[0].returncode == 0
 
 

@@ -129,7 +129,7 @@ def test_every_message_is_in_the_bag_after_a_signal(procs, pub, domain, tmp_path
                                                  'augmenter/adaptation_enabled')}
     msgtype, state = topics[f'{ns}/state']
     assert msgtype == 'nav_msgs/msg/Odometry' and len(state) == N
-    assert [m.header.stamp.sec * 10**9 + m.header.stamp.nanosec for _, m in state] == \
+    assert [msgs.stamp_to_ns(m.header.stamp) for _, m in state] == \
         [stamp(k) for k in range(N)]
     assert [m.pose.pose.position.z for _, m in state] == pytest.approx([0.01 * k
                                                                         for k in range(N)])
@@ -178,7 +178,7 @@ def test_sigterm_mid_stream_leaves_a_readable_bag(procs, pub, domain, tmp_path):
         k += 1
     assert rec.wait(10.0) == 0
     state = read_bag(bag)['/state'][1]
-    stamps = [m.header.stamp.sec * 10**9 + m.header.stamp.nanosec for _, m in state]
+    stamps = [msgs.stamp_to_ns(m.header.stamp) for _, m in state]
     assert len(state) > 50 and stamps == sorted(set(stamps))
     assert 'Traceback' not in (tmp_path / 'recorder0.log').read_text()
 

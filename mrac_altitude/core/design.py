@@ -32,10 +32,21 @@ GRAVITY = 9.81
 """Gravity acceleration (m/s^2) as used in the thesis's regressor."""
 
 THESIS_NOMINAL_MASS = 1.510
+"""m_nom (kg), eq. 3.21."""
 THESIS_K1 = (60.4, 21.14)
+"""K1 = [k_z, k_w] (N/m, N s/m), eq. 3.20."""
 THESIS_K2 = 1.0
+"""K2, stated below eq. 3.23."""
 THESIS_OBSERVER_GAIN = ((40.0, -40.0), (1.0, 146.0))
+"""L as printed, eq. 3.23 (its poles are -56.19 and -143.81: docs/THESIS.md)."""
+THESIS_OBSERVER_POLES = (-40.0, -160.0)
+"""The observer poles the thesis states (eq. 3.22); used only when asked to place them."""
+THESIS_LYAPUNOV_Q = ((1.0, 0.0), (0.0, 1.0))
+"""Q = I, the thesis's choice for eq. 3.30."""
 THESIS_BASELINE_POLES = (-5.0, -10.0, -20.0)
+"""Closed-loop poles of the baseline on the reference model (section 4.1)."""
+THESIS_BASELINE_GAINS = (468.1, 31.71, 1510.0)
+"""Kt that THESIS_BASELINE_POLES give (eq. 4.8 prints 31.7), to 4 significant digits."""
 
 REGRESSOR_LABELS = ('g', 'z', 'w', 'u_b', '1')
 """Order of the regressor f = [g, z, w, u_b, 1] and of the weights (3.16)."""
@@ -175,7 +186,8 @@ def make_design(nominal_mass: float = THESIS_NOMINAL_MASS,
         raise DesignError('Ar - L C is not Hurwitz: observer poles '
                           f'{np.round(obs_poles, 4).tolist()}')
 
-    Q = np.eye(2) if lyapunov_q is None else _finite_array('lyapunov_q', lyapunov_q, (2, 2))
+    Q = _finite_array('lyapunov_q', THESIS_LYAPUNOV_Q if lyapunov_q is None else lyapunov_q,
+                      (2, 2))
     if not np.allclose(Q, Q.T) or np.any(np.linalg.eigvalsh(0.5 * (Q + Q.T)) <= 0.0):
         raise DesignError(f'lyapunov_q must be symmetric positive definite, got {Q.tolist()}')
     P = solve_continuous_lyapunov(F.T, -Q)

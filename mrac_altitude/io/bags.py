@@ -23,6 +23,7 @@ from ..core.design import make_design, WEIGHT_COLUMNS
 from ..core.design import true_matched_uncertainty as design_matched_uncertainty
 from ..core.frames import (altitude_to_ned_z, force_up_to_ned, ned_to_force_up,
                            vertical_speed_to_ned_w)
+from ..core.units import NS_PER_S, ns_to_seconds
 from ..ros.topics import (ADAPTATION_ENABLED, DISTURBANCE_ESTIMATE, PLANT_DISTURBANCE,
                           PLANT_MASS, REFERENCE, SETPOINT, STATE, THRUST_ADAPTIVE,
                           THRUST_BASELINE, THRUST_TOTAL, TOPIC_TYPES, WEIGHTS)
@@ -237,7 +238,7 @@ def _choose_namespace(topics: Dict[str, TopicSummary]) -> Optional[str]:
 
 
 def _stamp_ns(msg) -> int:
-    return int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
+    return int(msg.header.stamp.sec) * NS_PER_S + int(msg.header.stamp.nanosec)
 
 
 _EXTRACT = {
@@ -375,7 +376,7 @@ def _columns(rows: Dict[str, List[tuple]], state_rx: List[tuple]) -> Dict[str, n
     rx_by_stamp = dict(reversed(state_rx))     # first reception of a stamp
     st_rx = np.array([rx_by_stamp[int(s)] for s in st_t], dtype=np.int64)
     cols: Dict[str, np.ndarray] = {
-        't': (st_t - st_t[0]) * 1e-9,
+        't': ns_to_seconds(st_t - st_t[0]),
         'altitude': st_v[:, 0],
         'vertical_speed': st_v[:, 1],
     }

@@ -23,6 +23,7 @@ from ..core.augmenter import DEFAULT_GAMMA, MracObaAugmenter, ON_DISABLE_MODES
 from ..core.design import DesignError
 from ..core.frames import (force_up_to_ned, ned_to_force_up, state_enu_to_ned,
                            state_ned_to_enu)
+from ..core.units import ns_to_seconds, seconds_to_ns
 from ..ros import messages as msgs, qos, topics
 from ..ros.health import Health
 from ..ros.params import current_values, declare, declare_design, design_from, DESIGN_PARAMETERS
@@ -71,7 +72,7 @@ class AugmenterNode(Node):
             on_disable=p('on_disable').value, enabled=p('adaptation_enabled').value,
             initial_weights=p('initial_weights').value)
         self._warm_up()
-        self.gate = msgs.StampGate(int(p('max_future').value * 1e9))
+        self.gate = msgs.StampGate(seconds_to_ns(p('max_future').value))
         self.pending_state: Dict[int, tuple] = {}
         self.pending_baseline: Dict[int, float] = {}
         self.last_answer: Optional[tuple] = None
@@ -127,7 +128,7 @@ class AugmenterNode(Node):
         if 'on_disable' in changes:
             self.augmenter.on_disable = changes['on_disable']
         if 'max_future' in changes:
-            self.gate.max_future_ns = int(changes['max_future'] * 1e9)
+            self.gate.max_future_ns = seconds_to_ns(changes['max_future'])
         if 'adaptation_enabled' in changes:
             enabled = bool(changes['adaptation_enabled'])
             if enabled != self.augmenter.enabled:
@@ -174,7 +175,7 @@ class AugmenterNode(Node):
 
     def _step(self, t_ns: int, altitude: float, speed: float, thrust_baseline_up: float) -> None:
         last = self.gate.last_ns
-        dt = 0.0 if last is None else 1e-9 * (t_ns - last)
+        dt = 0.0 if last is None else ns_to_seconds(t_ns - last)
         if last is not None and dt > self.get_parameter('state_timeout').value:
             self.health.count('state_gaps')
             self.augmenter.reset()      # restart the observer at y; weights kept

@@ -18,6 +18,7 @@ from .main import run
 from ..core.baseline import BaselineController
 from ..core.design import DesignError
 from ..core.frames import altitude_to_ned_z, ned_to_force_up, state_enu_to_ned
+from ..core.units import ns_to_seconds, seconds_to_ns
 from ..ros import messages as msgs, qos, topics
 from ..ros.health import Health
 from ..ros.params import current_values, declare, declare_design, design_from, DESIGN_PARAMETERS
@@ -72,7 +73,7 @@ class BaselineNode(Node):
         return list(DESIGN_PARAMETERS) + ['thrust_limits_enabled', 'thrust_min', 'thrust_max']
 
     def _ns(self, name: str) -> int:
-        return int(self.get_parameter(name).value * 1e9)
+        return seconds_to_ns(self.get_parameter(name).value)
 
     @staticmethod
     def _make_controller(values: dict) -> BaselineController:
@@ -98,7 +99,7 @@ class BaselineNode(Node):
             if p.name == 'setpoint':
                 self.setpoint = float(p.value)
             elif p.name == 'max_future':
-                self.state_gate.max_future_ns = int(p.value * 1e9)
+                self.state_gate.max_future_ns = seconds_to_ns(p.value)
         return SetParametersResult(successful=True, reason='')
 
     # --- topics -------------------------------------------------------------------
@@ -123,7 +124,7 @@ class BaselineNode(Node):
                 self.pub_thrust.publish(msgs.make_force(*self.last_answer, topics.BODY_FRAME))
             return
         last = self.state_gate.last_ns
-        dt = 0.0 if last is None else 1e-9 * (t_ns - last)
+        dt = 0.0 if last is None else ns_to_seconds(t_ns - last)
         if dt > self.get_parameter('state_timeout').value:
             self.health.count('state_gaps')
             dt = 0.0

@@ -32,14 +32,15 @@ from ..core.frames import (altitude_to_ned_z, force_up_to_ned, ned_to_force_up,
                            state_ned_to_enu)
 from ..core.plant import SensorNoise, VerticalPlant
 from ..core.scenario import load_scenario, Profile, Scenario, ScenarioError
+from ..core.units import NS_PER_S, seconds_to_ns
 from ..ros import messages as msgs, qos, topics
 from ..ros.health import Health
 from ..ros.params import declare, default_scenario_path
 
-NS = 1_000_000_000
-LOCKSTEP_T0_NS = NS
-HISTORY = 20
+LOCKSTEP_T0_NS = NS_PER_S
 """Lockstep sim time starts at 1 s, so no sample has an unstamped message's zero stamp."""
+HISTORY = 20
+"""How many of the newest u_b and of the newest u_a answers are kept (by stamp) to pair them."""
 
 
 class PlantNode(Node):
@@ -102,8 +103,8 @@ class PlantNode(Node):
         p = self.get_parameter
         self.scenario = self._load(p('scenario').value)
         self.rate_hz = self.scenario.rate_hz if self.scenario else p('rate_hz').value
-        self.period_ns = int(round(NS / self.rate_hz))
-        self.dt = self.period_ns / NS
+        self.period_ns = int(round(NS_PER_S / self.rate_hz))
+        self.dt = self.period_ns / NS_PER_S
         mass = self.scenario.mass if self.scenario else Profile([0.0], [p('mass').value])
         disturbance = self.scenario.disturbance if self.scenario else Profile([0.0], [0.0])
         self.setpoint_profile = self.scenario.setpoint if self.scenario else None
@@ -229,7 +230,7 @@ class PlantNode(Node):
         t = self.k * self.dt
         if self.pub_clock is not None and t_ns >= self.next_clock_ns:
             self.pub_clock.publish(Clock(clock=msgs.ns_to_stamp(t_ns)))
-            self.next_clock_ns = t_ns + int(self.get_parameter('clock_period').value * NS)
+            self.next_clock_ns = t_ns + seconds_to_ns(self.get_parameter('clock_period').value)
         if not repeat:
             self.measured = self.noise.measure(self.plant.x)
         if self.setpoint_profile is not None and self.get_parameter('publish_setpoint').value:
@@ -255,7 +256,7 @@ class PlantNode(Node):
         is missing or older than command_timeout it counts as 0 and u_b alone is
         used (held when stale).
         """
-        timeout_ns = int(self.get_parameter('command_timeout').value * NS)
+        timeout_ns = seconds_to_ns(self.get_parameter('command_timeout').value)
         pairs = [t for t in self.history_b if t in self.history_a and t <= t_ns]
         paired = max(pairs) if pairs else None
         u_a_stale = paired is None or t_ns - paired > timeout_ns

@@ -29,6 +29,7 @@ from rosbags.typesys import get_types_from_msg, get_typestore, Stores
 from std_msgs.msg import Bool
 
 from .main import NodeStartError, run
+from ..core.units import NS_PER_S
 from ..ros.qos import LATCHED_QOS, LOOP_QOS, TOPIC_QOS
 from ..ros.topics import RECORDER_READY, TOPIC_TYPES
 
@@ -49,8 +50,7 @@ def default_output(now: Optional[datetime.datetime] = None) -> str:
 
 
 def _qos_time(duration) -> QosTime:
-    ns = int(duration.nanoseconds)
-    return QosTime(ns // 1_000_000_000, ns % 1_000_000_000)
+    return QosTime(*divmod(int(duration.nanoseconds), NS_PER_S))
 
 
 def qos_to_rosbags(q: QoSProfile) -> Qos:

@@ -18,10 +18,11 @@ import sys
 from typing import Dict, List, Optional, Sequence, Tuple
 
 from ..core.analysis import analyse_flight
-from ..io.bags import BagError, load_flight, THRUST_BASELINE
+from ..io.bags import BagError, load_flight
 from ..io.csvlog import CsvFormatError, read_csv
+from ..ros.topics import SETPOINT, THRUST_BASELINE
 
-REQUIRED_BAG_TOPICS = ('altitude_setpoint', THRUST_BASELINE)
+REQUIRED_BAG_TOPICS = (SETPOINT, THRUST_BASELINE)
 """Besides the state: the topics without which a bag cannot be analysed."""
 PROGRESS_MIN_MESSAGES = 2000
 """Bags with at least this many messages to read report progress on stderr."""

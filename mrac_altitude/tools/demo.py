@@ -24,6 +24,7 @@ from typing import List, Optional
 
 from . import analyze, bringup
 from ..io.bags import summarise
+from ..ros import topics
 from ..ros.paths import share_file
 
 
@@ -54,8 +55,8 @@ def main(args: Optional[List[str]] = None) -> int:
         summary = summarise(bag)
         # One message per sample on every per-sample topic (thrust/total: one per
         # interval, so one fewer); setpoint and adaptation state come on change.
-        on_change = ('/diagnostics', 'altitude_setpoint', 'adaptation_enabled')
-        counts = {t: s.iterated + t.endswith('thrust/total')
+        on_change = (topics.DIAGNOSTICS, topics.SETPOINT, topics.ADAPTATION_ENABLED)
+        counts = {t: s.iterated + t.endswith(topics.THRUST_TOTAL)
                   for t, s in summary.topics.items() if not t.endswith(on_change)}
         if len(set(counts.values())) > 1:
             print(f'demo: warning: the bag is incomplete: {counts}', file=sys.stderr)
