@@ -113,6 +113,34 @@ def _finite_array(name: str, value, shape: tuple) -> np.ndarray:
     return arr
 
 
+def _pole_list(poles: np.ndarray) -> list:
+    """Poles as plain numbers for messages: floats when real, complex otherwise."""
+    return [float(p.real) if p.imag == 0.0 else complex(p) for p in poles]
+
+
+def _desired_poles(name: str, value, count: int, max_repeat: int) -> np.ndarray:
+    """Check poles to be placed; DesignError saying which rule they break."""
+    try:
+        poles = np.asarray(value, dtype=complex).ravel()
+    except (TypeError, ValueError) as exc:
+        raise DesignError(f'{name} must be numeric, got {value!r}') from exc
+    if poles.shape != (count,) or not np.all(np.isfinite(poles)):
+        raise DesignError(f'{name} must be {count} finite values, got {value!r}')
+    if np.any(poles.real >= 0.0):
+        raise DesignError(f'{name} must have negative real parts, got {_pole_list(poles)}')
+    if any(np.count_nonzero(poles == p) != np.count_nonzero(poles == p.conjugate())
+           for p in poles):
+        raise DesignError(f'{name}: complex poles must come in conjugate pairs, got '
+                          f'{_pole_list(poles)}')
+    repeated = [p for p in _pole_list(np.unique(poles))
+                if np.count_nonzero(poles == p) > max_repeat]
+    if repeated:
+        times = 'once' if max_repeat == 1 else f'{max_repeat} times'
+        raise DesignError(f'{name} must be distinct: {repeated} repeated (placement with '
+                          f'{max_repeat} input(s) puts a pole at most {times})')
+    return poles
+
+
 def _sorted_poles(poles: np.ndarray) -> np.ndarray:
     return np.array(sorted(np.asarray(poles), key=lambda p: (p.real, p.imag)))
 
@@ -135,7 +163,9 @@ def make_design(nominal_mass: float = THESIS_NOMINAL_MASS,
 
     Raises DesignError naming the failed check: non-positive mass, (A, Bo) not
     controllable, (Ar, C) not observable, Ar - L C not Hurwitz, P not symmetric
-    positive definite, or poles that cannot be placed.
+    positive definite, or poles to place that are not the right number of
+    finite values, not in the left half-plane, complex without their conjugate,
+    or repeated where the single-input baseline can place each pole only once.
     """
     try:
         m_nom = float(nominal_mass)
@@ -166,12 +196,7 @@ def make_design(nominal_mass: float = THESIS_NOMINAL_MASS,
     if observer_gain is not None and observer_poles is not None:
         raise DesignError('give either observer_gain or observer_poles, not both')
     if observer_poles is not None:
-        poles = np.asarray(observer_poles, dtype=complex).ravel()
-        if poles.shape != (2,) or not np.all(np.isfinite(poles)):
-            raise DesignError(f'observer_poles must be two finite values, got {observer_poles!r}')
-        if np.any(poles.real >= 0.0):
-            raise DesignError('observer_poles must have negative real parts, got '
-                              f'{poles.tolist()}')
+        poles = _desired_poles('observer_poles', observer_poles, 2, max_repeat=C.shape[0])
         try:
             L = place_poles(Ar.T, C.T, poles).gain_matrix.T
         except (ValueError, np.linalg.LinAlgError) as exc:
@@ -202,17 +227,11 @@ def make_design(nominal_mass: float = THESIS_NOMINAL_MASS,
     if baseline_gains is not None:
         Kt = _finite_array('baseline_gains', baseline_gains, (3,))
     else:
-        bp = np.asarray(baseline_poles, dtype=complex).ravel()
-        if bp.shape != (3,) or not np.all(np.isfinite(bp)):
-            raise DesignError('baseline_poles must be three finite values, got '
-                              f'{baseline_poles!r}')
-        if np.any(bp.real >= 0.0):
-            raise DesignError(f'baseline_poles must have negative real parts, got {bp.tolist()}')
+        bp = _desired_poles('baseline_poles', baseline_poles, 3, max_repeat=B1.shape[1])
         try:
             Kt = place_poles(A1, B1, bp).gain_matrix.ravel()
         except (ValueError, np.linalg.LinAlgError) as exc:
-            raise DesignError(f'baseline_poles cannot be placed '
-                              f'(single input: poles must be distinct): {exc}') from exc
+            raise DesignError(f'baseline_poles cannot be placed: {exc}') from exc
     closed = _sorted_poles(np.linalg.eigvals(A1 - B1 @ Kt.reshape(1, 3)))
     if np.any(closed.real >= 0.0):
         raise DesignError('baseline gains do not stabilise the reference model: poles '

@@ -21,12 +21,6 @@ DEFAULT_THRUST_LIMITS = (0.0, 1000.0)
 """Total thrust limits [min, max] (N, up) of the simulator and the plant node by default."""
 
 
-def plant_derivative(x_ned: np.ndarray, thrust_ned: float, mass: float,
-                     disturbance_ned: float) -> np.ndarray:
-    """Time derivative of x = [z, w] (m/s, m/s^2), NED."""
-    return np.array([x_ned[1], GRAVITY + (thrust_ned + disturbance_ned) / mass])
-
-
 def step_plant(x_ned: np.ndarray, t: float, dt: float, thrust_ned: float,
                mass: Profile, disturbance_ned: Profile, substeps: int = 4) -> np.ndarray:
     """
