@@ -17,7 +17,7 @@ poles of [[Ar, 0], [C_r, 0]] with input [Br; 0].
 
 The defaults reproduce the thesis: m_nom = 1.510 kg, K1 = [60.4, 21.14],
 K2 = 1, L as printed (3.23), Q = I, baseline poles (-5, -10, -20).  Note
-(THESIS-NOTES.md) that the printed L puts the observer poles at -56.19 and
+(docs/THESIS.md) that the printed L puts the observer poles at -56.19 and
 -143.81, not at the stated (-40, -160); pass ``observer_poles`` to place them.
 """
 

@@ -68,7 +68,7 @@ def test_thesis_scenario_adaptation_cuts_the_disturbance_peak_tenfold():
     sc = parse_scenario(THESIS)
     without = peak_after(simulate(dataclasses.replace(sc, adaptation=False)), 10.0)
     with_mrac = peak_after(simulate(sc), 10.0)
-    assert 0.09 < without < 0.12          # about 105 mm (THESIS-NOTES.md)
+    assert 0.09 < without < 0.12          # about 105 mm (docs/THESIS.md)
     assert with_mrac <= without / 10.0
 
 

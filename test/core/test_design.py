@@ -37,6 +37,7 @@ def test_printed_L_poles_are_not_the_stated_ones():
 def test_observer_poles_are_placed():
     # With C = I the placement is not unique; scipy decouples the two errors.
     d = make_design(observer_poles=[-40.0, -160.0])
+    np.testing.assert_allclose(d.L, [[160.0, 1.0], [-40.0, 26.0]], atol=1e-9)
     np.testing.assert_allclose(d.observer_poles.real, [-160.0, -40.0], atol=1e-9)
     np.testing.assert_allclose(np.sort(np.linalg.eigvals(d.Ar - d.L).real), [-160.0, -40.0])
     np.testing.assert_allclose(np.sort(np.diag(d.P)), [0.003125, 0.0125], atol=1e-9)
