@@ -3,9 +3,10 @@
 import json
 from pathlib import Path
 
-from mrac_altitude.core.analysis import analyse_flight
+import control
 from mrac_altitude.io.csvlog import read_csv
 from mrac_altitude.tools.analyze import main
+import numpy as np
 import pytest
 from test_bag_io import make_csv, REAL, write_bag, write_flight_bag
 
@@ -23,7 +24,30 @@ def _check_outputs(out: Path) -> dict:
     return json.loads((out / 'metrics.json').read_text())
 
 
-def test_csvs_give_the_core_metrics_side_by_side(tmp_path, capsys):
+def expected_metrics(cols: dict, t_disturbance: float) -> dict:
+    """The metrics of a one-segment flight, computed here with numpy and python-control."""
+    t, alt, sp = cols['t'], cols['altitude'], cols['setpoint']
+    after = t >= t_disturbance
+    dev = np.abs(alt - sp)[after]
+    outside = np.nonzero(dev > 0.02)[0]
+    first = t <= t_disturbance        # the initial 0 -> 1 m step, up to the next event
+    info = control.step_info(alt[first], T=t[first], yfinal=sp[0], SettlingTimeThreshold=0.02)
+    return {
+        'peak_deviation': float(dev.max()),
+        'recovery_time': (float(t[after][outside[-1] + 1] - t_disturbance) if outside.size
+                          else 0.0),                  # 0: never left the 2 cm band
+        'rise_time': info['RiseTime'], 'settling_time': info['SettlingTime'],
+        'overshoot_pct': info['Overshoot'],
+        'rms_error_setpoint': float(np.sqrt(np.mean((alt - sp) ** 2))),
+        'rms_error_reference': float(np.sqrt(np.mean((alt - cols['ref_altitude']) ** 2))),
+        'rms_thrust_adaptive': float(np.sqrt(np.mean(cols['thrust_adaptive'] ** 2))),
+        'peak_thrust_adaptive': float(np.max(np.abs(cols['thrust_adaptive']))),
+        'final_matched_uncertainty_estimate': float(cols['disturbance_estimate'][-1]),
+        'final_matched_uncertainty_true': float(cols['true_matched_uncertainty'][-1]),
+    }
+
+
+def test_csvs_give_independently_computed_metrics_side_by_side(tmp_path, capsys):
     on, off = make_csv(tmp_path, 'on'), make_csv(tmp_path, 'off')
     capsys.readouterr()
     out = tmp_path / 'report'
@@ -32,10 +56,17 @@ def test_csvs_give_the_core_metrics_side_by_side(tmp_path, capsys):
     assert 'MRAC #0 (on)' in stdout and 'baseline #0 (off)' in stdout
     doc = _check_outputs(out)
     assert [f['label'] for f in doc['flights']] == ['MRAC', 'baseline']
-    expected = analyse_flight(read_csv(on))
-    assert doc['flights'][0]['segments'] == json.loads(json.dumps(expected))
-    peak_on = doc['flights'][0]['segments'][0]['disturbance_steps'][0]['peak_deviation']
-    peak_off = doc['flights'][1]['segments'][0]['disturbance_steps'][0]['peak_deviation']
+    for flight, csv in zip(doc['flights'], (on, off)):
+        (segment,) = flight['segments']
+        (step,) = segment['setpoint_steps']
+        (dist,) = segment['disturbance_steps']
+        assert dist['t_step'] == pytest.approx(2.5)
+        want = expected_metrics(read_csv(csv), 2.5)
+        got = {**segment, **step, **dist}
+        for key, value in want.items():
+            assert got[key] == pytest.approx(value, rel=1e-9, abs=1e-12), key
+    peak_on, peak_off = (f['segments'][0]['disturbance_steps'][0]['peak_deviation']
+                         for f in doc['flights'])
     assert peak_on < 0.5 * peak_off          # adaptation rejects the 50 N step
     assert f'{1000 * peak_on:.2f}' in stdout and f'{1000 * peak_off:.2f}' in stdout
 

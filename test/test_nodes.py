@@ -9,7 +9,7 @@ import math
 from pathlib import Path
 
 from geometry_msgs.msg import WrenchStamped
-from mrac_altitude.core.frames import ned_z_to_altitude
+from mrac_altitude.core.frames import ned_to_force_up, ned_z_to_altitude
 from mrac_altitude.core.scenario import load_scenario
 from mrac_altitude.core.simulation import simulate
 from mrac_altitude.core.units import ns_to_seconds
@@ -132,7 +132,8 @@ def test_lockstep_reproduces_the_offline_simulator(loop):
     scenario = write(tmp, 'ls.yaml', LOCKSTEP_SCENARIO)
     states = probe.record(Odometry, topics.STATE, qos.LOOP_QOS)
     procs.start('plant_node', '-p', f'scenario:={scenario}', '-p', 'lockstep:=true',
-                '-p', 'wait_subscribers:=3', '-p', 'exit_at_end:=true', name='plant')
+                '-p', 'wait_subscribers:=3', '-p', 'exit_at_end:=true',
+                '-p', 'start_delay:=1.0', name='plant')     # the probe's reader matches
     procs.start('baseline_node', '-p', 'use_sim_time:=true')
     procs.start('augmenter_node', '-p', 'use_sim_time:=true')
     offline = simulate(load_scenario(scenario))
@@ -161,23 +162,36 @@ def test_namespaced_loop_runs_beside_the_default_one(loop):
     states = {ns: probe.record(Odometry, f'{ns}/state', qos.LOOP_QOS) for ns in files}
     adaptive = {ns: probe.record(WrenchStamped, f'{ns}/thrust/adaptive', qos.LOOP_QOS)
                 for ns in files}
-    for ns, scenario in files.items():
-        sim = ['-p', 'use_sim_time:=true']
-        start_loop(procs, scenario, ns=ns, extra_plant=[
-            '-p', 'lockstep:=true', '-p', 'wait_subscribers:=3', '-p', 'exit_at_end:=true'],
-            extra_aug=sim)
-    plants = procs.procs[0::3]
+    for ns in files:
+        label, remap = ns.replace('/', '_'), (['-r', f'__ns:={ns}'] if ns else [])
+        procs.start('baseline_node', *remap, '-p', 'use_sim_time:=true', name=f'baseline{label}')
+        procs.start('augmenter_node', *remap, '-p', 'use_sim_time:=true',
+                    name=f'augmenter{label}')
+    # The probe must hear every sample and answer from the first on: it sees both
+    # augmenters before any plant starts, and each plant gives the probe's readers a
+    # second after its subscribers are there (KEEP_LAST 10 would not cover a late match).
+    assert probe.spin_until(lambda: all(
+        probe.node.count_publishers(f'{ns}/thrust/adaptive') >= 1 for ns in files), 30.0)
+    plants = [procs.start('plant_node', '-p', f'scenario:={scenario}', '-p', 'lockstep:=true',
+                          '-p', 'wait_subscribers:=3', '-p', 'exit_at_end:=true',
+                          '-p', 'start_delay:=1.0', *(['-r', f'__ns:={ns}'] if ns else []),
+                          name=f'plant{ns.replace("/", "_")}')
+              for ns, scenario in files.items()]
     assert probe.spin_until(lambda: all(p.poll() is not None for p in plants), 90.0)
     probe.spin_for(0.5)
     for ns, scenario in files.items():
-        offline = ned_z_to_altitude(simulate(load_scenario(scenario)).x[:, 0])
+        run = simulate(load_scenario(scenario))
+        offline = ned_z_to_altitude(run.x[:, 0])
         by_stamp = {msgs.stamp_to_ns(m.header.stamp): m.pose.pose.position.z
                     for m in states[ns]}
         altitude = np.array([by_stamp[t] for t in sorted(by_stamp)])
         assert altitude.shape == offline.shape, ns
         assert np.max(np.abs(altitude - offline)) < 1e-6, ns
-        answered = {msgs.stamp_to_ns(m.header.stamp) for m in adaptive[ns]}
-        assert answered <= set(by_stamp), ns
+        # Every sample of this loop was answered by its own augmenter, with the offline u_a.
+        answers = {msgs.stamp_to_ns(m.header.stamp): m.wrench.force.z for m in adaptive[ns]}
+        assert sorted(answers) == sorted(by_stamp), f'{ns}: {len(answers)} answers'
+        u_a = np.array([answers[t] for t in sorted(answers)])
+        assert np.max(np.abs(u_a - ned_to_force_up(run.thrust_adaptive))) < 1e-6, ns
     assert abs(states['/uav1'][-1].pose.pose.position.z - 2.5) < 0.05
     assert abs(states[''][-1].pose.pose.position.z - 1.5) < 0.05
 

@@ -3,7 +3,10 @@
 import dataclasses
 
 from mrac_altitude.core.augmenter import discretise_observer, MracObaAugmenter
+from mrac_altitude.core.baseline import BaselineController
 from mrac_altitude.core.design import make_design, regressor
+from mrac_altitude.core.frames import altitude_to_ned_z, force_up_to_ned
+from mrac_altitude.core.plant import VerticalPlant
 from mrac_altitude.core.scenario import parse_scenario
 from mrac_altitude.core.simulation import simulate
 import numpy as np
@@ -135,6 +138,44 @@ def test_bad_inputs_raise():
         MracObaAugmenter(make_design(), gamma=[1.0, 2.0])
     with pytest.raises(ValueError, match='on_disable'):
         MracObaAugmenter(make_design(), on_disable='drop')
+
+
+def fly_with_rate_change(scenario, rate_before: float, rate_after: float, t_change: float):
+    """Fly the scenario with one plant, baseline and augmenter whose rate changes once."""
+    design = make_design()
+    times = np.concatenate([np.arange(0.0, t_change, 1.0 / rate_before),
+                            np.arange(t_change, scenario.duration + 1e-9, 1.0 / rate_after)])
+    plant = VerticalPlant(scenario.mass, lambda t: force_up_to_ned(scenario.disturbance(t)))
+    baseline = BaselineController(design)
+    augmenter = MracObaAugmenter(design)
+    z, u_a = np.zeros(times.size), np.zeros(times.size)
+    for k, t in enumerate(times):
+        dt = times[k] - times[k - 1] if k else 1.0 / rate_before
+        y = plant.x.copy()
+        u_b = baseline.step(y, altitude_to_ned_z(scenario.setpoint(t)), dt)
+        out = augmenter.step(y, u_b, dt)
+        z[k], u_a[k] = y[0], out.thrust_adaptive
+        if k + 1 < times.size:
+            plant.step(plant.applied_thrust(u_b, out.thrust_adaptive), times[k + 1] - t)
+    return times, z - altitude_to_ned_z(1.0), u_a
+
+
+@pytest.mark.parametrize('rate_after', [1000.0, 50.0])
+def test_one_augmenter_follows_a_change_of_its_sample_rate(rate_after):
+    # The same objects go from 250 Hz to another rate mid-flight, before the mass ramp
+    # and the 50 N step: dt comes from the caller, so from then on the loop must behave
+    # like one flown at the new rate all along.
+    sc = parse_scenario(THESIS)
+    t, error, u_a = fly_with_rate_change(sc, 250.0, rate_after, 4.0)
+    assert np.all(np.isfinite(error)) and np.all(np.isfinite(u_a))
+    k = np.searchsorted(t, 4.0)
+    assert abs(u_a[k] - u_a[k - 1]) < 0.05           # no kick at the change (hovering)
+    switched = np.max(np.abs(error[t >= 10.0]))
+    fresh = peak_after(simulate(dataclasses.replace(sc, rate_hz=rate_after)), 10.0)
+    always_250 = peak_after(simulate(sc), 10.0)
+    assert switched == pytest.approx(fresh, rel=0.05)
+    assert abs(switched - always_250) > 0.2 * always_250     # the rate really changed
+    assert np.max(np.abs(error[t >= 18.0])) < 1e-3
 
 
 def test_rate_change_is_handled_by_the_sample_time():
