@@ -25,7 +25,7 @@ def _check_outputs(out: Path) -> dict:
 
 
 def expected_metrics(cols: dict, t_disturbance: float) -> dict:
-    """The metrics of a one-segment flight, computed here with numpy and python-control."""
+    """Compute the metrics of a one-segment flight here, with numpy and python-control."""
     t, alt, sp = cols['t'], cols['altitude'], cols['setpoint']
     after = t >= t_disturbance
     dev = np.abs(alt - sp)[after]
