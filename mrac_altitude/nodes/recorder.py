@@ -8,6 +8,14 @@ them; ``/diagnostics`` stays global) as serialized messages and writes them
 with rosbags, stamped with the node clock at reception (``use_sim_time``
 respected).  Topics that appear later are subscribed when the 0.5 s graph
 poll finds them.  SIGINT / SIGTERM close the bag with every message received.
+
+Crash safety (``io.bag_writer.DurableWriter``): every ``flush_period`` of wall
+time (0.5 s by default, at most 1 s) the bag is synced (MCAP chunk closed and
+fsync-ed, SQLite3 transaction committed) and metadata.yaml refreshed, so a
+SIGKILL or a power cut loses at most the last ``flush_period`` of messages;
+``recover`` rebuilds a readable bag from what is left.  A storage that fills up
+(ENOSPC, a file-size limit) ends the recording: the bag is closed with what was
+durable, the error logged, exit code 1.
 """
 
 from collections import Counter
@@ -15,21 +23,23 @@ import datetime
 import importlib
 from pathlib import Path
 import sys
+import time
 from typing import Dict, List, Optional
 
-from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy)
 from rosbags.interfaces import (Qos, QosDurability, QosHistory, QosLiveliness,
                                 QosReliability, QosTime)
-from rosbags.rosbag2 import Writer, WriterError
+from rosbags.rosbag2 import WriterError
 from rosbags.rosbag2.enums import StoragePlugin
 from rosbags.typesys import get_types_from_msg, get_typestore, Stores
 from std_msgs.msg import Bool
 
-from .main import NodeStartError, run
+from .main import EXIT_BAD_INPUT, EXIT_COULD_NOT_START, NodeStartError, run
 from ..core.units import NS_PER_S
+from ..io.bag_writer import BagWriteError, DurableWriter
+from ..ros.params import declare
 from ..ros.qos import LATCHED_QOS, LOOP_QOS, TOPIC_QOS
 from ..ros.topics import RECORDER_READY, TOPIC_TYPES
 
@@ -38,6 +48,8 @@ GRAPH_POLL_S = 0.5
 RECORD_DEPTH = 1000
 """Subscription queue depth: rides out stalls (first-message set-up, disk) without loss."""
 BAG_VERSION = 9
+FLUSH_PERIOD_S = 0.5
+"""Default wall time between syncs of the bag: the most a crash can lose."""
 
 
 class RecorderError(NodeStartError):
@@ -86,20 +98,25 @@ class RecorderNode(Node):
     def __init__(self, **kwargs) -> None:
         """Declare the parameters, open the bag and subscribe to the known topics."""
         super().__init__('recorder', **kwargs)
-        output = self.declare_parameter('output', '', ParameterDescriptor(
-            description='bag folder to create (default: rosbag2_<date-time> in the current '
-                        'directory); an existing path is refused', read_only=True)).value
-        storage = self.declare_parameter('storage', 'mcap', ParameterDescriptor(
-            description="storage format: 'mcap' or 'sqlite3'", read_only=True)).value
-        topics = self.declare_parameter('topics', list(TOPIC_TYPES), ParameterDescriptor(
-            description='topics to record, resolved in the node namespace; types of '
-                        'topics outside the interface come from the graph',
-            read_only=True)).value
+        output = declare(self, 'output', '', 'bag folder to create (default: '
+                         'rosbag2_<date-time> in the current directory); an existing path '
+                         'is refused', read_only=True)
+        storage = declare(self, 'storage', 'mcap', "storage format: 'mcap' or 'sqlite3'",
+                          read_only=True, constraints="'mcap' or 'sqlite3'")
+        topics = declare(self, 'topics', list(TOPIC_TYPES), 'topics to record, resolved in '
+                         'the node namespace; types of topics outside the interface come '
+                         'from the graph', read_only=True)
+        self.flush_period = declare(
+            self, 'flush_period', FLUSH_PERIOD_S, 'sync the bag (MCAP chunk closed and '
+            'fsync-ed, SQLite3 commit) and refresh metadata.yaml this often (s, wall time): '
+            'the most a crash loses', read_only=True, float_range=(0.05, 1.0))
         if storage not in STORAGES:
-            raise RecorderError(f"storage '{storage}' is not one of {', '.join(STORAGES)}")
+            raise RecorderError(f"storage '{storage}' is not one of {', '.join(STORAGES)}",
+                                EXIT_BAD_INPUT)
         self.path = Path(output or default_output()).absolute()
         if self.path.exists() or self.path.is_symlink():
-            raise RecorderError(f'output {self.path} exists already; not overwriting it')
+            raise RecorderError(f'output {self.path} exists already; not overwriting it',
+                                EXIT_BAD_INPUT)
         self._typestore = get_typestore(Stores.ROS2_JAZZY)
         # name in the bag -> (type or None until discovered, subscription QoS or None)
         self._wanted: Dict[str, tuple] = {}
@@ -107,7 +124,8 @@ class RecorderNode(Node):
             try:
                 resolved = self.resolve_topic_name(name)
             except Exception as exc:  # noqa: B902 - rclpy raises several types here
-                raise RecorderError(f"topics: invalid topic name '{name}': {exc}") from exc
+                raise RecorderError(f"topics: invalid topic name '{name}': {exc}",
+                                    EXIT_BAD_INPUT) from exc
             self._wanted[resolved] = (TOPIC_TYPES.get(name), TOPIC_QOS.get(name))
         self._subs: Dict[str, object] = {}
         self._ready = False
@@ -115,18 +133,23 @@ class RecorderNode(Node):
         self._connections: Dict[str, object] = {}
         self._skipped: set = set()
         self.counts: Counter = Counter()
+        self.error: Optional[str] = None
+        self.sync_seconds: List[float] = []
         try:
-            self._writer: Optional[Writer] = Writer(self.path, version=BAG_VERSION,
-                                                    storage_plugin=STORAGES[storage])
+            self._writer: Optional[DurableWriter] = DurableWriter(
+                self.path, version=BAG_VERSION, storage_plugin=STORAGES[storage])
             self._writer.open()
-        except (WriterError, OSError) as exc:
-            raise RecorderError(f'cannot create {self.path}: {exc}') from exc
+        except (WriterError, BagWriteError, OSError) as exc:
+            raise RecorderError(f'cannot create {self.path}: {exc}',
+                                EXIT_COULD_NOT_START) from exc
+        self._next_sync = time.monotonic() + self.flush_period
         try:
             self.get_logger().info(f'recording {len(self._wanted)} topics to {self.path} '
-                                   f'({storage})')
+                                   f'({storage}, synced every {self.flush_period:g} s)')
             self._poll_graph()
-            self._graph_timer = self.create_timer(
-                GRAPH_POLL_S, self._poll_graph, clock=Clock(clock_type=ClockType.STEADY_TIME))
+            steady = Clock(clock_type=ClockType.STEADY_TIME)
+            self._graph_timer = self.create_timer(GRAPH_POLL_S, self._poll_graph, clock=steady)
+            self._sync_timer = self.create_timer(self.flush_period, self._sync, clock=steady)
         except BaseException:
             self.close()        # e.g. a signal during start-up: still a valid (empty) bag
             raise
@@ -205,24 +228,62 @@ class RecorderNode(Node):
         if conn is None:
             try:
                 conn = self._connections[topic] = self._connection(topic)
+            except BagWriteError as exc:
+                self._stop_on_storage_error(exc)
             except Exception as exc:  # noqa: B902 - one bad type must not stop recording
                 self.get_logger().error(f'{topic}: cannot record {self._wanted[topic][0]}: '
                                         f'{exc}')
                 self.destroy_subscription(self._subs[topic])
                 self._skipped.add(topic)
                 return
-        self._writer.write(conn, stamp, data)
+        try:
+            self._writer.write(conn, stamp, data)
+        except BagWriteError as exc:
+            self._stop_on_storage_error(exc)
         self.counts[topic] += 1
+        if time.monotonic() >= self._next_sync:
+            self._sync()
+
+    def _sync(self) -> None:
+        """Make the bag durable up to now (timer, and from the message path when due)."""
+        if self._writer is None:
+            return
+        self._next_sync = time.monotonic() + self.flush_period
+        t0 = time.perf_counter()
+        synced = False
+        try:
+            synced = self._writer.sync()
+        except BagWriteError as exc:
+            self._stop_on_storage_error(exc)
+        if synced:
+            self.sync_seconds.append(time.perf_counter() - t0)
+
+    def _stop_on_storage_error(self, exc: BagWriteError) -> None:
+        """Storage refused a write (disk full): close with what is durable, exit 1."""
+        self.error = str(exc)
+        self.get_logger().error(f'recording stopped: {exc}')
+        self.close()
+        raise SystemExit(EXIT_COULD_NOT_START)
 
     def close(self) -> None:
         """Close the bag (idempotent) and log the messages per topic."""
         if self._writer is None:
             return
         writer, self._writer = self._writer, None
-        writer.close()
-        per_topic = ', '.join(f'{t}: {n}' for t, n in sorted(self.counts.items())) or 'none'
-        self.get_logger().info(f'closed {self.path}: {sum(self.counts.values())} messages '
-                               f'({per_topic})')
+        try:
+            writer.close()
+        except BagWriteError as exc:
+            self.get_logger().error(str(exc))
+        kept = {c.topic: writer.counts[c.id] for c in writer.connections}
+        per_topic = ', '.join(f'{t}: {n}' for t, n in sorted(kept.items())) or 'none'
+        received = sum(self.counts.values())
+        lost = (f'; {received - sum(kept.values())} of {received} received messages did '
+                f'not fit ({self.error})' if self.error else '')
+        syncs = self.sync_seconds
+        timing = (f'; {len(syncs)} syncs, mean {1e3 * sum(syncs) / len(syncs):.1f} ms, '
+                  f'max {1e3 * max(syncs):.1f} ms' if syncs else '')
+        self.get_logger().info(f'closed {self.path}: {sum(kept.values())} messages '
+                               f'({per_topic}){lost}{timing}')
 
 
 def main(args: Optional[List[str]] = None) -> int:
