@@ -5,19 +5,26 @@ Read rosbag2 recordings of the loop (ROS-free: rosbags + numpy).
 a broken bag.  ``load_flight(path)`` turns the interface topics into per-sample
 ENU columns named exactly like the simulator CSV, so ``core.analysis`` and
 ``plots`` serve bags and CSVs alike.  Both take a rosbag2 folder or a single
-``.mcap`` / ``.db3`` file (metadata versions 4-9).
+``.mcap`` / ``.db3`` file (metadata versions 4-9).  ``recovery_reason(path)``
+tells a bag whose recording was never closed (recorder killed, power cut);
+``load_flight`` refuses those with ``BagNeedsRecovery`` naming ``recover``.
 """
 
 from collections import defaultdict
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable, Dict, List, Optional, Sequence, Tuple
+import struct
+from typing import Callable, Dict, Iterator, List, Optional, Sequence, Tuple
 
 import numpy as np
-from rosbags.highlevel import AnyReader
+from rosbags.highlevel import AnyReader, AnyReaderError
 from rosbags.interfaces import MessageDefinitionFormat
-from rosbags.rosbag2 import Reader as Rosbag2Reader
-from rosbags.typesys import get_types_from_msg, get_typestore, Stores
+from rosbags.rosbag2 import Reader as Rosbag2Reader, ReaderError
+from rosbags.serde import SerdeError
+from rosbags.typesys import get_types_from_msg, get_typestore, Stores, TypesysError
+import yaml
+
+from .bag_writer import RECORDING_MARK
 
 from ..core.design import make_design, WEIGHT_COLUMNS
 from ..core.design import true_matched_uncertainty as design_matched_uncertainty
@@ -29,6 +36,16 @@ from ..ros.topics import (ADAPTATION_ENABLED, DISTURBANCE_ESTIMATE, PLANT_DISTUR
                           THRUST_BASELINE, THRUST_TOTAL, TOPIC_TYPES, WEIGHTS)
 
 STORAGE_SUFFIXES = ('.mcap', '.db3')
+MCAP_MAGIC = b'\x89MCAP0\r\n'
+RECOVER_COMMAND = 'recover'
+"""The console script that rebuilds a crashed bag (tools/recover.py)."""
+
+READ_ERRORS = (ReaderError, AnyReaderError, TypesysError, SerdeError, OSError, KeyError,
+               ValueError, IndexError, struct.error, OverflowError)
+"""What rosbags raises on a broken or foreign bag: its own errors, I/O, and bad content
+(KeyError/ValueError/IndexError/struct.error/OverflowError from corrupt records)."""
+DECODE_ERRORS = (SerdeError, TypesysError, KeyError, ValueError, IndexError, struct.error)
+"""What decoding one message or registering one embedded type raises on bad content."""
 
 STATE_TYPE = TOPIC_TYPES[STATE]
 
@@ -41,6 +58,15 @@ class BagError(Exception):
 
 class BagReadError(BagError):
     """A bag that cannot be opened or read at all."""
+
+
+class BagNeedsRecovery(BagReadError):
+    """A bag whose recording was never closed: ``recover`` rebuilds a readable copy."""
+
+    def __init__(self, message: str, reason: str) -> None:
+        """Keep the message and the reason alone."""
+        super().__init__(message)
+        self.reason = reason
 
 
 class BagContentError(BagError):
@@ -75,6 +101,8 @@ class BagSummary:
     end_ns: Optional[int] = None
     warnings: List[str] = field(default_factory=list)
     error: Optional[str] = None
+    needs_recovery: Optional[str] = None
+    """Why the recording was never closed (see recovery_reason), or None."""
 
     @property
     def ok(self) -> bool:
@@ -97,8 +125,69 @@ class BagSummary:
 
 
 def _err(exc: BaseException) -> str:
+    """One line naming the error and its cause (``raise ... from``), if any."""
     text = str(exc).splitlines()[0][:200] if str(exc) else ''
-    return f'{type(exc).__name__}: {text}'
+    line = f'{type(exc).__name__}: {text}'
+    cause = exc.__cause__ or exc.__context__
+    if cause is not None and str(cause) and str(cause) not in text:
+        line += f' (cause: {type(cause).__name__}: {str(cause).splitlines()[0][:200]})'
+    return line
+
+
+def _mcap_closed(path: Path) -> bool:
+    """Return True when an MCAP file ends with the closing magic (footer written)."""
+    with path.open('rb') as f:
+        f.seek(0, 2)
+        if f.tell() < 2 * len(MCAP_MAGIC):
+            return False
+        f.seek(-len(MCAP_MAGIC), 2)
+        return f.read() == MCAP_MAGIC
+
+
+def recovery_reason(path) -> Optional[str]:
+    """
+    Why a bag's recording was never closed, or None when it was (or it is not a bag).
+
+    A bag needs recovery when an MCAP storage file has no footer, when
+    metadata.yaml still marks a recording in progress (our recorder's
+    RECORDING_MARK, removed by a clean close), when a SQLite3 database has a
+    hot ``-journal`` beside it, or when a folder with storage files has no
+    metadata.yaml (rosbag2's ``ros2 bag reindex`` case).  I/O errors count as
+    "not a bag we can judge" (None): reading then reports them.
+    """
+    p = Path(path)
+    try:
+        if p.is_dir():
+            files = sorted(f for f in p.iterdir() if f.suffix in STORAGE_SUFFIXES)
+            meta = p / 'metadata.yaml'
+        elif p.suffix in STORAGE_SUFFIXES and p.is_file():
+            files, meta = [p], None
+        else:
+            return None
+        for f in files:
+            if f.suffix == '.mcap' and not _mcap_closed(f):
+                return f'{f.name} has no MCAP footer (the recording was not closed)'
+            if f.suffix == '.db3' and f.with_name(f.name + '-journal').exists():
+                return (f'{f.name} has a hot journal beside it (the recorder stopped '
+                        'inside a transaction)')
+        if meta is None or not files:
+            return None
+        if not meta.exists():
+            return 'no metadata.yaml (the recording was not closed)'
+        info = yaml.safe_load(meta.read_text()) or {}
+        custom = (info.get('rosbag2_bagfile_information') or {}).get('custom_data') or {}
+        if isinstance(custom, dict) and RECORDING_MARK in custom:
+            return 'metadata.yaml marks the recording as still in progress (never closed)'
+    except (OSError, yaml.YAMLError, AttributeError):
+        return None
+    return None
+
+
+def recovery_hint(path, reason: str) -> str:
+    """The user message for a bag that needs recovery: why, and the command."""
+    return (f'{path}: the recording was not closed ({reason}; was the recorder killed '
+            f'before closing?): rebuild it with `{RECOVER_COMMAND} {path}` '
+            f'(ros2 run mrac_altitude {RECOVER_COMMAND}), or analyze it with --recover')
 
 
 def _candidates(path: Path, warnings: List[str]) -> Tuple[List[Path], List[Path]]:
@@ -134,7 +223,7 @@ class _Opened:
             self._deser = self.reader.deserialize
         except (FileNotFoundError, IsADirectoryError, PermissionError):
             raise
-        except Exception as exc:  # noqa: B902 - AnyReaderError or any storage failure
+        except (AnyReaderError, TypesysError) as exc:
             # e.g. an embedded schema rosbags cannot parse: list with the raw reader.
             self.warnings.append(f'AnyReader failed ({_err(exc)}); read with the Jazzy '
                                  'typestore')
@@ -148,15 +237,16 @@ class _Opened:
                     continue
                 try:
                     store.register(get_types_from_msg(msgdef.data, conn.msgtype))
-                except Exception:  # noqa: B902 - that type stays undecodable
-                    pass
+                except DECODE_ERRORS as exc:
+                    self.warnings.append(f'{conn.topic}: type {conn.msgtype} not decodable '
+                                         f'({_err(exc)})')
             self._deser = store.deserialize_cdr
 
     def deserialize(self, raw, msgtype: str):
         """Decode with the bag's types, else with the Jazzy typestore."""
         try:
             return self._deser(raw, msgtype)
-        except Exception:  # noqa: B902
+        except DECODE_ERRORS:
             if msgtype in self._jazzy.fielddefs:
                 return self._jazzy.deserialize_cdr(raw, msgtype)
             raise
@@ -190,11 +280,14 @@ def summarise(path) -> BagSummary:
     except BagReadError as exc:
         out.error = str(exc)
         return out
+    out.needs_recovery = recovery_reason(p)
+    if out.needs_recovery:
+        out.warnings.append(recovery_hint(p, out.needs_recovery))
     failures = []
     for cand in cands:
         try:
             opened = _Opened(cand)
-        except Exception as exc:  # noqa: B902 - never a traceback for a broken bag
+        except READ_ERRORS as exc:      # never a traceback for a broken bag
             failures.append(f'{cand.name}: {_err(exc)}')
             continue
         try:
@@ -204,7 +297,7 @@ def summarise(path) -> BagSummary:
                 topics[conn.topic].iterated += 1
                 start = t_ns if start is None else min(start, t_ns)
                 end = t_ns if end is None else max(end, t_ns)
-        except Exception as exc:  # noqa: B902 - e.g. OverflowError from a corrupt chunk
+        except READ_ERRORS as exc:      # e.g. OverflowError from a corrupt chunk
             failures.append(f'{cand.name}: {_err(exc)}')
             continue
         finally:
@@ -219,10 +312,10 @@ def summarise(path) -> BagSummary:
         out.start_ns, out.end_ns = start, end
         out.warnings += failures + opened.warnings
         return out
-    hint = ''
-    if any('end magic' in f.lower() for f in failures):
-        hint = ' (MCAP without footer: was the recorder killed before closing?)'
-    out.error = f'{p}: cannot read the bag{hint}: ' + '; '.join(failures)
+    if out.needs_recovery:
+        out.error = recovery_hint(p, out.needs_recovery) + ': ' + '; '.join(failures)
+    else:
+        out.error = f'{p}: cannot read the bag: ' + '; '.join(failures)
     return out
 
 
@@ -301,33 +394,41 @@ def load_flight(path, progress: Progress = None,
     columns out.  ``true_matched_uncertainty`` (W^T f, up) is computed from
     plant/mass, plant/disturbance and thrust/baseline with the default design.
 
-    Raises BagReadError (cannot open) or BagContentError (no state topic, or a
-    topic named in ``require`` is missing; the error carries the listing).
-    ``progress(done, total)`` is called while iterating.
+    Raises BagNeedsRecovery (a recording never closed, see recovery_reason),
+    BagReadError (cannot open; the message keeps rosbags' cause) or
+    BagContentError (no state topic, or a topic named in ``require`` is missing
+    or of another type; the error carries the listing).  ``progress(done,
+    total)`` is called while iterating; an exception it raises propagates as is.
     """
     p = Path(path)
     warnings: List[str] = []
     cands, files = _candidates(p, warnings)
+    reason = recovery_reason(p)
+    if reason:
+        raise BagNeedsRecovery(recovery_hint(p, reason), reason)
     failures = []
     for cand in cands:
         try:
             opened = _Opened(cand)
-        except Exception as exc:  # noqa: B902
+        except READ_ERRORS as exc:
             failures.append(f'{cand.name}: {_err(exc)}')
             continue
         try:
             topics = opened.topics()
             ns = _choose_namespace(topics)
-            missing = ([STATE] if ns is None else
-                       [r for r in require if ns + r not in topics])
+            # a topic of another type than the interface's is ignored (as if absent)
+            usable = {name for name in _EXTRACT if ns is not None and ns + name in topics
+                      and topics[ns + name].msgtype == TOPIC_TYPES[name]}
+            missing = [STATE] if ns is None else [r for r in require if r not in usable]
             if missing:
                 what = ', '.join(missing)
                 summary = summarise(p)
                 raise BagContentError(
                     f'{p}: no {what} topic (expected '
-                    + ', '.join(f"'{m}' or '<namespace>/{m}'" for m in missing)
+                    + ', '.join(f"'{m}' or '<namespace>/{m}' of type {TOPIC_TYPES[m]}"
+                                for m in missing)
                     + f'); the bag holds:\n{summary.listing()}', summary)
-            wanted = {ns + name: name for name in _EXTRACT if ns + name in topics}
+            wanted = {ns + name: name for name in usable}
             conns = [c for c in opened.reader.connections if c.topic in wanted]
             total = sum(c.msgcount for c in conns)
             rows: Dict[str, List[tuple]] = defaultdict(list)
@@ -336,9 +437,9 @@ def load_flight(path, progress: Progress = None,
             done = 0
             if progress:
                 progress(0, total)
-            for conn, t_ns, raw in opened.reader.messages(connections=conns):
+            for conn, t_ns, msg in _decoded(opened, conns):
                 name = wanted[conn.topic]
-                values = _EXTRACT[name](opened.deserialize(raw, conn.msgtype))
+                values = _EXTRACT[name](msg)
                 if name in _BAG_TIME_TOPICS:
                     rows[name].append((t_ns,) + values)
                 else:
@@ -347,13 +448,11 @@ def load_flight(path, progress: Progress = None,
                     state_rx.append((values[0], t_ns))
                 done += 1
                 if progress and done % step == 0:
-                    progress(done, total)
+                    progress(done, total)       # the caller's: never wrapped
             if progress:
                 progress(total, total)
-        except BagContentError:
-            raise
-        except Exception as exc:  # noqa: B902 - broken storage or undecodable state
-            failures.append(f'{cand.name}: {_err(exc)}')
+        except _StorageFailure as exc:
+            failures.append(f'{cand.name}: {exc}')
             continue
         finally:
             opened.close()
@@ -366,6 +465,24 @@ def load_flight(path, progress: Progress = None,
                                   f'message; the bag holds:\n{summary.listing()}', summary)
         return _columns(rows, state_rx)
     raise BagReadError(f'{p}: cannot read the bag: ' + '; '.join(failures))
+
+
+class _StorageFailure(Exception):
+    """Reading or decoding a bag's messages failed; the message names the cause."""
+
+
+def _decoded(opened: _Opened, conns) -> Iterator[tuple]:
+    """Yield (connection, bag time ns, decoded message); read errors -> _StorageFailure."""
+    messages = opened.reader.messages(connections=conns)
+    while True:
+        try:
+            conn, t_ns, raw = next(messages)
+            msg = opened.deserialize(raw, conn.msgtype)
+        except StopIteration:
+            return
+        except READ_ERRORS as exc:
+            raise _StorageFailure(_err(exc)) from exc
+        yield conn, t_ns, msg
 
 
 def _columns(rows: Dict[str, List[tuple]], state_rx: List[tuple]) -> Dict[str, np.ndarray]:
