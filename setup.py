@@ -34,6 +34,7 @@ setup(
             'analyze = mrac_altitude.tools.analyze:main',
             'bringup = mrac_altitude.tools.bringup:main',
             'demo = mrac_altitude.tools.demo:main',
+            'recover = mrac_altitude.tools.recover:main',
         ],
     },
 )

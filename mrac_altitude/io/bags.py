@@ -37,6 +37,8 @@ from ..ros.topics import (ADAPTATION_ENABLED, DISTURBANCE_ESTIMATE, PLANT_DISTUR
 
 STORAGE_SUFFIXES = ('.mcap', '.db3')
 MCAP_MAGIC = b'\x89MCAP0\r\n'
+SQLITE_JOURNAL_MAGIC = bytes.fromhex('d9d505f920a163d7')
+"""First bytes of a SQLite rollback journal whose header was synced (a hot one)."""
 RECOVER_COMMAND = 'recover'
 """The console script that rebuilds a crashed bag (tools/recover.py)."""
 
@@ -144,6 +146,14 @@ def _mcap_closed(path: Path) -> bool:
         return f.read() == MCAP_MAGIC
 
 
+def _hot_journal(journal: Path) -> bool:
+    """Return True for a SQLite rollback journal that SQLite would roll back (valid header)."""
+    if not journal.is_file():
+        return False
+    with journal.open('rb') as f:
+        return f.read(len(SQLITE_JOURNAL_MAGIC)) == SQLITE_JOURNAL_MAGIC
+
+
 def recovery_reason(path) -> Optional[str]:
     """
     Why a bag's recording was never closed, or None when it was (or it is not a bag).
@@ -167,9 +177,9 @@ def recovery_reason(path) -> Optional[str]:
         for f in files:
             if f.suffix == '.mcap' and not _mcap_closed(f):
                 return f'{f.name} has no MCAP footer (the recording was not closed)'
-            if f.suffix == '.db3' and f.with_name(f.name + '-journal').exists():
+            if f.suffix == '.db3' and _hot_journal(f.with_name(f.name + '-journal')):
                 return (f'{f.name} has a hot journal beside it (the recorder stopped '
-                        'inside a transaction)')
+                        'while committing)')
         if meta is None or not files:
             return None
         if not meta.exists():
