@@ -248,7 +248,8 @@ class DurableWriter(Writer):
 
     def _fail(self, exc: BaseException, what: str) -> BagWriteError:
         self.failure = exc
-        return BagWriteError(f'{what} {self.path}: {exc}')
+        code = getattr(exc, 'sqlite_errorname', '')     # e.g. SQLITE_FULL, SQLITE_IOERR_WRITE
+        return BagWriteError(f'{what} {self.path}: {exc}' + (f' ({code})' if code else ''))
 
     def add_connection(self, *args, **kwargs):
         """Add a connection as rosbags does (refused after a storage failure)."""

@@ -7,7 +7,10 @@ Analyse recorded flights: metrics per flight and segment, report and figures.
 Reads rosbag2 bags (folders or single .mcap/.db3 files) and the simulator's
 CSVs, runs ``core.analysis.analyse_flight`` on each, prints a metrics table and
 writes DIR/metrics.json, DIR/report.md and the figures.  Exit code 2 when an
-input cannot be used (the message lists what a bag holds).
+input cannot be used (the message lists what a bag holds).  A bag whose
+recording was never closed (recorder killed) is refused with the ``recover``
+command to run; with ``--recover`` it is recovered into DIR/recovered/ (the
+original is only read) and that copy is analysed.
 """
 
 import argparse
@@ -18,8 +21,9 @@ import sys
 from typing import Dict, List, Optional, Sequence, Tuple
 
 from ..core.analysis import analyse_flight
-from ..io.bags import BagError, load_flight
+from ..io.bags import BagError, BagNeedsRecovery, load_flight
 from ..io.csvlog import CsvFormatError, read_csv
+from ..io.recovery import recover_bag, RecoveryError
 from ..ros.topics import SETPOINT, THRUST_BASELINE
 
 REQUIRED_BAG_TOPICS = (SETPOINT, THRUST_BASELINE)
@@ -38,6 +42,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--disturbance-times', type=float, nargs='+', metavar='T',
                    help='disturbance step times (s); default: from the disturbance column')
     p.add_argument('--labels', nargs='+', metavar='L', help='one label per input')
+    p.add_argument('--recover', action='store_true',
+                   help='recover bags whose recording was never closed into DIR/recovered/ '
+                        'and analyse the recovered copies')
     return p
 
 
@@ -62,6 +69,20 @@ def load_input(path: Path) -> Tuple[str, Dict]:
     if path.suffix == '.csv':
         return 'csv', read_csv(path)
     return 'bag', load_flight(path, progress=_Progress(path.name), require=REQUIRED_BAG_TOPICS)
+
+
+def load_recovered(path: Path, out_dir: Path) -> Tuple[str, Dict]:
+    """Recover a crashed bag into out_dir/<name>_recovered and load that copy."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    stem = path.name if path.is_dir() else path.stem
+    target = out_dir / f'{stem}_recovered'
+    k = 2
+    while target.exists():
+        target = out_dir / f'{stem}_recovered_{k}'
+        k += 1
+    report = recover_bag(path, target)
+    print(f'analyze: {path}: ' + report.text(), file=sys.stderr)
+    return load_input(target)
 
 
 def _num(x: Optional[float], scale: float = 1.0, fmt: str = '.3f') -> str:
@@ -166,6 +187,14 @@ def main(args: Optional[List[str]] = None) -> int:
     for label, path in zip(labels, ns.inputs):
         try:
             kinds[label], flights[label] = load_input(path)
+        except BagNeedsRecovery as exc:
+            if not ns.recover:
+                errors.append(str(exc))
+                continue
+            try:
+                kinds[label], flights[label] = load_recovered(path, ns.out / 'recovered')
+            except (BagError, RecoveryError, OSError) as exc2:
+                errors.append(f'{path}: recovery failed: {exc2}')
         except (BagError, CsvFormatError) as exc:
             errors.append(str(exc))
     if errors:

@@ -1,0 +1,293 @@
+"""
+The recorder under a lockstep flight: SIGKILL, recovery, 1 kHz, disk full, bad output.
+
+Every flight runs the real nodes as processes; an independent subscriber (the
+Probe) records the same topics with its reception time, and is the reference
+for what the loop published.
+"""
+
+import math
+import os
+from pathlib import Path
+import resource
+import signal
+import subprocess
+import sys
+import time
+
+from geometry_msgs.msg import PointStamped, WrenchStamped
+from mrac_altitude.core.analysis import analyse_flight
+from mrac_altitude.core.units import NS_PER_S
+from mrac_altitude.io.bags import load_flight, recovery_reason, summarise
+from mrac_altitude.io.recovery import recover_bag
+from mrac_altitude.ros import messages as msgs, qos
+from mrac_altitude.tools import analyze
+from nav_msgs.msg import Odometry
+import numpy as np
+import pytest
+from ros_harness import new_domain, Probe, Processes, ros_env, stop_processes
+from rosbags.highlevel import AnyReader
+from rosbags.typesys import get_typestore, Stores
+from std_msgs.msg import Bool, Float64, Float64MultiArray
+
+TS = get_typestore(Stores.ROS2_JAZZY)
+SCENARIO = """\
+duration: 8.0
+rate_hz: 250.0
+setpoint: [[0.0, 1.0]]
+mass: [[0.0, 1.51], [2.0, 1.51], [2.0, 1.90]]
+disturbance: [[0.0, 0.0], [4.0, 0.0], [4.0, -50.0]]
+adaptation: true
+"""
+KILL_AT = (1.6, 3.4, 4.6, 5.8, 7.0)
+"""Simulated time (s after the first sample) at which each recorder is SIGKILLed."""
+LOSS_BOUND_S = 1.0
+"""The guarantee: at most the last second (wall time) before a kill is lost."""
+STAMPED = {'state': Odometry, 'thrust/baseline': WrenchStamped,
+           'thrust/adaptive': WrenchStamped, 'thrust/total': WrenchStamped,
+           'augmenter/reference': Odometry, 'augmenter/disturbance_estimate': WrenchStamped,
+           'plant/disturbance': WrenchStamped, 'altitude_setpoint': PointStamped}
+UNSTAMPED = {'plant/mass': Float64, 'augmenter/weights': Float64MultiArray,
+             'augmenter/adaptation_enabled': Bool}
+
+
+class Watch:
+    """The independent subscriber: every loop topic with its reception time (monotonic)."""
+
+    def __init__(self, probe: Probe) -> None:
+        """Subscribe to every recorded loop topic with a deep queue."""
+        from rclpy.qos import HistoryPolicy, QoSProfile
+        self.got = {t: [] for t in {**STAMPED, **UNSTAMPED}}
+        for topic, kind in {**STAMPED, **UNSTAMPED}.items():
+            q = qos.TOPIC_QOS.get(topic, qos.LOOP_QOS)
+            deep = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100000,
+                              reliability=q.reliability, durability=q.durability)
+            store = self.got[topic]
+            probe.node.create_subscription(
+                kind, topic, lambda m, store=store: store.append((time.monotonic(), m)), deep)
+
+
+def value(topic: str, msg):
+    """Header stamp (ns) of a stamped message, else its data."""
+    if topic in STAMPED:
+        return msgs.stamp_to_ns(msg.header.stamp)
+    return tuple(msg.data) if topic == 'augmenter/weights' else msg.data
+
+
+def bag_values(bag: Path) -> dict:
+    """Topic -> [stamp or data] from a bag, read with rosbags."""
+    out = {}
+    with AnyReader([bag], default_typestore=TS) as reader:
+        for conn, _t, raw in reader.messages():
+            topic = conn.topic.lstrip('/')
+            if topic not in STAMPED and topic not in UNSTAMPED:
+                continue
+            m = reader.deserialize(raw, conn.msgtype)
+            if topic in STAMPED:
+                v = m.header.stamp.sec * NS_PER_S + m.header.stamp.nanosec
+            else:
+                v = tuple(m.data) if topic == 'augmenter/weights' else m.data
+            out.setdefault(topic, []).append(v)
+    return out
+
+
+def fly(tmp_path: Path, storage: str, recorders: int, kill_at=(), scenario: str = SCENARIO):
+    """
+    Fly the scenario in lockstep with ``recorders`` recorders; SIGKILL recorder k at kill_at[k].
+
+    The last recorder is never killed (SIGINT after the flight).  Returns the
+    bags, the Watch and, per killed recorder, (monotonic kill time, state stamp then).
+    """
+    scenario_file = tmp_path / 'scenario.yaml'
+    scenario_file.write_text(scenario)
+    domain = new_domain()
+    procs = Processes(domain, tmp_path)
+    probe = Probe(domain, 'crash_probe')
+    watch = Watch(probe)
+    bags = [tmp_path / f'{storage}_{k}' for k in range(recorders)]
+    kills = {}
+    try:
+        procs.start('baseline_node', '-p', 'use_sim_time:=true')
+        procs.start('augmenter_node', '-p', 'use_sim_time:=true')
+        recs = [procs.start('recorder_node', '-p', f'output:={bag}', '-p', f'storage:={storage}',
+                            '-p', 'use_sim_time:=true', name=f'rec{k}', params_file=False)
+                for k, bag in enumerate(bags)]
+        plant = procs.start('plant_node', '-p', f'scenario:={scenario_file}',
+                            '-p', 'lockstep:=true', '-p', 'exit_at_end:=true',
+                            '-p', f'wait_subscribers:={3 + recorders}',
+                            '-p', 'wait_for_recorder:=true', '-p', 'start_delay:=2.0')
+        pending = list(enumerate(kill_at))
+        states = watch.got['state']
+        deadline = time.monotonic() + 150.0
+        while plant.poll() is None and time.monotonic() < deadline:
+            probe.executor.spin_once(timeout_sec=0.005)
+            if pending and states:
+                now_s = (value('state', states[-1][1]) - value('state', states[0][1])) / NS_PER_S
+                if now_s >= pending[0][1]:
+                    k, _ = pending.pop(0)
+                    recs[k].send_signal(signal.SIGKILL)
+                    kills[k] = (time.monotonic(), value('state', states[-1][1]))
+        assert plant.poll() == 0, procs.log('plant_node')[-3000:]
+        probe.spin_for(1.0)         # the last answers and telemetry
+        last = recs[-1]
+        last.send_signal(signal.SIGINT)
+        assert last.wait(30.0) == 0, procs.log(f'rec{recorders - 1}')[-3000:]
+        logs = {f'rec{k}': procs.log(f'rec{k}') for k in range(recorders)}
+    finally:
+        procs.close()
+        probe.close()
+    for log in logs.values():
+        assert 'Traceback' not in log, log[-3000:]
+    return bags, watch, kills
+
+
+def assert_holds_everything_until(bag: Path, watch: Watch, cutoff: float) -> dict:
+    """Every message the Watch received up to ``cutoff`` (monotonic) is in the bag."""
+    got = bag_values(bag)
+    for topic in {**STAMPED, **UNSTAMPED}:
+        expected = [value(topic, m) for rx, m in watch.got[topic] if rx <= cutoff]
+        kept = got.get(topic, [])
+        if topic in STAMPED:
+            missing = sorted(set(expected) - set(kept))
+            assert not missing, (f'{bag.name} {topic}: {len(missing)} of {len(expected)} '
+                                 f'messages missing, first at {missing[0]}')
+        else:
+            assert kept[:len(expected)] == expected, f'{bag.name} {topic}'
+    return got
+
+
+def _cut(cols: dict, n: int) -> dict:
+    return {k: np.asarray(v)[:n] for k, v in cols.items()}
+
+
+def same(a, b) -> bool:
+    """Equal metrics (NaN equals NaN), recursively."""
+    if isinstance(a, dict):
+        return a.keys() == b.keys() and all(same(a[k], b[k]) for k in a)
+    if isinstance(a, (list, tuple)):
+        return len(a) == len(b) and all(same(x, y) for x, y in zip(a, b))
+    if isinstance(a, float) and isinstance(b, float) and math.isnan(a) and math.isnan(b):
+        return True
+    return a == b
+
+
+def complete_samples(got: dict, state_stamps: list) -> int:
+    """Samples at the start of the flight for which the bag holds every topic."""
+    last = min(max(got[t]) for t in STAMPED if t != 'altitude_setpoint')
+    return min(sum(1 for s in sorted(set(state_stamps)) if s <= last),
+               len(got['plant/mass']), len(got['augmenter/weights']))
+
+
+@pytest.mark.parametrize('storage', ['mcap', 'sqlite3'])
+def test_sigkill_at_five_moments_loses_at_most_the_last_second(tmp_path, storage):
+    bags, watch, kills = fly(tmp_path, storage, len(KILL_AT) + 1, KILL_AT)
+    reference = bags[-1]
+    assert recovery_reason(reference) is None
+    ref_got = assert_holds_everything_until(reference, watch, math.inf)   # every message
+    ref_cols = load_flight(reference)
+    first = value('state', watch.got['state'][0][1])
+    lines = []
+    for k, bag in enumerate(bags[:-1]):
+        kill_rx, kill_stamp = kills[k]
+        assert recovery_reason(bag), f'{bag.name}: a killed recording must need recovery'
+        report = recover_bag(bag)
+        got = assert_holds_everything_until(report.output, watch, kill_rx - LOSS_BOUND_S)
+        assert got['state'][0] == first
+        kept_s = (max(got['state']) - first) / NS_PER_S
+        lines.append(f'{storage} kill at {(kill_stamp - first) / NS_PER_S:.2f} s: kept '
+                     f'{report.messages} messages, state up to {kept_s:.2f} s')
+        # analysis of the kept part equals that of the uninterrupted bag, same samples
+        cols = load_flight(report.output)
+        n = complete_samples(got, got['state'])
+        assert n > 0.5 * len(cols['t']) and n <= len(ref_cols['t'])
+        assert same(analyse_flight(_cut(cols, n)), analyse_flight(_cut(ref_cols, n))), k
+    print('\n' + '\n'.join(lines))
+    # the CLI: refused with the command named, analysed with --recover
+    out = tmp_path / 'analysis'
+    assert analyze.main([str(bags[1]), '--out', str(out)]) == 2
+    assert analyze.main([str(bags[1]), '--out', str(out), '--recover']) == 0
+    assert (out / 'metrics.json').exists() and (out / 'recovered').is_dir()
+    assert sum(len(v) for v in ref_got.values()) > 8 * 250 * 9
+
+
+def test_recorder_keeps_every_message_of_a_1khz_lockstep_flight(tmp_path):
+    scenario = SCENARIO.replace('duration: 8.0', 'duration: 2.5').replace('rate_hz: 250.0',
+                                                                          'rate_hz: 1000.0')
+    for storage in ('mcap', 'sqlite3'):
+        sub = tmp_path / storage
+        sub.mkdir()
+        bags, watch, _ = fly(sub, storage, 1, scenario=scenario)
+        got = assert_holds_everything_until(bags[0], watch, math.inf)
+        for topic in STAMPED:
+            # the stamps equal the subscriber's; the bag may hold more copies (the lockstep
+            # plant's retries) than the subscriber, which can miss the very last ones
+            seen = [value(topic, m) for _, m in watch.got[topic]]
+            assert set(got[topic]) == set(seen) and len(got[topic]) >= len(seen), topic
+        assert len(set(got['state'])) == 2501
+        for topic in UNSTAMPED:
+            seen = [value(topic, m) for _, m in watch.got[topic]]
+            assert got[topic][:len(seen)] == seen and len(got[topic]) >= len(seen), topic
+
+
+def _limit_file_size(limit: int):
+    def apply():
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)    # so write() fails with EFBIG
+        resource.setrlimit(resource.RLIMIT_FSIZE, (limit, limit))
+    return apply
+
+
+@pytest.mark.parametrize('storage', ['mcap', 'sqlite3'])
+def test_disk_full_closes_the_bag_with_what_fits(tmp_path, storage):
+    domain = new_domain()
+    bag = tmp_path / 'full'
+    log = (tmp_path / 'recorder.log').open('w')
+    rec = subprocess.Popen(
+        [sys.executable, '-m', 'mrac_altitude.recorder_node', '--ros-args', '-p',
+         f'output:={bag}', '-p', f'storage:={storage}', '-p', 'topics:=[state]', '-p',
+         'flush_period:=0.1'], env=ros_env(domain), stdout=log, stderr=subprocess.STDOUT,
+        start_new_session=True, preexec_fn=_limit_file_size(400_000))
+    probe = Probe(domain, 'full_probe')
+    try:
+        pub = probe.node.create_publisher(Odometry, 'state', qos.LOOP_QOS)
+        assert probe.spin_until(lambda: pub.get_subscription_count() > 0, 30.0)
+        k = 0
+        deadline = time.monotonic() + 60.0
+        while rec.poll() is None and time.monotonic() < deadline:
+            pub.publish(msgs.make_state(NS_PER_S + k * 4_000_000, 0.001 * k, 0.0))
+            k += 1
+            probe.executor.spin_once(timeout_sec=0.0005)
+        assert rec.wait(10.0) == 1
+    finally:
+        probe.close()
+        stop_processes([rec])
+    text = (tmp_path / 'recorder.log').read_text()
+    cause = 'File too large' if storage == 'mcap' else 'SQLITE_'      # EFBIG as SQLite says it
+    assert 'recording stopped' in text and cause in text, text[-2000:]
+    assert 'Traceback' not in text, text[-2000:]
+    s = summarise(bag)
+    assert s.ok and recovery_reason(bag) is None, s.error
+    n = s.topics['/state'].iterated
+    assert 100 < n < k and s.topics['/state'].count == n
+    stamps = bag_values(bag)['state']
+    assert stamps == [NS_PER_S + i * 4_000_000 for i in range(n)]      # a clean prefix
+    assert sum(f.stat().st_size for f in bag.iterdir()) < 2 * 400_000
+
+
+def test_unwritable_output_and_unknown_storage_are_one_line_errors(tmp_path):
+    blocker = tmp_path / 'file'
+    blocker.write_text('not a folder')
+    domain = new_domain()
+    for args, code, words in (
+            (['-p', f'output:={blocker / "bag"}'], 1, 'cannot create'),
+            (['-p', 'output:=/proc/mrac_no_such/bag'], 1, 'cannot create'),
+            (['-p', f'output:={tmp_path / "x"}', '-p', 'storage:=rosbag1'], 2,
+             "storage 'rosbag1' is not one of mcap, sqlite3")):
+        p = subprocess.run([sys.executable, '-m', 'mrac_altitude.recorder_node', '--ros-args',
+                            *args], env=ros_env(domain), capture_output=True, text=True,
+                           timeout=60, start_new_session=True)
+        out = p.stdout + p.stderr
+        assert p.returncode == code, out
+        assert words in out and 'Traceback' not in out, out
+        assert len([line for line in out.splitlines() if line.strip()]) == 1, out
+    assert not (tmp_path / 'x').exists()
+    assert os.listdir(tmp_path) == ['file']
