@@ -95,17 +95,22 @@ def fly(tmp_path: Path, storage: str, recorders: int, kill_at=(), scenario: str 
     """
     Fly the scenario in lockstep with ``recorders`` recorders; SIGKILL recorder k at kill_at[k].
 
-    The last recorder is never killed (SIGINT after the flight).  Returns the
-    bags, the Watch and, per killed recorder, (monotonic kill time, state stamp then).
+    The last recorder is never killed (SIGINT after the flight).  The plant
+    flies on past the scenario's end for a while, so no message of the
+    scenario is lost to its exit.  Returns the bags, the Watch, per killed
+    recorder (monotonic kill time, state stamp then), and the Watch's
+    reception time of the scenario's last state sample.
     """
     scenario_file = tmp_path / 'scenario.yaml'
     scenario_file.write_text(scenario)
+    duration = float(scenario.split('duration:')[1].split()[0])
     domain = new_domain()
     procs = Processes(domain, tmp_path)
     probe = Probe(domain, 'crash_probe')
     watch = Watch(probe)
     bags = [tmp_path / f'{storage}_{k}' for k in range(recorders)]
     kills = {}
+    end_rx = None
     try:
         procs.start('baseline_node', '-p', 'use_sim_time:=true')
         procs.start('augmenter_node', '-p', 'use_sim_time:=true')
@@ -113,22 +118,25 @@ def fly(tmp_path: Path, storage: str, recorders: int, kill_at=(), scenario: str 
                             '-p', 'use_sim_time:=true', name=f'rec{k}', params_file=False)
                 for k, bag in enumerate(bags)]
         plant = procs.start('plant_node', '-p', f'scenario:={scenario_file}',
-                            '-p', 'lockstep:=true', '-p', 'exit_at_end:=true',
-                            '-p', f'wait_subscribers:={3 + recorders}',
+                            '-p', 'lockstep:=true', '-p', f'wait_subscribers:={3 + recorders}',
                             '-p', 'wait_for_recorder:=true', '-p', 'start_delay:=2.0')
         pending = list(enumerate(kill_at))
         states = watch.got['state']
-        deadline = time.monotonic() + 150.0
+        deadline = time.monotonic() + 400.0      # a loaded 2-core machine runs slow
         while plant.poll() is None and time.monotonic() < deadline:
             probe.executor.spin_once(timeout_sec=0.005)
-            if pending and states:
-                now_s = (value('state', states[-1][1]) - value('state', states[0][1])) / NS_PER_S
-                if now_s >= pending[0][1]:
-                    k, _ = pending.pop(0)
-                    recs[k].send_signal(signal.SIGKILL)
-                    kills[k] = (time.monotonic(), value('state', states[-1][1]))
-        assert plant.poll() == 0, procs.log('plant_node')[-3000:]
-        probe.spin_for(1.0)         # the last answers and telemetry
+            if not states:
+                continue
+            now_s = (value('state', states[-1][1]) - value('state', states[0][1])) / NS_PER_S
+            if pending and now_s >= pending[0][1]:
+                k, _ = pending.pop(0)
+                recs[k].send_signal(signal.SIGKILL)
+                kills[k] = (time.monotonic(), value('state', states[-1][1]))
+            if end_rx is None and now_s >= duration:
+                end_rx = states[-1][0]
+            if now_s >= duration + 0.5:
+                break
+        assert end_rx is not None and not pending, procs.log('plant_node')[-3000:]
         last = recs[-1]
         last.send_signal(signal.SIGINT)
         assert last.wait(30.0) == 0, procs.log(f'rec{recorders - 1}')[-3000:]
@@ -138,7 +146,7 @@ def fly(tmp_path: Path, storage: str, recorders: int, kill_at=(), scenario: str 
         probe.close()
     for log in logs.values():
         assert 'Traceback' not in log, log[-3000:]
-    return bags, watch, kills
+    return bags, watch, kills, end_rx
 
 
 def assert_holds_everything_until(bag: Path, watch: Watch, cutoff: float) -> dict:
@@ -172,7 +180,7 @@ def same(a, b) -> bool:
 
 
 def complete_samples(got: dict, state_stamps: list) -> int:
-    """Samples at the start of the flight for which the bag holds every topic."""
+    """Count the samples from the start of the flight for which the bag holds every topic."""
     last = min(max(got[t]) for t in STAMPED if t != 'altitude_setpoint')
     return min(sum(1 for s in sorted(set(state_stamps)) if s <= last),
                len(got['plant/mass']), len(got['augmenter/weights']))
@@ -180,10 +188,10 @@ def complete_samples(got: dict, state_stamps: list) -> int:
 
 @pytest.mark.parametrize('storage', ['mcap', 'sqlite3'])
 def test_sigkill_at_five_moments_loses_at_most_the_last_second(tmp_path, storage):
-    bags, watch, kills = fly(tmp_path, storage, len(KILL_AT) + 1, KILL_AT)
+    bags, watch, kills, end_rx = fly(tmp_path, storage, len(KILL_AT) + 1, KILL_AT)
     reference = bags[-1]
     assert recovery_reason(reference) is None
-    ref_got = assert_holds_everything_until(reference, watch, math.inf)   # every message
+    ref_got = assert_holds_everything_until(reference, watch, end_rx)   # every message
     ref_cols = load_flight(reference)
     first = value('state', watch.got['state'][0][1])
     lines = []
@@ -216,17 +224,18 @@ def test_recorder_keeps_every_message_of_a_1khz_lockstep_flight(tmp_path):
     for storage in ('mcap', 'sqlite3'):
         sub = tmp_path / storage
         sub.mkdir()
-        bags, watch, _ = fly(sub, storage, 1, scenario=scenario)
-        got = assert_holds_everything_until(bags[0], watch, math.inf)
+        bags, watch, _, end_rx = fly(sub, storage, 1, scenario=scenario)
+        got = assert_holds_everything_until(bags[0], watch, end_rx)
+        # stamps and counts equal the subscriber's over the flight (the bag may hold
+        # more copies of a sample, the lockstep plant's retries)
         for topic in STAMPED:
-            # the stamps equal the subscriber's; the bag may hold more copies (the lockstep
-            # plant's retries) than the subscriber, which can miss the very last ones
-            seen = [value(topic, m) for _, m in watch.got[topic]]
-            assert set(got[topic]) == set(seen) and len(got[topic]) >= len(seen), topic
-        assert len(set(got['state'])) == 2501
+            seen = [value(topic, m) for rx, m in watch.got[topic] if rx <= end_rx]
+            kept = [v for v in got[topic] if v <= max(seen)]
+            assert set(kept) == set(seen) and len(kept) >= len(seen), topic
+        assert len({s for s in got['state'] if s <= NS_PER_S + 2.5 * NS_PER_S}) == 2501
         for topic in UNSTAMPED:
-            seen = [value(topic, m) for _, m in watch.got[topic]]
-            assert got[topic][:len(seen)] == seen and len(got[topic]) >= len(seen), topic
+            seen = [value(topic, m) for rx, m in watch.got[topic] if rx <= end_rx]
+            assert got[topic][:len(seen)] == seen, topic
 
 
 def _limit_file_size(limit: int):
@@ -250,6 +259,7 @@ def test_disk_full_closes_the_bag_with_what_fits(tmp_path, storage):
     try:
         pub = probe.node.create_publisher(Odometry, 'state', qos.LOOP_QOS)
         assert probe.spin_until(lambda: pub.get_subscription_count() > 0, 30.0)
+        probe.spin_for(1.0)         # let the recorder's side of the match complete too
         k = 0
         deadline = time.monotonic() + 60.0
         while rec.poll() is None and time.monotonic() < deadline:

@@ -5,17 +5,19 @@ A rosbag2 writer whose bag survives a crash (ROS-free: rosbags).
 ``sync()``, which makes everything written so far durable:
 
 * MCAP: the pending chunk is closed (rosbags' own ``close_chunk``, with its
-  message indexes), the file flushed and ``os.fsync``-ed.  A crash then leaves
-  a file without footer whose complete chunks ``recover`` rebuilds a bag from.
+  message indexes) and written to the file, which a background thread then
+  ``os.fsync``-s.  A crash then leaves a file without footer whose complete
+  chunks ``recover`` rebuilds a bag from.
 * SQLite3: the open transaction is committed (rollback journal,
   ``synchronous=FULL``: the ``.db3`` alone holds every committed message, so a
   crashed bag stays readable by rosbags' read-only reader; a WAL would keep the
   last commits in a ``-wal`` file that reader ignores).
 
-After each sync ``metadata.yaml`` is replaced atomically (temporary file,
-fsync, rename, fsync of the folder) with the counts and time range of what is
-durable at that moment, so a reader that trusts it never sees more than the
-storage holds.  While recording, its ``custom_data`` carries
+After each sync, and after the fsync, the background thread replaces
+``metadata.yaml`` atomically (temporary file, fsync, rename, fsync of the
+folder) with the counts and time range of what is durable at that moment, so
+a reader that trusts it never sees more than the storage holds, and the
+writing thread never waits on the disk's fsync.  While recording, its ``custom_data`` carries
 ``RECORDING_MARK``; a clean ``close()`` removes it.
 
 When the storage fails (disk full: ENOSPC, a file-size limit: EFBIG),
@@ -31,7 +33,9 @@ from io import BytesIO
 import os
 from pathlib import Path
 import sqlite3
-from typing import Dict, Optional
+import threading
+import time
+from typing import Dict, List, Optional
 
 from rosbags.interfaces import ConnectionExtRosbag2
 from rosbags.rosbag2 import Writer
@@ -54,7 +58,7 @@ class BagWriteError(Exception):
 
 
 def fsync_path(path: Path) -> None:
-    """fsync a file or a folder by path (its data and, for a folder, its entries)."""
+    """Flush a file or a folder to disk by path (os.fsync; for a folder, its entries)."""
     fd = os.open(path, os.O_RDONLY)
     try:
         os.fsync(fd)
@@ -134,6 +138,7 @@ class DurableMcapWriter(McapWriter):
         """Create the file (rosbags writes the header) and make the header durable."""
         super().__init__(path, compression)
         self.sync()
+        self.fsync()
 
     def state(self) -> _McapState:
         """Return the durable state right after a sync."""
@@ -141,12 +146,20 @@ class DurableMcapWriter(McapWriter):
                           self.message_start_time, self.message_end_time)
 
     def sync(self) -> _McapState:
-        """Close the pending chunk (if it holds messages), flush and fsync the file."""
+        """
+        Close the pending chunk (if it holds messages) and write it to the file.
+
+        Safe against a SIGKILL once this returns (the data is in the OS);
+        ``fsync()`` then makes it safe against a power cut.
+        """
         if self.chunk.msgs:
             self.close_chunk()
         self.bio.flush()
-        os.fsync(self.bio.fileno())
         return self.state()
+
+    def fsync(self) -> None:
+        """Flush the file to disk with os.fsync (may run in another thread than the writes)."""
+        os.fsync(self.bio.fileno())
 
     def restore(self, state: _McapState) -> None:
         """Go back to a durable state: truncate the file there, forget later chunks."""
@@ -177,8 +190,11 @@ class DurableSqlite3Writer(Sqlite3Writer):
         self.conn.execute('PRAGMA synchronous=FULL')
 
     def sync(self) -> None:
-        """Commit the open transaction (durable once this returns)."""
+        """Commit the open transaction (durable once this returns: synchronous=FULL)."""
         self.conn.commit()
+
+    def fsync(self) -> None:
+        """Nothing to do: the commit was durable already."""
 
     def restore(self, state) -> None:
         """Go back to the last commit."""
@@ -186,7 +202,8 @@ class DurableSqlite3Writer(Sqlite3Writer):
             self.conn.rollback()
 
     def close(self, version: int, metadata: str) -> None:
-        """Commit the last messages, then rosbags' close (metadata row, commit, close).
+        """
+        Commit the last messages, then close as rosbags does: metadata row, commit.
 
         A failing commit of messages raises (the writer then goes back to the
         last sync); no room for rosbags' metadata row only skips that row.
@@ -206,6 +223,57 @@ class _Snapshot:
     min_ns: int
     max_ns: int
     storage: object = field(default=None)
+    connections: list = field(default_factory=list)
+    custom_data: Dict[str, str] = field(default_factory=dict)
+
+
+class _Syncer(threading.Thread):
+    """
+    Background fsync and metadata.yaml refresh, so the writing thread never waits on disk.
+
+    Jobs coalesce: a newer snapshot replaces one still waiting (its fsync covers
+    the older data too).
+    """
+
+    def __init__(self, writer: 'DurableWriter') -> None:
+        super().__init__(name='bag-syncer', daemon=True)
+        self._writer = writer
+        self._cond = threading.Condition()
+        self._job: Optional[_Snapshot] = None
+        self._busy = False
+        self._stopping = False
+        self.seconds: List[float] = []
+
+    def submit(self, snap: _Snapshot) -> None:
+        with self._cond:
+            self._job = snap
+            self._cond.notify()
+
+    def run(self) -> None:
+        while True:
+            with self._cond:
+                while self._job is None and not self._stopping:
+                    self._cond.wait()
+                if self._job is None:
+                    return
+                snap, self._job, self._busy = self._job, None, True
+            t0 = time.perf_counter()
+            try:
+                self._writer.storage.fsync()
+                self._writer._write_metadata(snap)
+            except OSError as exc:      # the previous metadata.yaml stays, still consistent
+                self._writer.failure = exc
+            self.seconds.append(time.perf_counter() - t0)
+            with self._cond:
+                self._busy = False
+                self._cond.notify_all()
+
+    def drain(self) -> None:
+        """Finish the waiting job, then end the thread."""
+        with self._cond:
+            self._stopping = True
+            self._cond.notify_all()
+        self.join()
 
 
 class DurableWriter(Writer):
@@ -229,22 +297,30 @@ class DurableWriter(Writer):
         self.failure: Optional[BaseException] = None
         self._snapshots: deque = deque(maxlen=SNAPSHOTS_KEPT)
         self._dirty = False
+        self._syncer: Optional[_Syncer] = None
         self.syncs = 0
 
-    def open(self) -> None:
+    def open(self) -> None:  # noqa: A003 - rosbags' Writer API
         """Create the folder and storage, write the first metadata.yaml (no topics yet)."""
         super().open()
         self.custom_data[RECORDING_MARK] = 'true'
         try:
             self._snapshots.append(self._snapshot(self.storage.sync()))
-            self._write_metadata()
+            self._write_metadata(self._snapshots[-1])
         except STORAGE_ERRORS as exc:
             self.abort()
             raise BagWriteError(f'cannot write {self.path}: {exc}') from exc
+        self._syncer = _Syncer(self)
+        self._syncer.start()
+
+    @property
+    def fsync_seconds(self) -> List[float]:
+        """Durations of the background fsync + metadata refreshes so far (s)."""
+        return self._syncer.seconds if self._syncer else []
 
     def _snapshot(self, storage_state) -> _Snapshot:
         return _Snapshot(dict(self.counts), self.min_timestamp, self.max_timestamp,
-                         storage_state)
+                         storage_state, list(self.connections), dict(self.custom_data))
 
     def _fail(self, exc: BaseException, what: str) -> BagWriteError:
         self.failure = exc
@@ -271,41 +347,46 @@ class DurableWriter(Writer):
         self._dirty = True
 
     def sync(self) -> bool:
-        """Make every message written so far durable, then refresh metadata.yaml.
+        """
+        Write every message so far to the storage; fsync and metadata.yaml follow.
 
-        Returns False when there was nothing new.  Raises BagWriteError when
-        the storage refuses (then ``close()`` keeps the last durable state).
+        MCAP: the chunk is closed and written (safe against a SIGKILL when this
+        returns); SQLite3: committed (durable when this returns).  A background
+        thread then fsyncs the file and replaces metadata.yaml with this state,
+        so the caller never waits on the disk.  Returns False when there was
+        nothing new.  Raises BagWriteError when the storage refuses (then
+        ``close()`` keeps the last durable state).
         """
         if self.failure is not None:
             raise BagWriteError(f'{self.path}: storage failed earlier ({self.failure})')
         if not self._dirty:
             return False
         try:
-            self._snapshots.append(self._snapshot(self.storage.sync()))
+            snap = self._snapshot(self.storage.sync())
         except STORAGE_ERRORS as exc:
             raise self._fail(exc, 'cannot sync') from exc
+        self._snapshots.append(snap)
         self._dirty = False
         self.syncs += 1
-        try:
-            self._write_metadata()
-        except OSError as exc:      # the previous metadata.yaml stays, still consistent
-            raise self._fail(exc, 'cannot refresh the metadata of') from exc
+        self._syncer.submit(snap)
         return True
 
-    def _write_metadata(self) -> None:
-        """Write metadata.yaml for the last durable state."""
-        snap = self._snapshots[-1]
+    def _write_metadata(self, snap: _Snapshot) -> None:
+        """Write metadata.yaml for a durable state."""
         text = metadata_text(self.version, self.storage_plugin.name.lower(),
-                             self.storage.path.name, self.connections, snap.counts,
-                             snap.min_ns, snap.max_ns, self.custom_data)
+                             self.storage.path.name, snap.connections, snap.counts,
+                             snap.min_ns, snap.max_ns, snap.custom_data)
         write_atomically(self.metapath, text)
 
     def close(self) -> None:
-        """Close cleanly (rosbags' close, then fsync); after a failure keep what was durable.
+        """
+        Close cleanly (rosbags' close, then fsync); after a failure keep what was durable.
 
         Raises BagWriteError if not even the last durable state could be
         closed (the storage is then left as after a crash: ``recover`` it).
         """
+        if self._syncer is not None:
+            self._syncer.drain()
         self.custom_data.pop(RECORDING_MARK, None)
         if self.failure is None:
             try:

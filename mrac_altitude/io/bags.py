@@ -194,7 +194,7 @@ def recovery_reason(path) -> Optional[str]:
 
 
 def recovery_hint(path, reason: str) -> str:
-    """The user message for a bag that needs recovery: why, and the command."""
+    """Return the user message for a bag that needs recovery: why, and the command."""
     return (f'{path}: the recording was not closed ({reason}; was the recorder killed '
             f'before closing?): rebuild it with `{RECOVER_COMMAND} {path}` '
             f'(ros2 run mrac_altitude {RECOVER_COMMAND}), or analyze it with --recover')

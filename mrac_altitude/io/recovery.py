@@ -84,7 +84,7 @@ class RecoveryReport:
 
 
 def default_output(source: Path) -> Path:
-    """The recovered bag's folder beside the source: NAME_recovered (NAME_recovered_2, ...)."""
+    """Return the recovered bag's folder beside the source: NAME_recovered (or _2, ...)."""
     stem = source.name if source.is_dir() else source.stem
     out = source.parent / f'{stem}_recovered'
     k = 2
@@ -319,4 +319,3 @@ def _recover_sqlite3(source: Path, files: List[Path], out: Path) -> RecoveryRepo
 def needs_recovery(source) -> Optional[str]:
     """Why ``source`` needs recovery (see io.bags.recovery_reason), or None."""
     return recovery_reason(source)
-

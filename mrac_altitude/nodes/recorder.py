@@ -279,9 +279,12 @@ class RecorderNode(Node):
         received = sum(self.counts.values())
         lost = (f'; {received - sum(kept.values())} of {received} received messages did '
                 f'not fit ({self.error})' if self.error else '')
-        syncs = self.sync_seconds
+        syncs, fsyncs = self.sync_seconds, writer.fsync_seconds
         timing = (f'; {len(syncs)} syncs, mean {1e3 * sum(syncs) / len(syncs):.1f} ms, '
                   f'max {1e3 * max(syncs):.1f} ms' if syncs else '')
+        if fsyncs:
+            timing += (f'; background fsync + metadata: mean '
+                       f'{1e3 * sum(fsyncs) / len(fsyncs):.1f} ms, max {1e3 * max(fsyncs):.1f} ms')
         self.get_logger().info(f'closed {self.path}: {sum(kept.values())} messages '
                                f'({per_topic}){lost}{timing}')
 
