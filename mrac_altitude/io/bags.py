@@ -176,18 +176,18 @@ def recovery_reason(path) -> Optional[str]:
             return None
         for f in files:
             if f.suffix == '.mcap' and not _mcap_closed(f):
-                return f'{f.name} has no MCAP footer (the recording was not closed)'
+                return f'{f.name} has no MCAP footer'
             if f.suffix == '.db3' and _hot_journal(f.with_name(f.name + '-journal')):
                 return (f'{f.name} has a hot journal beside it (the recorder stopped '
                         'while committing)')
         if meta is None or not files:
             return None
         if not meta.exists():
-            return 'no metadata.yaml (the recording was not closed)'
+            return 'no metadata.yaml'
         info = yaml.safe_load(meta.read_text()) or {}
         custom = (info.get('rosbag2_bagfile_information') or {}).get('custom_data') or {}
         if isinstance(custom, dict) and RECORDING_MARK in custom:
-            return 'metadata.yaml marks the recording as still in progress (never closed)'
+            return 'metadata.yaml marks the recording as still in progress'
     except (OSError, yaml.YAMLError, AttributeError):
         return None
     return None
