@@ -59,7 +59,7 @@ def _env(repo: Path, domain: int) -> Dict[str, str]:
     env = os.environ.copy()
     env['ROS_DOMAIN_ID'] = str(domain)
     env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-    env['PYTHONPATH'] = str(repo) + os.pathsep + env.get('PYTHONPATH', '')
+    env['PYTHONPATH'] = str(repo)
     env['PYTHONUNBUFFERED'] = '1'
     return env
 
@@ -100,7 +100,8 @@ def fly(repo: Path, domain: int, rate: float, seconds: float, storage: Optional[
 
     def start(name: str, cmd: List[str]) -> subprocess.Popen:
         logs[name] = work / f'{name}.log'
-        return subprocess.Popen(py + cmd, env=env, stdout=logs[name].open('w'),
+        # cwd: the work folder, so `python -m` finds the package of ``repo`` only
+        return subprocess.Popen(py + cmd, env=env, cwd=work, stdout=logs[name].open('w'),
                                 stderr=subprocess.STDOUT, start_new_session=True)
 
     ctx = Context()
@@ -186,7 +187,8 @@ def table(results: Dict[tuple, List[dict]]) -> str:
         syncs = _median(runs, 'syncs')
         sync_txt = (f"{syncs:.0f} ({_fmt(_median(runs, 'sync_mean_ms'))} / "
                     f"{_fmt(_median(runs, 'sync_max_ms'))})" if syncs is not None else '-')
-        lines.append(f"| {repo} | {rate:g} | {storage} | {sum(r['ok'] for r in runs)}/{len(runs)} | "
+        ok = f"{sum(r['ok'] for r in runs)}/{len(runs)}"
+        lines.append(f"| {repo} | {rate:g} | {storage} | {ok} | "
                      f"{_fmt(sps)} | {slow} | {_fmt(_median(runs, 'messages'), '.0f')} | "
                      f"{_fmt(_median(runs, 'recorder_cpu_s'), '.2f')} | "
                      f"{_fmt(_median(runs, 'cpu_us_per_msg'), '.0f')} | {sync_txt} |")

@@ -158,7 +158,7 @@ class DurableMcapWriter(McapWriter):
         return self.state()
 
     def fsync(self) -> None:
-        """Flush the file to disk with os.fsync (may run in another thread than the writes)."""
+        """Flush the file to disk (may run in another thread than the writes)."""
         os.fsync(self.bio.fileno())
 
     def restore(self, state: _McapState) -> None:

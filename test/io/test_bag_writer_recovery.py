@@ -23,7 +23,7 @@ FLOAT = 'std_msgs/msg/Float64'
 
 
 def state(k: int) -> bytes:
-    """Serialized Odometry of sample k (stamp k ms, altitude k mm)."""
+    """Serialize the Odometry of sample k (stamp 1 s + k ms, altitude k mm)."""
     g = TS.types
     v3 = g['geometry_msgs/msg/Vector3'](x=0.0, y=0.0, z=0.0)
     header = g['std_msgs/msg/Header'](
@@ -40,7 +40,7 @@ def state(k: int) -> bytes:
 
 
 def number(x: float) -> bytes:
-    """Serialized Float64."""
+    """Serialize a Float64."""
     return TS.serialize_cdr(TS.types[FLOAT](data=x), FLOAT)
 
 
