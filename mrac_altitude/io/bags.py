@@ -146,7 +146,7 @@ def _mcap_closed(path: Path) -> bool:
         return f.read() == MCAP_MAGIC
 
 
-def _hot_journal(journal: Path) -> bool:
+def hot_journal(journal: Path) -> bool:
     """Return True for a SQLite rollback journal that SQLite would roll back (valid header)."""
     if not journal.is_file():
         return False
@@ -177,7 +177,7 @@ def recovery_reason(path) -> Optional[str]:
         for f in files:
             if f.suffix == '.mcap' and not _mcap_closed(f):
                 return f'{f.name} has no MCAP footer'
-            if f.suffix == '.db3' and _hot_journal(f.with_name(f.name + '-journal')):
+            if f.suffix == '.db3' and hot_journal(f.with_name(f.name + '-journal')):
                 return (f'{f.name} has a hot journal beside it (the recorder stopped '
                         'while committing)')
         if meta is None or not files:

@@ -31,7 +31,7 @@ import yaml
 
 from .bag_writer import (BagWriteError, DurableWriter, fsync_path, metadata_text,
                          write_atomically)
-from .bags import MCAP_MAGIC, recovery_reason, STORAGE_SUFFIXES
+from .bags import hot_journal, MCAP_MAGIC, recovery_reason, STORAGE_SUFFIXES
 from ..core.units import ns_to_seconds
 
 MCAP_OPCODES = range(0x01, 0x10)
@@ -271,11 +271,14 @@ def _recover_sqlite3(source: Path, files: List[Path], out: Path) -> RecoveryRepo
     copy = out / f'{out.name}.db3'
     shutil.copyfile(db, copy)
     for side in ('-journal', '-wal'):
-        if db.with_name(db.name + side).exists():
-            shutil.copyfile(db.with_name(db.name + side), copy.with_name(copy.name + side))
-            what = ('its uncommitted changes rolled back' if side == '-journal'
-                    else 'its committed changes replayed')
-            report.dropped.append(f'{db.name}{side}: applied to the copy by SQLite ({what})')
+        src = db.with_name(db.name + side)
+        if src.exists():
+            shutil.copyfile(src, copy.with_name(copy.name + side))
+            if side == '-journal' and hot_journal(src):
+                report.dropped.append(f'{src.name}: a hot journal; SQLite rolled the '
+                                      'interrupted commit back on the copy')
+            elif side == '-wal' and src.stat().st_size:
+                report.dropped.append(f'{src.name}: replayed into the copy by SQLite')
     try:
         conn = sqlite3.connect(copy)
         try:
