@@ -17,7 +17,8 @@ checkouts interleaved, so a change of the machine's load hits all alike):
 Measured per flight: wall time from the first to the last state sample at an
 observer (an rclpy subscription to ``state`` in this process), hence simulated
 samples per wall second; the recorder's CPU time (user + system, all threads,
-from /proc/<pid>/stat just before it is stopped) per message it wrote; the
+from /proc/<pid>/stat, from the first state sample to 1 s after the flight, so
+start-up is left out) per message it wrote; the
 messages in the bag and, for recorders that log them, the number and duration
 of syncs.  The median over ``--repeat`` flights is reported.  Giving the
 checkout of the commit before the crash-safe recorder and this one gives the
@@ -135,13 +136,16 @@ def fly(repo: Path, domain: int, rate: float, seconds: float, storage: Optional[
         plant = start('plant', plant_args)
         procs.append(plant)
         deadline = time.monotonic() + 60.0 + 20.0 * seconds
+        cpu0 = None
         while plant.poll() is None and time.monotonic() < deadline:
             ex.spin_once(timeout_sec=0.01)
+            if cpu0 is None and arrivals and rec is not None:
+                cpu0 = _cpu_seconds(rec.pid)    # start-up (imports, discovery) left out
         end = time.monotonic() + 1.0
         while time.monotonic() < end:
             ex.spin_once(timeout_sec=0.01)
-        if rec is not None and rec.poll() is None:
-            out['recorder_cpu_s'] = _cpu_seconds(rec.pid)
+        if rec is not None and rec.poll() is None and cpu0 is not None:
+            out['recorder_cpu_s'] = _cpu_seconds(rec.pid) - cpu0
     finally:
         _stop(procs)
         ex.shutdown()
