@@ -8,6 +8,7 @@ ends every process it started by pid.
 import math
 from pathlib import Path
 
+from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import WrenchStamped
 from mrac_altitude.core.frames import ned_to_force_up, ned_z_to_altitude
 from mrac_altitude.core.scenario import load_scenario
@@ -18,6 +19,7 @@ from nav_msgs.msg import Odometry
 import numpy as np
 import pytest
 from ros_harness import new_domain, Probe, Processes
+from sensor_msgs.msg import TimeReference
 from std_msgs.msg import Bool
 
 HOLD_SCENARIO = """\
@@ -34,6 +36,12 @@ rate_hz: 250.0
 setpoint: [[0.0, 1.0], [2.0, 1.0], [2.0, 1.5]]
 mass: [[0.0, 1.51], [1.0, 1.51], [2.0, 1.90]]
 disturbance: [[0.0, 0.0], [3.0, 0.0], [3.0, -50.0]]
+"""
+
+FAULTS = """\
+thrust_limits: [0.0, 70.0]
+noise: {altitude_std: 0.001, vertical_speed_std: 0.005, seed: 5}
+faults: {adaptive_delay: 0.004, baseline_delay: 0.004, adaptive_drop: 0.2, seed: 3}
 """
 
 
@@ -151,6 +159,64 @@ def test_lockstep_reproduces_the_offline_simulator(loop):
     assert np.max(np.abs(altitude - expected)) < 1e-6
     assert np.isclose(ns_to_seconds(stamps[1] - stamps[0]), 0.004)
     assert procs.procs[0].returncode == 0
+
+
+def test_lockstep_with_faults_and_a_rogue_answer_reproduces_the_offline_simulator(loop):
+    # Delay, drops, noise and a thrust limit from the scenario act exactly as offline;
+    # a rogue's future-stamped answers are counted and ignored, and never stall lockstep.
+    procs, probe, tmp = loop
+    scenario = write(tmp, 'faults.yaml', LOCKSTEP_SCENARIO + FAULTS)
+    states = probe.record(Odometry, topics.STATE, qos.LOOP_QOS)
+    totals = probe.record(WrenchStamped, topics.THRUST_TOTAL, qos.LOOP_QOS)
+    applied = probe.record(TimeReference, topics.PLANT_APPLIED_ANSWER, qos.LOOP_QOS)
+    diagnostics = probe.record(DiagnosticArray, topics.DIAGNOSTICS, qos.DIAGNOSTICS_QOS)
+    rogue = {name: probe.node.create_publisher(WrenchStamped, name, qos.LOOP_QOS)
+             for name in (topics.THRUST_BASELINE, topics.THRUST_ADAPTIVE)}
+    procs.start('plant_node', '-p', f'scenario:={scenario}', '-p', 'lockstep:=true',
+                '-p', 'wait_subscribers:=3', '-p', 'exit_at_end:=true',
+                '-p', 'diagnostics_period:=0.2', name='plant')
+    procs.start('baseline_node', '-p', 'use_sim_time:=true')
+    procs.start('augmenter_node', '-p', 'use_sim_time:=true')
+    offline = simulate(load_scenario(scenario))
+    assert probe.spin_until(lambda: len(states) > 10, 60.0), procs.log('plant')
+    for pub in rogue.values():
+        pub.publish(msgs.make_force(2_147_483_647 * 1_000_000_000, 500.0, topics.BODY_FRAME))
+    assert probe.spin_until(lambda: procs.procs[0].poll() is not None, 60.0), \
+        procs.log('plant')
+    probe.spin_for(0.5)
+    assert procs.procs[0].returncode == 0, procs.log('plant')
+    by_stamp = {msgs.stamp_to_ns(m.header.stamp): m.pose.pose.position.z for m in states}
+    stamps = sorted(by_stamp)
+    assert len(stamps) == len(offline.t)
+    altitude = np.array([by_stamp[t] for t in stamps])     # measured, with the noise
+    assert np.max(np.abs(altitude - ned_z_to_altitude(offline.measured[:, 0]))) < 1e-6
+    assert np.max(np.abs(offline.measured[:, 0] - offline.x[:, 0])) > 1e-3
+    # thrust/total is stamped with the start of its interval: the offline applied thrust.
+    total = {msgs.stamp_to_ns(m.header.stamp): m.wrench.force.z for m in totals}
+    assert sorted(total) == stamps[:-1]
+    np.testing.assert_allclose([total[t] for t in stamps[:-1]],
+                               -offline.thrust_applied[:-1], atol=1e-6)
+    assert max(total.values()) == 70.0
+    # plant/applied_answer says which sample's answers were applied: the lag offline.
+    lag = {msgs.stamp_to_ns(m.header.stamp): msgs.stamp_to_ns(m.time_ref) for m in applied}
+    np.testing.assert_allclose([1e-9 * (t - lag[t]) for t in stamps[:-1]],
+                               offline.answer_lag[:-1], atol=1e-9)
+    sources = {m.source for m in applied}
+    assert sources <= {'pair', 'baseline'} and 'pair' in sources
+    values = {kv.key: kv.value for d in diagnostics for s in d.status
+              if s.name.endswith('plant') for kv in s.values}
+    assert int(values['rejected_thrust_baseline']) >= 1
+    # (the last report may precede the last samples)
+    assert 0 < int(values['answers_adaptive_dropped']) <= offline.counts['adaptive_dropped']
+
+
+def test_plant_refuses_a_bad_scenario_key_with_exit_2(loop):
+    procs, probe, tmp = loop
+    bad = write(tmp, 'bad.yaml', LOCKSTEP_SCENARIO + 'faults: {adaptive_drop: 1.5}\n')
+    procs.start('plant_node', '-p', f'scenario:={bad}', name='plant')
+    assert probe.spin_until(lambda: procs.procs[0].poll() is not None, 30.0)
+    assert procs.procs[0].returncode == 2
+    assert 'faults.adaptive_drop' in procs.log('plant')
 
 
 def test_namespaced_loop_runs_beside_the_default_one(loop):

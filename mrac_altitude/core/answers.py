@@ -128,8 +128,7 @@ class AnswerRule:
                  answer_limit: float = DEFAULT_ANSWER_LIMIT) -> None:
         """Validate the settings; raises ValueError naming the bad one."""
         for name, value in (('adaptive_delay', faults.adaptive_delay),
-                            ('baseline_delay', faults.baseline_delay),
-                            ('command_timeout', command_timeout)):
+                            ('baseline_delay', faults.baseline_delay)):
             if not (math.isfinite(value) and value >= 0.0):
                 raise ValueError(f'{name} must be finite and >= 0 s, got {value!r}')
         if not 0.0 <= faults.adaptive_drop <= 1.0:
@@ -139,10 +138,9 @@ class AnswerRule:
         self.faults = faults
         self.wait_adaptive = bool(wait_adaptive)
         self.answer_limit = float(answer_limit)
-        self._timeout_ns = seconds_to_ns(command_timeout)
         self._delay_ns = {'baseline': seconds_to_ns(faults.baseline_delay),
                           'adaptive': seconds_to_ns(faults.adaptive_delay)}
-        self._horizon_ns = max(self._timeout_ns, *self._delay_ns.values()) + HISTORY_MARGIN_NS
+        self.set_command_timeout(command_timeout)
         self._rng = np.random.default_rng(faults.seed)
         self._stamps: Deque[int] = deque()          # published, increasing
         self._lost: Dict[int, bool] = {}            # published stamp -> its u_a is lost
@@ -152,6 +150,14 @@ class AnswerRule:
         self._held: Optional[tuple] = None          # (stamp, u_b) newest u_b in effect
         self._adaptive_seen = False
         self.counts: Counter = Counter()
+
+    def set_command_timeout(self, command_timeout: float) -> None:
+        """Change ``command_timeout`` (s) from the next selection on."""
+        if not (math.isfinite(command_timeout) and command_timeout >= 0.0):
+            raise ValueError(f'command_timeout must be finite and >= 0 s, got '
+                             f'{command_timeout!r}')
+        self._timeout_ns = seconds_to_ns(command_timeout)
+        self._horizon_ns = max(self._timeout_ns, *self._delay_ns.values()) + HISTORY_MARGIN_NS
 
     # --- the plant's side -----------------------------------------------------
     def publish(self, stamp_ns: int) -> None:

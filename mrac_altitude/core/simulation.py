@@ -67,6 +67,8 @@ class SimulationResult:
     t: np.ndarray
     x: np.ndarray
     """Plant state [z, w] (N x 2)."""
+    measured: np.ndarray
+    """The measured state y = x + noise the controllers saw (N x 2; the plant's ``state``)."""
     x_ref: np.ndarray
     """Observer / reference-model state (N x 2)."""
     thrust_baseline: np.ndarray
@@ -155,6 +157,7 @@ def simulate(scenario: Scenario, design: Optional[Design] = None,
         't', 'thrust_baseline', 'thrust_adaptive', 'thrust_applied', 'mass', 'disturbance',
         'setpoint_z', 'matched_uncertainty', 'answer_lag')}
     rec_x = np.zeros((n, 2))
+    rec_y = np.zeros((n, 2))
     rec_ref = np.zeros((n, 2))
     rec_w = np.zeros((n, 5))
     rec_en = np.zeros(n, dtype=bool)
@@ -178,6 +181,7 @@ def simulate(scenario: Scenario, design: Optional[Design] = None,
         thrust_applied = u
         rec['t'][k] = t
         rec_x[k] = x
+        rec_y[k] = y
         rec_ref[k] = out.x_ref
         rec_w[k] = out.weights
         rec_en[k] = out.enabled
@@ -195,6 +199,6 @@ def simulate(scenario: Scenario, design: Optional[Design] = None,
     rec['disturbance'] = force_up_to_ned(np.asarray(scenario.disturbance(rec['t']), float))
     true_w = true_matched_uncertainty(design, rec['mass'], rec['disturbance'], rec_x,
                                       rec['thrust_baseline'])
-    return SimulationResult(x=rec_x, x_ref=rec_ref, weights=rec_w, adaptation_enabled=rec_en,
+    return SimulationResult(x=rec_x, measured=rec_y, x_ref=rec_ref, weights=rec_w, adaptation_enabled=rec_en,
                             true_matched_uncertainty=true_w, adaptive_applied=rec_paired,
                             counts=dict(rule.counts), **rec)

@@ -1,18 +1,22 @@
 """
 Vertical plant simulator node: thrust/baseline + thrust/adaptive -> state.
 
-Thin shell around core.plant.VerticalPlant and a core.scenario.Scenario.
-
-Two timing modes:
+Thin shell around core.plant.VerticalPlant, a core.scenario.Scenario and
+core.answers.AnswerRule, which decides which answers are applied over each
+interval (pairing, hold, ``command_timeout``, and the scenario's faults); the
+node only clocks it in one of two timing modes:
 
 * real time (default): the plant steps on the node's clock at the sample rate
-  and applies the latest commands, held between messages.  u_a older than
-  ``command_timeout`` counts as 0 and a stale u_b is held; both are reported
-  in diagnostics.
+  and applies what the rule selects from the answers received so far.
 * lockstep (``lockstep: true``): the plant publishes ``/clock`` and, after each
-  state sample, waits for that sample's thrust answers before stepping, so a
-  run reproduces the offline simulator sample for sample, faster than real
-  time.  Start the other nodes with ``use_sim_time: true``.
+  state sample, waits until the rule has received that sample's answers before
+  stepping, so a run reproduces the offline simulator sample for sample,
+  faults included.  Start the other nodes with ``use_sim_time: true``.
+
+Per interval [t_k, t_k+1] it publishes, before the state of t_k+1,
+``thrust/total`` (the total thrust applied, after the limits) and
+``plant/applied_answer`` (which state sample the applied answers answered),
+both stamped t_k.
 """
 
 import math
@@ -24,14 +28,19 @@ from geometry_msgs.msg import PointStamped, WrenchStamped
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import TimeReference
 from std_msgs.msg import Bool, Float64
 
-from .main import run
+from .main import EXIT_BAD_INPUT, NodeStartError, run
+from ..core.answers import (AnswerRule, DEFAULT_ANSWER_LIMIT, DEFAULT_COMMAND_TIMEOUT,
+                            Verdict)
 from ..core.frames import (altitude_to_ned_z, force_up_to_ned, ned_to_force_up,
                            state_ned_to_enu)
-from ..core.plant import SensorNoise, VerticalPlant
-from ..core.scenario import load_scenario, Profile, Scenario, ScenarioError
+from ..core.plant import DEFAULT_THRUST_LIMITS, SensorNoise, VerticalPlant
+from ..core.scenario import Faults, load_scenario, MAX_THRUST_N, Profile, Scenario, \
+    ScenarioError
 from ..core.units import NS_PER_S, seconds_to_ns
 from ..ros import messages as msgs, qos, topics
 from ..ros.health import Health
@@ -39,8 +48,6 @@ from ..ros.params import declare, default_scenario_path
 
 LOCKSTEP_T0_NS = NS_PER_S
 """Lockstep sim time starts at 1 s, so no sample has an unstamped message's zero stamp."""
-HISTORY = 20
-"""How many of the newest u_b and of the newest u_a answers are kept (by stamp) to pair them."""
 
 
 class PlantNode(Node):
@@ -61,16 +68,22 @@ class PlantNode(Node):
                 float_range=(-1.0e4, 1.0e4))
         declare(self, 'substeps', 4, 'RK4 substeps per sample', read_only=True,
                 int_range=(1, 1000))
-        declare(self, 'altitude_noise_std', 0.0, 'Altitude sensor noise std (m)',
+        declare(self, 'altitude_noise_std', 0.0, "Altitude sensor noise std (m); a scenario's "
+                'noise takes precedence (and is shown here)', float_range=(0.0, 10.0))
+        declare(self, 'vertical_speed_noise_std', 0.0, 'Vertical speed noise std (m/s); a '
+                "scenario's noise takes precedence (and is shown here)",
                 float_range=(0.0, 10.0))
-        declare(self, 'vertical_speed_noise_std', 0.0, 'Vertical speed noise std (m/s)',
-                float_range=(0.0, 10.0))
-        declare(self, 'noise_seed', 0, 'Seed of the sensor noise', read_only=True,
-                int_range=(0, 2 ** 31 - 1))
-        declare(self, 'thrust_min', 0.0, 'Lowest total thrust the vehicle makes (N, up)',
-                read_only=True, float_range=(0.0, 1.0e5))
-        declare(self, 'thrust_max', 1000.0, 'Highest total thrust the vehicle makes (N, up)',
-                read_only=True, float_range=(0.0, 1.0e5))
+        declare(self, 'noise_seed', 0, "Seed of the sensor noise; a scenario's noise.seed "
+                'takes precedence', read_only=True, int_range=(0, 2 ** 31 - 1))
+        declare(self, 'thrust_min', DEFAULT_THRUST_LIMITS[0], 'Lowest total thrust the '
+                "vehicle makes (N, up); a scenario's thrust_limits take precedence",
+                read_only=True, float_range=(0.0, MAX_THRUST_N))
+        declare(self, 'thrust_max', DEFAULT_THRUST_LIMITS[1], 'Highest total thrust the '
+                "vehicle makes (N, up); a scenario's thrust_limits take precedence",
+                read_only=True, float_range=(0.0, MAX_THRUST_N))
+        declare(self, 'thrust_answer_limit', DEFAULT_ANSWER_LIMIT, 'Thrust answers with '
+                '|force| beyond this (N) are rejected and counted, like NaN',
+                float_range=(1.0, 1.0e9))
         declare(self, 'lockstep', False, "Publish /clock and wait for each sample's thrust "
                 'answers before stepping', read_only=True)
         declare(self, 'lockstep_wait_adaptive', True,
@@ -90,8 +103,9 @@ class PlantNode(Node):
                 read_only=True, float_range=(0.0, 1.0))
         declare(self, 'lockstep_retry', 0.2, 'In lockstep, republish a sample whose answers '
                 'have not come after this long (s, wall time)', float_range=(0.01, 10.0))
-        declare(self, 'command_timeout', 0.05, 'Real time: u_a older than this (s) counts as '
-                '0 and u_b is held; both are reported', float_range=(0.0, 10.0))
+        declare(self, 'command_timeout', DEFAULT_COMMAND_TIMEOUT, 'If the newest applicable '
+                'pair of answers is for a sample older than this (s), u_a counts as 0 and '
+                'the newest u_b is held; both are reported', float_range=(0.0, 10.0))
         declare(self, 'publish_setpoint', True,
                 "Publish the scenario's setpoint on altitude_setpoint (at the first sample "
                 'and whenever it changes)')
@@ -108,37 +122,55 @@ class PlantNode(Node):
         mass = self.scenario.mass if self.scenario else Profile([0.0], [p('mass').value])
         disturbance = self.scenario.disturbance if self.scenario else Profile([0.0], [0.0])
         self.setpoint_profile = self.scenario.setpoint if self.scenario else None
-        if p('thrust_min').value >= p('thrust_max').value:
-            raise SystemExit(self._fatal('thrust_min must be below thrust_max'))
+        limits = self.scenario.thrust_limits if self.scenario else None
+        if limits is None:
+            limits = (p('thrust_min').value, p('thrust_max').value)
+            if limits[0] >= limits[1]:
+                raise NodeStartError('plant: thrust_min must be below thrust_max, got '
+                                     f'{limits[0]:g} >= {limits[1]:g}', code=EXIT_BAD_INPUT)
         self.plant = VerticalPlant(mass, lambda t: force_up_to_ned(disturbance(t)),
                                    x0_ned=(altitude_to_ned_z(p('initial_altitude').value), 0.0),
                                    substeps=p('substeps').value,
-                                   thrust_min_up=p('thrust_min').value,
-                                   thrust_max_up=p('thrust_max').value)
+                                   thrust_min_up=limits[0], thrust_max_up=limits[1])
         self.disturbance_up = disturbance
-        self.noise = SensorNoise(p('altitude_noise_std').value,
-                                 p('vertical_speed_noise_std').value, p('noise_seed').value)
+        noise = self.scenario.noise if self.scenario else None
+        if noise is not None:
+            self.noise = SensorNoise(noise.altitude_std, noise.vertical_speed_std, noise.seed)
+            # Show the scenario's values on the (live) parameters.
+            self.set_parameters([
+                Parameter('altitude_noise_std', value=noise.altitude_std),
+                Parameter('vertical_speed_noise_std', value=noise.vertical_speed_std)])
+        else:
+            self.noise = SensorNoise(p('altitude_noise_std').value,
+                                     p('vertical_speed_noise_std').value, p('noise_seed').value)
+        faults = self.scenario.faults if self.scenario else Faults()
+        self.answers = AnswerRule(faults, p('command_timeout').value,
+                                  wait_adaptive=p('lockstep_wait_adaptive').value,
+                                  answer_limit=p('thrust_answer_limit').value)
         self.lockstep = bool(p('lockstep').value)
         self.health = Health(self.get_fully_qualified_name(), 'mrac_altitude/plant')
         self.k = -1                      # index of the last published sample
         self.t0_ns = 0
-        self.u_b: Optional[tuple] = None   # latest (stamp ns, thrust up)
-        self.u_a: Optional[tuple] = None
-        self.history_b: dict = {}          # stamp ns -> thrust up, last few samples
-        self.history_a: dict = {}
         self.published_at = 0.0
         self.ready_since: Optional[float] = None
         self.rate_mark: Optional[tuple] = None
         self.recorder_ready = False
         self.last_setpoint: Optional[float] = None
         self.next_clock_ns = 0
-        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.add_on_set_parameters_callback(self._check_parameters)
+        self.add_post_set_parameters_callback(self._apply_parameters)
+        if faults.active:
+            self.get_logger().warn(
+                f'scenario faults: adaptive_delay {faults.adaptive_delay:g} s, baseline_delay '
+                f'{faults.baseline_delay:g} s, adaptive_drop {faults.adaptive_drop:g}')
 
         self.pub_state = qos.quiet_publisher(self, Odometry, topics.STATE, qos.LOOP_QOS)
         self.pub_setpoint = qos.quiet_publisher(self, PointStamped, topics.SETPOINT,
                                                 qos.SETPOINT_QOS)
         self.pub_total = qos.quiet_publisher(self, WrenchStamped, topics.THRUST_TOTAL,
                                              qos.LOOP_QOS)
+        self.pub_applied = qos.quiet_publisher(self, TimeReference, topics.PLANT_APPLIED_ANSWER,
+                                               qos.LOOP_QOS)
         self.pub_mass = qos.quiet_publisher(self, Float64, topics.PLANT_MASS, qos.TELEMETRY_QOS)
         self.pub_dist = qos.quiet_publisher(self, WrenchStamped, topics.PLANT_DISTURBANCE,
                                             qos.TELEMETRY_QOS)
@@ -163,56 +195,48 @@ class PlantNode(Node):
             f'{self.rate_hz:g} Hz, scenario {p("scenario").value or "(none)"}')
 
     # --- set-up ---------------------------------------------------------------------
-    def _fatal(self, text: str) -> int:
-        self.get_logger().fatal(text)
-        return 2
-
     def _load(self, path: str) -> Optional[Scenario]:
         if not path:
             return None
         try:
             return load_scenario(path)
         except ScenarioError as exc:
-            raise SystemExit(self._fatal(f'bad scenario: {exc}'))
+            raise NodeStartError(f'plant: bad scenario: {exc}', code=EXIT_BAD_INPUT) from exc
 
-    def _on_set_parameters(self, params) -> SetParametersResult:
+    def _check_parameters(self, params) -> SetParametersResult:
+        """Validate only: every live parameter's range is checked by rclpy already."""
+        return SetParametersResult(successful=True, reason='')
+
+    def _apply_parameters(self, params) -> None:
         for prm in params:
             if prm.name == 'altitude_noise_std':
                 self.noise.std[0] = prm.value
             elif prm.name == 'vertical_speed_noise_std':
                 self.noise.std[1] = prm.value
-        return SetParametersResult(successful=True, reason='')
+            elif prm.name == 'command_timeout':
+                self.answers.set_command_timeout(prm.value)
 
-    # --- commands ---------------------------------------------------------------------
-    def _command(self, msg: WrenchStamped, what: str, previous: Optional[tuple]):
+    # --- answers ----------------------------------------------------------------------
+    def _answer(self, msg: WrenchStamped, what: str, offer) -> None:
         try:
             t_ns, force_up = msgs.parse_force(msg)
         except msgs.RejectedMessage as exc:
             self.health.reject(self.get_logger(), what, str(exc))
-            return previous
-        if previous is not None and t_ns < previous[0]:
-            self.health.count(f'out_of_order_{what}')
-            return previous
-        return (t_ns, force_up)
-
-    def _remember(self, history: dict, command: Optional[tuple]) -> None:
-        if command is not None:
-            history[command[0]] = command[1]
-            while len(history) > HISTORY:
-                del history[min(history)]
+            return
+        verdict = offer(t_ns, force_up_to_ned(force_up))
+        if verdict.rejected:
+            self.health.reject(self.get_logger(), what, _REASONS[verdict].format(
+                t=t_ns / NS_PER_S, f=force_up))
+        self._lockstep_try_advance()
 
     def _on_recorder_ready(self, msg: Bool) -> None:
         self.recorder_ready = self.recorder_ready or bool(msg.data)
 
     def _on_baseline(self, msg: WrenchStamped) -> None:
-        self.u_b = self._command(msg, 'thrust_baseline', self.u_b)
-        self._remember(self.history_b, self.u_b)
-        self._lockstep_try_advance()
+        self._answer(msg, 'thrust_baseline', self.answers.offer_baseline)
 
     def _on_adaptive(self, msg: WrenchStamped) -> None:
-        self.u_a = self._command(msg, 'thrust_adaptive', self.u_a)
-        self._remember(self.history_a, self.u_a)
-        self._lockstep_try_advance()
+        self._answer(msg, 'thrust_adaptive', self.answers.offer_adaptive)
 
     # --- the loop ---------------------------------------------------------------------
     def _sample_ns(self, k: int) -> int:
@@ -233,6 +257,7 @@ class PlantNode(Node):
             self.next_clock_ns = t_ns + seconds_to_ns(self.get_parameter('clock_period').value)
         if not repeat:
             self.measured = self.noise.measure(self.plant.x)
+        self.answers.publish(t_ns)
         if self.setpoint_profile is not None and self.get_parameter('publish_setpoint').value:
             setpoint = self.setpoint_profile(t)
             if setpoint != self.last_setpoint:
@@ -248,36 +273,21 @@ class PlantNode(Node):
                                                   topics.WORLD_FRAME))
 
     def _applied_thrust_ned(self, t_ns: int) -> float:
-        """
-        Thrust over [t_k, t_k+1] from the commands, with staleness rules.
-
-        u_b and u_a are applied as a pair answering the same state sample (the
-        newest sample both have answered), as the thesis's u = u_a + u_b; if u_a
-        is missing or older than command_timeout it counts as 0 and u_b alone is
-        used (held when stale).
-        """
-        timeout_ns = seconds_to_ns(self.get_parameter('command_timeout').value)
-        pairs = [t for t in self.history_b if t in self.history_a and t <= t_ns]
-        paired = max(pairs) if pairs else None
-        u_a_stale = paired is None or t_ns - paired > timeout_ns
-        if u_a_stale:
-            u_b_stamp = self.u_b[0] if self.u_b is not None else None
-            u_b = self.u_b[1] if self.u_b is not None else 0.0
-            u_a = 0.0
-        else:
-            u_b_stamp, u_b, u_a = paired, self.history_b[paired], self.history_a[paired]
-        u_b_stale = u_b_stamp is None or t_ns - u_b_stamp > timeout_ns
-        if u_b_stamp is not None and u_b_stamp < t_ns:
+        """Thrust (N, NED) over [t_k, t_k+1] as the answer rule selects it; report it."""
+        applied = self.answers.select(t_ns)
+        if applied.baseline_stamp_ns is not None and applied.baseline_stamp_ns < t_ns:
             self.health.count('late_answers')
-        if self.k > 0 or self.lockstep:
-            self.health.warn('thrust_baseline', u_b_stale, 'thrust/baseline stale (held)')
-            self.health.warn('thrust_adaptive', u_a_stale and self.u_a is not None,
-                             'thrust/adaptive stale (counted as 0)')
-            if u_b_stale:
-                self.health.count('stale_baseline_samples')
-            if u_a_stale:
-                self.health.count('stale_adaptive_samples')
-        return self.plant.applied_thrust(force_up_to_ned(u_b), force_up_to_ned(u_a))
+        self.health.warn('thrust_baseline', applied.baseline_stale,
+                         'thrust/baseline stale (held)')
+        self.health.warn('thrust_adaptive', applied.adaptive_stale and self.answers.adaptive_seen,
+                         'thrust/adaptive stale (counted as 0)')
+        thrust = self.plant.applied_thrust(applied.thrust_baseline, applied.thrust_adaptive)
+        self.pub_total.publish(msgs.make_force(t_ns, ned_to_force_up(thrust), topics.BODY_FRAME))
+        source = ('pair' if applied.paired else
+                  'baseline' if applied.baseline_stamp_ns is not None else 'none')
+        self.pub_applied.publish(msgs.make_time_reference(
+            t_ns, applied.baseline_stamp_ns or 0, source))
+        return thrust
 
     def _step(self) -> None:
         """Integrate from sample k to k+1 and publish sample k+1 (or finish)."""
@@ -293,7 +303,6 @@ class PlantNode(Node):
             raise SystemExit(3)
         self.k += 1
         self._publish_sample()
-        self.pub_total.publish(msgs.make_force(t_ns, ned_to_force_up(thrust), topics.BODY_FRAME))
 
     def _controllers_ready(self) -> bool:
         need = self.get_parameter('wait_subscribers').value
@@ -322,10 +331,7 @@ class PlantNode(Node):
 
     def _answers_ready(self) -> bool:
         """Return True when sample k has its u_b (and, unless told not to wait, u_a)."""
-        t_ns = self._sample_ns(self.k)
-        need_a = self.get_parameter('lockstep_wait_adaptive').value
-        return (self.u_b is not None and self.u_b[0] == t_ns
-                and (not need_a or (self.u_a is not None and self.u_a[0] == t_ns)))
+        return self.answers.ready(self._sample_ns(self.k))
 
     def _lockstep_try_advance(self) -> None:
         if self.lockstep and self.k >= 0 and self._answers_ready():
@@ -362,7 +368,17 @@ class PlantNode(Node):
                                  'running slower than real time')
         self.rate_mark = (max(self.k, 0), wall)
         self.health.put('mode', 'lockstep' if self.lockstep else 'real time')
+        for key, n in self.answers.counts.items():
+            self.health.put(f'answers_{key}', n)
         self.pub_diag.publish(self.health.array(now))
+
+
+_REASONS = {
+    Verdict.FUTURE: 'stamp {t:.9f} s is after every sample the plant published',
+    Verdict.FOREIGN: 'stamp {t:.9f} s is not a sample the plant published',
+    Verdict.EXPIRED: 'stamp {t:.9f} s is older than the samples the plant keeps',
+    Verdict.IMPLAUSIBLE: 'force {f:g} N beyond thrust_answer_limit',
+}
 
 
 def main(args: Optional[List[str]] = None) -> int:

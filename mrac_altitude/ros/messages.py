@@ -10,6 +10,7 @@ from typing import Optional
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import PointStamped, WrenchStamped
 from nav_msgs.msg import Odometry
+from sensor_msgs.msg import TimeReference
 from std_msgs.msg import Bool, Float64, Float64MultiArray, MultiArrayDimension
 
 from .topics import BODY_FRAME, WORLD_FRAME
@@ -127,6 +128,15 @@ def parse_force(msg: WrenchStamped) -> tuple:
     if not _finite(fz):
         raise RejectedMessage('non-finite force')
     return stamp_to_ns(msg.header.stamp), float(fz)
+
+
+def make_time_reference(t_ns: int, ref_ns: int, source: str) -> TimeReference:
+    """Make a TimeReference: header stamp t_ns, time_ref ref_ns, source a short label."""
+    msg = TimeReference()
+    msg.header.stamp = ns_to_stamp(t_ns)
+    msg.time_ref = ns_to_stamp(ref_ns)
+    msg.source = source
+    return msg
 
 
 def make_setpoint(t_ns: int, altitude: float) -> PointStamped:

@@ -17,6 +17,7 @@ WEIGHTS = 'augmenter/weights'
 ADAPTATION_ENABLED = 'augmenter/adaptation_enabled'
 PLANT_MASS = 'plant/mass'
 PLANT_DISTURBANCE = 'plant/disturbance'
+PLANT_APPLIED_ANSWER = 'plant/applied_answer'
 DIAGNOSTICS = '/diagnostics'
 CLOCK = '/clock'
 RECORDER_READY = 'recorder/ready'
@@ -38,6 +39,7 @@ TOPIC_TYPES = {
     ADAPTATION_ENABLED: 'std_msgs/msg/Bool',
     PLANT_MASS: 'std_msgs/msg/Float64',
     PLANT_DISTURBANCE: 'geometry_msgs/msg/WrenchStamped',
+    PLANT_APPLIED_ANSWER: 'sensor_msgs/msg/TimeReference',
     DIAGNOSTICS: 'diagnostic_msgs/msg/DiagnosticArray',
 }
 """Every topic of the interface and its type (what the recorder takes by default)."""
