@@ -189,8 +189,8 @@ def test_lockstep_with_faults_and_a_rogue_answer_reproduces_the_offline_simulato
     stamps = sorted(by_stamp)
     assert len(stamps) == len(offline.t)
     altitude = np.array([by_stamp[t] for t in stamps])     # measured, with the noise
-    assert np.max(np.abs(altitude - ned_z_to_altitude(offline.measured[:, 0]))) < 1e-6
-    assert np.max(np.abs(offline.measured[:, 0] - offline.x[:, 0])) > 1e-3
+    assert np.max(np.abs(altitude - ned_z_to_altitude(offline.x_measured[:, 0]))) < 1e-6
+    assert np.max(np.abs(offline.x_measured[:, 0] - offline.x[:, 0])) > 1e-3
     # thrust/total is stamped with the start of its interval: the offline applied thrust.
     total = {msgs.stamp_to_ns(m.header.stamp): m.wrench.force.z for m in totals}
     assert sorted(total) == stamps[:-1]

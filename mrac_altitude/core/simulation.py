@@ -67,7 +67,7 @@ class SimulationResult:
     t: np.ndarray
     x: np.ndarray
     """Plant state [z, w] (N x 2)."""
-    measured: np.ndarray
+    x_measured: np.ndarray
     """The measured state y = x + noise the controllers saw (N x 2; the plant's ``state``)."""
     x_ref: np.ndarray
     """Observer / reference-model state (N x 2)."""
@@ -199,6 +199,7 @@ def simulate(scenario: Scenario, design: Optional[Design] = None,
     rec['disturbance'] = force_up_to_ned(np.asarray(scenario.disturbance(rec['t']), float))
     true_w = true_matched_uncertainty(design, rec['mass'], rec['disturbance'], rec_x,
                                       rec['thrust_baseline'])
-    return SimulationResult(x=rec_x, measured=rec_y, x_ref=rec_ref, weights=rec_w, adaptation_enabled=rec_en,
+    return SimulationResult(x=rec_x, x_measured=rec_y, x_ref=rec_ref, weights=rec_w,
+                            adaptation_enabled=rec_en,
                             true_matched_uncertainty=true_w, adaptive_applied=rec_paired,
                             counts=dict(rule.counts), **rec)
