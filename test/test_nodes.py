@@ -210,6 +210,28 @@ def test_lockstep_with_faults_and_a_rogue_answer_reproduces_the_offline_simulato
     assert 0 < int(values['answers_adaptive_dropped']) <= offline.counts['adaptive_dropped']
 
 
+def test_real_time_plant_applies_the_scenario_faults(loop):
+    # Real time: every applied answer is at least the injected 8 ms old, and the drops
+    # are counted (how well it flies then depends on the machine's own latency).
+    procs, probe, tmp = loop
+    faults = 'faults: {adaptive_delay: 0.008, baseline_delay: 0.008, adaptive_drop: 0.5}\n'
+    start_loop(procs, write(tmp, 'rt.yaml', HOLD_SCENARIO.format(rate=250.0, alt=1.0) + faults),
+               extra_plant=['-p', 'initial_altitude:=1.0', '-p', 'wait_subscribers:=3',
+                            '-p', 'diagnostics_period:=0.2'],
+               extra_aug=['-p', 'gamma:=[300.0, 300.0, 300.0, 300.0, 300.0]'])
+    applied = probe.record(TimeReference, topics.PLANT_APPLIED_ANSWER, qos.LOOP_QOS)
+    states = probe.record(Odometry, topics.STATE, qos.LOOP_QOS)
+    diagnostics = probe.record(DiagnosticArray, topics.DIAGNOSTICS, qos.DIAGNOSTICS_QOS)
+    assert probe.spin_until(lambda: len(applied) > 500, 30.0), procs.log('plant')
+    lags = [msgs.stamp_to_ns(m.header.stamp) - msgs.stamp_to_ns(m.time_ref)
+            for m in applied[20:] if m.source != 'none']
+    assert lags and min(lags) >= 8_000_000, min(lags)
+    assert all(math.isfinite(m.pose.pose.position.z) for m in states)
+    assert probe.spin_until(lambda: any(
+        kv.key == 'answers_adaptive_dropped' and int(kv.value) > 100
+        for d in diagnostics for st in d.status for kv in st.values), 10.0)
+
+
 def test_plant_refuses_a_bad_scenario_key_with_exit_2(loop):
     procs, probe, tmp = loop
     bad = write(tmp, 'bad.yaml', LOCKSTEP_SCENARIO + 'faults: {adaptive_drop: 1.5}\n')

@@ -53,10 +53,11 @@ def main(args: Optional[List[str]] = None) -> int:
             return 1
         print(f'demo: flight done in {time.monotonic() - start:.1f} s', file=sys.stderr)
         summary = summarise(bag)
-        # One message per sample on every per-sample topic (thrust/total: one per
-        # interval, so one fewer); setpoint and adaptation state come on change.
+        # One message per sample on every per-sample topic (thrust/total and
+        # plant/applied_answer: one per interval, so one fewer); setpoint and
+        # adaptation state come on change.
         on_change = (topics.DIAGNOSTICS, topics.SETPOINT, topics.ADAPTATION_ENABLED)
-        counts = {t: s.iterated + t.endswith(topics.THRUST_TOTAL)
+        counts = {t: s.iterated + t.endswith((topics.THRUST_TOTAL, topics.PLANT_APPLIED_ANSWER))
                   for t, s in summary.topics.items() if not t.endswith(on_change)}
         if len(set(counts.values())) > 1:
             print(f'demo: warning: the bag is incomplete: {counts}', file=sys.stderr)
