@@ -22,6 +22,7 @@ ROS_PACKAGES = {
     'launch',                   # launch
     'launch_ros',               # launch_ros
     'nav_msgs',                 # common_interfaces
+    'sensor_msgs',              # common_interfaces
     'rcl_interfaces',           # rcl_interfaces
     'rclpy',                    # rclpy
     'rosgraph_msgs',            # rcl_interfaces
