@@ -6,7 +6,7 @@ from mrac_altitude.core.augmenter import discretise_observer, MracObaAugmenter
 from mrac_altitude.core.baseline import BaselineController
 from mrac_altitude.core.design import make_design, regressor
 from mrac_altitude.core.frames import altitude_to_ned_z, force_up_to_ned
-from mrac_altitude.core.plant import VerticalPlant
+from mrac_altitude.core.plant import DEFAULT_THRUST_LIMITS, VerticalPlant
 from mrac_altitude.core.scenario import parse_scenario
 from mrac_altitude.core.simulation import simulate
 import numpy as np
@@ -145,18 +145,22 @@ def fly_with_rate_change(scenario, rate_before: float, rate_after: float, t_chan
     design = make_design()
     times = np.concatenate([np.arange(0.0, t_change, 1.0 / rate_before),
                             np.arange(t_change, scenario.duration + 1e-9, 1.0 / rate_after)])
-    plant = VerticalPlant(scenario.mass, lambda t: force_up_to_ned(scenario.disturbance(t)))
+    low, high = DEFAULT_THRUST_LIMITS
+    plant = VerticalPlant(scenario.mass, lambda t: force_up_to_ned(scenario.disturbance(t)),
+                          thrust_min_up=low, thrust_max_up=high)
     baseline = BaselineController(design)
     augmenter = MracObaAugmenter(design)
     z, u_a = np.zeros(times.size), np.zeros(times.size)
+    applied = None
     for k, t in enumerate(times):
         dt = times[k] - times[k - 1] if k else 1.0 / rate_before
         y = plant.x.copy()
         u_b = baseline.step(y, altitude_to_ned_z(scenario.setpoint(t)), dt)
-        out = augmenter.step(y, u_b, dt)
+        out = augmenter.step(y, u_b, dt, thrust_applied_ned=applied)
         z[k], u_a[k] = y[0], out.thrust_adaptive
+        applied = plant.applied_thrust(u_b, out.thrust_adaptive)
         if k + 1 < times.size:
-            plant.step(plant.applied_thrust(u_b, out.thrust_adaptive), times[k + 1] - t)
+            plant.step(applied, times[k + 1] - t)
     return times, z - altitude_to_ned_z(1.0), u_a
 
 
