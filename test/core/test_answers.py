@@ -2,11 +2,12 @@
 
 from mrac_altitude.core.answers import AnswerRule, HISTORY_MARGIN_NS, Verdict
 from mrac_altitude.core.scenario import Faults
+from mrac_altitude.core.units import NS_PER_S, ns_to_seconds
 import numpy as np
 import pytest
 
 PERIOD = 4_000_000          # 250 Hz in ns
-T0 = 1_000_000_000          # lockstep starts at 1 s
+T0 = NS_PER_S               # lockstep starts at 1 s
 
 
 def stamp(k: int) -> int:
@@ -84,7 +85,7 @@ def test_no_answer_at_all_applies_nothing_and_says_so():
 
 @pytest.mark.parametrize('samples', [1, 2, 5, 12])
 def test_delay_applies_the_pair_of_d_samples_earlier_and_the_first_one_at_start(samples):
-    delay = samples * PERIOD / 1e9
+    delay = ns_to_seconds(samples * PERIOD)
     applied = run(AnswerRule(Faults(adaptive_delay=delay, baseline_delay=delay)), 40)
     for k, a in enumerate(applied):
         expected = max(k - samples, 0)
@@ -94,14 +95,14 @@ def test_delay_applies_the_pair_of_d_samples_earlier_and_the_first_one_at_start(
 
 
 def test_a_delay_between_samples_acts_as_the_next_whole_sample():
-    half = 1.5 * PERIOD / 1e9
+    half = ns_to_seconds(1.5 * PERIOD)
     applied = run(AnswerRule(Faults(adaptive_delay=half, baseline_delay=half)), 10)
     assert [sample_of(a.baseline_stamp_ns) for a in applied] == [0, 0, 0, 1, 2, 3, 4, 5, 6, 7]
 
 
 def test_a_slow_u_a_link_delays_the_pair_and_beyond_the_timeout_u_b_flies_alone():
     # u_a 3 samples late, u_b on time: the pair waits for u_a (u_a depends on u_b).
-    rule = AnswerRule(Faults(adaptive_delay=3 * PERIOD / 1e9))
+    rule = AnswerRule(Faults(adaptive_delay=ns_to_seconds(3 * PERIOD)))
     applied = run(rule, 20)
     assert [sample_of(a.baseline_stamp_ns) for a in applied[3:]] == list(range(17))
     assert all(a.paired for a in applied)
@@ -158,7 +159,7 @@ def test_a_future_stamped_answer_is_ignored_and_never_blocks_later_valid_ones():
     rule = AnswerRule()
     run(rule, 3)
     rule.publish(stamp(3))
-    future = 2_147_483_647 * 1_000_000_000
+    future = 2_147_483_647 * NS_PER_S
     assert rule.offer_baseline(future, 123.0) is Verdict.FUTURE
     assert rule.offer_adaptive(future, 123.0) is Verdict.FUTURE
     assert rule.offer_baseline(stamp(4), 1.0) is Verdict.FUTURE   # not published yet
