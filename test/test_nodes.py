@@ -13,7 +13,7 @@ from geometry_msgs.msg import WrenchStamped
 from mrac_altitude.core.frames import ned_to_force_up, ned_z_to_altitude
 from mrac_altitude.core.scenario import load_scenario
 from mrac_altitude.core.simulation import simulate
-from mrac_altitude.core.units import ns_to_seconds
+from mrac_altitude.core.units import NS_PER_S, ns_to_seconds
 from mrac_altitude.ros import messages as msgs, qos, topics
 from nav_msgs.msg import Odometry
 import numpy as np
@@ -180,7 +180,7 @@ def test_lockstep_with_faults_and_a_rogue_answer_reproduces_the_offline_simulato
     offline = simulate(load_scenario(scenario))
     assert probe.spin_until(lambda: len(states) > 10, 60.0), procs.log('plant')
     for pub in rogue.values():
-        pub.publish(msgs.make_force(2_147_483_647 * 1_000_000_000, 500.0, topics.BODY_FRAME))
+        pub.publish(msgs.make_force(2_147_483_647 * NS_PER_S, 500.0, topics.BODY_FRAME))
     assert probe.spin_until(lambda: procs.procs[0].poll() is not None, 60.0), \
         procs.log('plant')
     probe.spin_for(0.5)
