@@ -26,7 +26,6 @@ ROS_PACKAGES = {
     'rcl_interfaces',           # rcl_interfaces
     'rclpy',                    # rclpy
     'rosgraph_msgs',            # rcl_interfaces
-    'sensor_msgs',              # common_interfaces
     'std_msgs',                 # common_interfaces
 }
 """ROS packages the package uses: Python module name = rosdep key = package name."""
