@@ -36,6 +36,7 @@ setup(
             'bringup = mrac_altitude.tools.bringup:main',
             'demo = mrac_altitude.tools.demo:main',
             'campaign = mrac_altitude.tools.campaign:main',
+            'recover = mrac_altitude.tools.recover:main',
         ],
     },
 )

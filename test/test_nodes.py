@@ -8,15 +8,18 @@ ends every process it started by pid.
 import math
 from pathlib import Path
 
+from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import WrenchStamped
-from mrac_altitude.core.frames import ned_z_to_altitude
+from mrac_altitude.core.frames import ned_to_force_up, ned_z_to_altitude
 from mrac_altitude.core.scenario import load_scenario
 from mrac_altitude.core.simulation import simulate
+from mrac_altitude.core.units import NS_PER_S, ns_to_seconds
 from mrac_altitude.ros import messages as msgs, qos, topics
 from nav_msgs.msg import Odometry
 import numpy as np
 import pytest
 from ros_harness import new_domain, Probe, Processes
+from sensor_msgs.msg import TimeReference
 from std_msgs.msg import Bool
 
 HOLD_SCENARIO = """\
@@ -33,6 +36,12 @@ rate_hz: 250.0
 setpoint: [[0.0, 1.0], [2.0, 1.0], [2.0, 1.5]]
 mass: [[0.0, 1.51], [1.0, 1.51], [2.0, 1.90]]
 disturbance: [[0.0, 0.0], [3.0, 0.0], [3.0, -50.0]]
+"""
+
+FAULTS = """\
+thrust_limits: [0.0, 70.0]
+noise: {altitude_std: 0.001, vertical_speed_std: 0.005, seed: 5}
+faults: {adaptive_delay: 0.004, baseline_delay: 0.004, adaptive_drop: 0.2, seed: 3}
 """
 
 
@@ -131,7 +140,8 @@ def test_lockstep_reproduces_the_offline_simulator(loop):
     scenario = write(tmp, 'ls.yaml', LOCKSTEP_SCENARIO)
     states = probe.record(Odometry, topics.STATE, qos.LOOP_QOS)
     procs.start('plant_node', '-p', f'scenario:={scenario}', '-p', 'lockstep:=true',
-                '-p', 'wait_subscribers:=3', '-p', 'exit_at_end:=true', name='plant')
+                '-p', 'wait_subscribers:=3', '-p', 'exit_at_end:=true',
+                '-p', 'start_delay:=1.0', name='plant')     # the probe's reader matches
     procs.start('baseline_node', '-p', 'use_sim_time:=true')
     procs.start('augmenter_node', '-p', 'use_sim_time:=true')
     offline = simulate(load_scenario(scenario))
@@ -147,8 +157,88 @@ def test_lockstep_reproduces_the_offline_simulator(loop):
     altitude = np.array([by_stamp[s] for s in stamps])
     expected = ned_z_to_altitude(offline.x[:, 0])
     assert np.max(np.abs(altitude - expected)) < 1e-6
-    assert np.isclose(1e-9 * (stamps[1] - stamps[0]), 0.004)
+    assert np.isclose(ns_to_seconds(stamps[1] - stamps[0]), 0.004)
     assert procs.procs[0].returncode == 0
+
+
+def test_lockstep_with_faults_and_a_rogue_answer_reproduces_the_offline_simulator(loop):
+    # Delay, drops, noise and a thrust limit from the scenario act exactly as offline;
+    # a rogue's future-stamped answers are counted and ignored, and never stall lockstep.
+    procs, probe, tmp = loop
+    scenario = write(tmp, 'faults.yaml', LOCKSTEP_SCENARIO + FAULTS)
+    states = probe.record(Odometry, topics.STATE, qos.LOOP_QOS)
+    totals = probe.record(WrenchStamped, topics.THRUST_TOTAL, qos.LOOP_QOS)
+    applied = probe.record(TimeReference, topics.PLANT_APPLIED_ANSWER, qos.LOOP_QOS)
+    diagnostics = probe.record(DiagnosticArray, topics.DIAGNOSTICS, qos.DIAGNOSTICS_QOS)
+    rogue = {name: probe.node.create_publisher(WrenchStamped, name, qos.LOOP_QOS)
+             for name in (topics.THRUST_BASELINE, topics.THRUST_ADAPTIVE)}
+    procs.start('plant_node', '-p', f'scenario:={scenario}', '-p', 'lockstep:=true',
+                '-p', 'wait_subscribers:=3', '-p', 'exit_at_end:=true',
+                '-p', 'diagnostics_period:=0.2', name='plant')
+    procs.start('baseline_node', '-p', 'use_sim_time:=true')
+    procs.start('augmenter_node', '-p', 'use_sim_time:=true')
+    offline = simulate(load_scenario(scenario))
+    assert probe.spin_until(lambda: len(states) > 10, 60.0), procs.log('plant')
+    for pub in rogue.values():
+        pub.publish(msgs.make_force(2_147_483_647 * NS_PER_S, 500.0, topics.BODY_FRAME))
+    assert probe.spin_until(lambda: procs.procs[0].poll() is not None, 60.0), \
+        procs.log('plant')
+    probe.spin_for(0.5)
+    assert procs.procs[0].returncode == 0, procs.log('plant')
+    by_stamp = {msgs.stamp_to_ns(m.header.stamp): m.pose.pose.position.z for m in states}
+    stamps = sorted(by_stamp)
+    assert len(stamps) == len(offline.t)
+    altitude = np.array([by_stamp[t] for t in stamps])     # measured, with the noise
+    assert np.max(np.abs(altitude - ned_z_to_altitude(offline.x_measured[:, 0]))) < 1e-6
+    assert np.max(np.abs(offline.x_measured[:, 0] - offline.x[:, 0])) > 1e-3
+    # thrust/total is stamped with the start of its interval: the offline applied thrust.
+    total = {msgs.stamp_to_ns(m.header.stamp): m.wrench.force.z for m in totals}
+    assert sorted(total) == stamps[:-1]
+    np.testing.assert_allclose([total[t] for t in stamps[:-1]],
+                               -offline.thrust_applied[:-1], atol=1e-6)
+    assert max(total.values()) == 70.0
+    # plant/applied_answer says which sample's answers were applied: the lag offline.
+    lag = {msgs.stamp_to_ns(m.header.stamp): msgs.stamp_to_ns(m.time_ref) for m in applied}
+    np.testing.assert_allclose([1e-9 * (t - lag[t]) for t in stamps[:-1]],
+                               offline.answer_lag[:-1], atol=1e-9)
+    sources = {m.source for m in applied}
+    assert sources <= {'pair', 'baseline'} and 'pair' in sources
+    values = {kv.key: kv.value for d in diagnostics for s in d.status
+              if s.name.endswith('plant') for kv in s.values}
+    assert int(values['rejected_thrust_baseline']) >= 1
+    # (the last report may precede the last samples)
+    assert 0 < int(values['answers_adaptive_dropped']) <= offline.counts['adaptive_dropped']
+
+
+def test_real_time_plant_applies_the_scenario_faults(loop):
+    # Real time: every applied answer is at least the injected 8 ms old, and the drops
+    # are counted (how well it flies then depends on the machine's own latency).
+    procs, probe, tmp = loop
+    faults = 'faults: {adaptive_delay: 0.008, baseline_delay: 0.008, adaptive_drop: 0.5}\n'
+    start_loop(procs, write(tmp, 'rt.yaml', HOLD_SCENARIO.format(rate=250.0, alt=1.0) + faults),
+               extra_plant=['-p', 'initial_altitude:=1.0', '-p', 'wait_subscribers:=3',
+                            '-p', 'diagnostics_period:=0.2'],
+               extra_aug=['-p', 'gamma:=[300.0, 300.0, 300.0, 300.0, 300.0]'])
+    applied = probe.record(TimeReference, topics.PLANT_APPLIED_ANSWER, qos.LOOP_QOS)
+    states = probe.record(Odometry, topics.STATE, qos.LOOP_QOS)
+    diagnostics = probe.record(DiagnosticArray, topics.DIAGNOSTICS, qos.DIAGNOSTICS_QOS)
+    assert probe.spin_until(lambda: len(applied) > 500, 30.0), procs.log('plant')
+    lags = [msgs.stamp_to_ns(m.header.stamp) - msgs.stamp_to_ns(m.time_ref)
+            for m in applied[20:] if m.source != 'none']
+    assert lags and min(lags) >= 8_000_000, min(lags)
+    assert all(math.isfinite(m.pose.pose.position.z) for m in states)
+    assert probe.spin_until(lambda: any(
+        kv.key == 'answers_adaptive_dropped' and int(kv.value) > 100
+        for d in diagnostics for st in d.status for kv in st.values), 10.0)
+
+
+def test_plant_refuses_a_bad_scenario_key_with_exit_2(loop):
+    procs, probe, tmp = loop
+    bad = write(tmp, 'bad.yaml', LOCKSTEP_SCENARIO + 'faults: {adaptive_drop: 1.5}\n')
+    procs.start('plant_node', '-p', f'scenario:={bad}', name='plant')
+    assert probe.spin_until(lambda: procs.procs[0].poll() is not None, 30.0)
+    assert procs.procs[0].returncode == 2
+    assert 'faults.adaptive_drop' in procs.log('plant')
 
 
 def test_namespaced_loop_runs_beside_the_default_one(loop):
@@ -160,23 +250,36 @@ def test_namespaced_loop_runs_beside_the_default_one(loop):
     states = {ns: probe.record(Odometry, f'{ns}/state', qos.LOOP_QOS) for ns in files}
     adaptive = {ns: probe.record(WrenchStamped, f'{ns}/thrust/adaptive', qos.LOOP_QOS)
                 for ns in files}
-    for ns, scenario in files.items():
-        sim = ['-p', 'use_sim_time:=true']
-        start_loop(procs, scenario, ns=ns, extra_plant=[
-            '-p', 'lockstep:=true', '-p', 'wait_subscribers:=3', '-p', 'exit_at_end:=true'],
-            extra_aug=sim)
-    plants = procs.procs[0::3]
+    for ns in files:
+        label, remap = ns.replace('/', '_'), (['-r', f'__ns:={ns}'] if ns else [])
+        procs.start('baseline_node', *remap, '-p', 'use_sim_time:=true', name=f'baseline{label}')
+        procs.start('augmenter_node', *remap, '-p', 'use_sim_time:=true',
+                    name=f'augmenter{label}')
+    # The probe must hear every sample and answer from the first on: it sees both
+    # augmenters before any plant starts, and each plant gives the probe's readers a
+    # second after its subscribers are there (KEEP_LAST 10 would not cover a late match).
+    assert probe.spin_until(lambda: all(
+        probe.node.count_publishers(f'{ns}/thrust/adaptive') >= 1 for ns in files), 30.0)
+    plants = [procs.start('plant_node', '-p', f'scenario:={scenario}', '-p', 'lockstep:=true',
+                          '-p', 'wait_subscribers:=3', '-p', 'exit_at_end:=true',
+                          '-p', 'start_delay:=1.0', *(['-r', f'__ns:={ns}'] if ns else []),
+                          name=f'plant{ns.replace("/", "_")}')
+              for ns, scenario in files.items()]
     assert probe.spin_until(lambda: all(p.poll() is not None for p in plants), 90.0)
     probe.spin_for(0.5)
     for ns, scenario in files.items():
-        offline = ned_z_to_altitude(simulate(load_scenario(scenario)).x[:, 0])
+        run = simulate(load_scenario(scenario))
+        offline = ned_z_to_altitude(run.x[:, 0])
         by_stamp = {msgs.stamp_to_ns(m.header.stamp): m.pose.pose.position.z
                     for m in states[ns]}
         altitude = np.array([by_stamp[t] for t in sorted(by_stamp)])
         assert altitude.shape == offline.shape, ns
         assert np.max(np.abs(altitude - offline)) < 1e-6, ns
-        answered = {msgs.stamp_to_ns(m.header.stamp) for m in adaptive[ns]}
-        assert answered <= set(by_stamp), ns
+        # Every sample of this loop was answered by its own augmenter, with the offline u_a.
+        answers = {msgs.stamp_to_ns(m.header.stamp): m.wrench.force.z for m in adaptive[ns]}
+        assert sorted(answers) == sorted(by_stamp), f'{ns}: {len(answers)} answers'
+        u_a = np.array([answers[t] for t in sorted(answers)])
+        assert np.max(np.abs(u_a - ned_to_force_up(run.thrust_adaptive))) < 1e-6, ns
     assert abs(states['/uav1'][-1].pose.pose.position.z - 2.5) < 0.05
     assert abs(states[''][-1].pose.pose.position.z - 1.5) < 0.05
 

@@ -17,7 +17,7 @@ poles of [[Ar, 0], [C_r, 0]] with input [Br; 0].
 
 The defaults reproduce the thesis: m_nom = 1.510 kg, K1 = [60.4, 21.14],
 K2 = 1, L as printed (3.23), Q = I, baseline poles (-5, -10, -20).  Note
-(THESIS-NOTES.md) that the printed L puts the observer poles at -56.19 and
+(docs/THESIS.md) that the printed L puts the observer poles at -56.19 and
 -143.81, not at the stated (-40, -160); pass ``observer_poles`` to place them.
 """
 
@@ -32,10 +32,21 @@ GRAVITY = 9.81
 """Gravity acceleration (m/s^2) as used in the thesis's regressor."""
 
 THESIS_NOMINAL_MASS = 1.510
+"""m_nom (kg), eq. 3.21."""
 THESIS_K1 = (60.4, 21.14)
+"""K1 = [k_z, k_w] (N/m, N s/m), eq. 3.20."""
 THESIS_K2 = 1.0
+"""K2, stated below eq. 3.23."""
 THESIS_OBSERVER_GAIN = ((40.0, -40.0), (1.0, 146.0))
+"""L as printed, eq. 3.23 (its poles are -56.19 and -143.81: docs/THESIS.md)."""
+THESIS_OBSERVER_POLES = (-40.0, -160.0)
+"""The observer poles the thesis states (eq. 3.22); used only when asked to place them."""
+THESIS_LYAPUNOV_Q = ((1.0, 0.0), (0.0, 1.0))
+"""Q = I, the thesis's choice for eq. 3.30."""
 THESIS_BASELINE_POLES = (-5.0, -10.0, -20.0)
+"""Closed-loop poles of the baseline on the reference model (section 4.1)."""
+THESIS_BASELINE_GAINS = (468.1, 31.71, 1510.0)
+"""Kt that THESIS_BASELINE_POLES give (eq. 4.8 prints 31.7), to 4 significant digits."""
 
 REGRESSOR_LABELS = ('g', 'z', 'w', 'u_b', '1')
 """Order of the regressor f = [g, z, w, u_b, 1] and of the weights (3.16)."""
@@ -102,6 +113,34 @@ def _finite_array(name: str, value, shape: tuple) -> np.ndarray:
     return arr
 
 
+def _pole_list(poles: np.ndarray) -> list:
+    """Poles as plain numbers for messages: floats when real, complex otherwise."""
+    return [float(p.real) if p.imag == 0.0 else complex(p) for p in poles]
+
+
+def _desired_poles(name: str, value, count: int, max_repeat: int) -> np.ndarray:
+    """Check poles to be placed; DesignError saying which rule they break."""
+    try:
+        poles = np.asarray(value, dtype=complex).ravel()
+    except (TypeError, ValueError) as exc:
+        raise DesignError(f'{name} must be numeric, got {value!r}') from exc
+    if poles.shape != (count,) or not np.all(np.isfinite(poles)):
+        raise DesignError(f'{name} must be {count} finite values, got {value!r}')
+    if np.any(poles.real >= 0.0):
+        raise DesignError(f'{name} must have negative real parts, got {_pole_list(poles)}')
+    if any(np.count_nonzero(poles == p) != np.count_nonzero(poles == p.conjugate())
+           for p in poles):
+        raise DesignError(f'{name}: complex poles must come in conjugate pairs, got '
+                          f'{_pole_list(poles)}')
+    repeated = [p for p in _pole_list(np.unique(poles))
+                if np.count_nonzero(poles == p) > max_repeat]
+    if repeated:
+        times = 'once' if max_repeat == 1 else f'{max_repeat} times'
+        raise DesignError(f'{name} must be distinct: {repeated} repeated (placement with '
+                          f'{max_repeat} input(s) puts a pole at most {times})')
+    return poles
+
+
 def _sorted_poles(poles: np.ndarray) -> np.ndarray:
     return np.array(sorted(np.asarray(poles), key=lambda p: (p.real, p.imag)))
 
@@ -124,7 +163,9 @@ def make_design(nominal_mass: float = THESIS_NOMINAL_MASS,
 
     Raises DesignError naming the failed check: non-positive mass, (A, Bo) not
     controllable, (Ar, C) not observable, Ar - L C not Hurwitz, P not symmetric
-    positive definite, or poles that cannot be placed.
+    positive definite, or poles to place that are not the right number of
+    finite values, not in the left half-plane, complex without their conjugate,
+    or repeated where the single-input baseline can place each pole only once.
     """
     try:
         m_nom = float(nominal_mass)
@@ -155,12 +196,7 @@ def make_design(nominal_mass: float = THESIS_NOMINAL_MASS,
     if observer_gain is not None and observer_poles is not None:
         raise DesignError('give either observer_gain or observer_poles, not both')
     if observer_poles is not None:
-        poles = np.asarray(observer_poles, dtype=complex).ravel()
-        if poles.shape != (2,) or not np.all(np.isfinite(poles)):
-            raise DesignError(f'observer_poles must be two finite values, got {observer_poles!r}')
-        if np.any(poles.real >= 0.0):
-            raise DesignError('observer_poles must have negative real parts, got '
-                              f'{poles.tolist()}')
+        poles = _desired_poles('observer_poles', observer_poles, 2, max_repeat=C.shape[0])
         try:
             L = place_poles(Ar.T, C.T, poles).gain_matrix.T
         except (ValueError, np.linalg.LinAlgError) as exc:
@@ -175,7 +211,8 @@ def make_design(nominal_mass: float = THESIS_NOMINAL_MASS,
         raise DesignError('Ar - L C is not Hurwitz: observer poles '
                           f'{np.round(obs_poles, 4).tolist()}')
 
-    Q = np.eye(2) if lyapunov_q is None else _finite_array('lyapunov_q', lyapunov_q, (2, 2))
+    Q = _finite_array('lyapunov_q', THESIS_LYAPUNOV_Q if lyapunov_q is None else lyapunov_q,
+                      (2, 2))
     if not np.allclose(Q, Q.T) or np.any(np.linalg.eigvalsh(0.5 * (Q + Q.T)) <= 0.0):
         raise DesignError(f'lyapunov_q must be symmetric positive definite, got {Q.tolist()}')
     P = solve_continuous_lyapunov(F.T, -Q)
@@ -190,17 +227,11 @@ def make_design(nominal_mass: float = THESIS_NOMINAL_MASS,
     if baseline_gains is not None:
         Kt = _finite_array('baseline_gains', baseline_gains, (3,))
     else:
-        bp = np.asarray(baseline_poles, dtype=complex).ravel()
-        if bp.shape != (3,) or not np.all(np.isfinite(bp)):
-            raise DesignError('baseline_poles must be three finite values, got '
-                              f'{baseline_poles!r}')
-        if np.any(bp.real >= 0.0):
-            raise DesignError(f'baseline_poles must have negative real parts, got {bp.tolist()}')
+        bp = _desired_poles('baseline_poles', baseline_poles, 3, max_repeat=B1.shape[1])
         try:
             Kt = place_poles(A1, B1, bp).gain_matrix.ravel()
         except (ValueError, np.linalg.LinAlgError) as exc:
-            raise DesignError(f'baseline_poles cannot be placed '
-                              f'(single input: poles must be distinct): {exc}') from exc
+            raise DesignError(f'baseline_poles cannot be placed: {exc}') from exc
     closed = _sorted_poles(np.linalg.eigvals(A1 - B1 @ Kt.reshape(1, 3)))
     if np.any(closed.real >= 0.0):
         raise DesignError('baseline gains do not stabilise the reference model: poles '

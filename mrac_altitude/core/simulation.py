@@ -69,6 +69,9 @@ class SimulationResult:
     t: np.ndarray
     x: np.ndarray
     """Plant state [z, w] (N x 2)."""
+    x_measured: np.ndarray
+    """The measured state y = x + noise the controllers saw (N x 2; the plant's ``state``);
+    with a ``state_filter``, the filter's estimate."""
     x_ref: np.ndarray
     """Observer / reference-model state (N x 2)."""
     thrust_baseline: np.ndarray
@@ -94,8 +97,6 @@ class SimulationResult:
     """Whether a u_a (paired with that u_b) was applied, or it counted as 0."""
     counts: dict
     """The answer rule's counts (drops, stale intervals, ...)."""
-    x_measured: Optional[np.ndarray] = None
-    """What the controllers saw [z, w] (N x 2): measurement, after the state filter if any."""
     landed: Optional[np.ndarray] = None
     """Land detector's verdict per sample (all False without one): adaptation frozen."""
 
@@ -170,11 +171,11 @@ def simulate(scenario: Scenario, design: Optional[Design] = None,
         't', 'thrust_baseline', 'thrust_adaptive', 'thrust_applied', 'mass', 'disturbance',
         'setpoint_z', 'matched_uncertainty', 'answer_lag')}
     rec_x = np.zeros((n, 2))
+    rec_y = np.zeros((n, 2))
     rec_ref = np.zeros((n, 2))
     rec_w = np.zeros((n, 5))
     rec_en = np.zeros(n, dtype=bool)
     rec_paired = np.zeros(n, dtype=bool)
-    rec_y = np.zeros((n, 2))
     rec_landed = np.zeros(n, dtype=bool)
     thrust_applied = None   # total thrust (NED) over the interval that ended at sample k
     for k in range(n):
@@ -195,7 +196,6 @@ def simulate(scenario: Scenario, design: Optional[Design] = None,
         out = augmenter.step(y, u_b + input_offset, dt,
                              thrust_applied_ned=(None if thrust_applied is None
                                                  else thrust_applied + input_offset))
-        rec_y[k] = y
         rule.offer_baseline(t_ns, u_b)
         rule.offer_adaptive(t_ns, out.thrust_adaptive)
         applied = rule.select(t_ns)
@@ -203,6 +203,7 @@ def simulate(scenario: Scenario, design: Optional[Design] = None,
         thrust_applied = u
         rec['t'][k] = t
         rec_x[k] = x
+        rec_y[k] = y
         rec_ref[k] = out.x_ref
         rec_w[k] = out.weights
         rec_en[k] = out.enabled
@@ -220,7 +221,8 @@ def simulate(scenario: Scenario, design: Optional[Design] = None,
     rec['disturbance'] = force_up_to_ned(np.asarray(scenario.disturbance(rec['t']), float))
     true_w = true_matched_uncertainty(design, rec['mass'], rec['disturbance'], rec_x,
                                       rec['thrust_baseline'] + input_offset) - input_offset
-    return SimulationResult(x=rec_x, x_ref=rec_ref, weights=rec_w, adaptation_enabled=rec_en,
+    return SimulationResult(x=rec_x, x_measured=rec_y, x_ref=rec_ref, weights=rec_w,
+                            adaptation_enabled=rec_en,
                             true_matched_uncertainty=true_w, adaptive_applied=rec_paired,
-                            counts=dict(rule.counts), x_measured=rec_y, landed=rec_landed,
+                            counts=dict(rule.counts), landed=rec_landed,
                             **rec)
