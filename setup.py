@@ -31,6 +31,7 @@ setup(
             'baseline = mrac_altitude.nodes.baseline:main',
             'augmenter = mrac_altitude.nodes.augmenter:main',
             'recorder = mrac_altitude.nodes.recorder:main',
+            'loop = mrac_altitude.nodes.loop:main',
             'analyze = mrac_altitude.tools.analyze:main',
             'bringup = mrac_altitude.tools.bringup:main',
             'demo = mrac_altitude.tools.demo:main',

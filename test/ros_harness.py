@@ -71,9 +71,9 @@ class Processes:
         self.logs: Dict[str, Path] = {}
 
     def start(self, module: str, *ros_args: str, name: Optional[str] = None,
-              params_file: bool = True) -> subprocess.Popen:
-        """Start ``python -m mrac_altitude.<module> --ros-args ...``."""
-        cmd = [sys.executable, '-m', f'mrac_altitude.{module}', '--ros-args']
+              params_file: bool = True, args: tuple = ()) -> subprocess.Popen:
+        """Start ``python -m mrac_altitude.<module> ARGS --ros-args ...``."""
+        cmd = [sys.executable, '-m', f'mrac_altitude.{module}', *args, '--ros-args']
         if params_file:
             cmd += ['--params-file', PARAMS]
         cmd += list(ros_args)

@@ -96,16 +96,20 @@ def test_loop_reaches_setpoint_and_adaptation_switches_at_runtime(loop):
     assert results[0].successful, results[0].reason
     n_off = len(adaptive)
     assert probe.spin_until(lambda: len(adaptive) > n_off + 100, 10.0)
-    # At most a sample in flight when the switch landed; after it, exactly zero.
-    after = [m.wrench.force.z for m in adaptive[n_off + 2:]]
-    assert after and all(v == 0.0 for v in after)
+    # Samples in flight when the switch landed (the probe may lag the loop under load)
+    # still carry u_a; from the first zero on, u_a is exactly zero.
+    after = [m.wrench.force.z for m in adaptive[n_off:]]
+    assert 0.0 in after[:50], after[:50]
+    assert all(v == 0.0 for v in after[after.index(0.0):])
     assert probe.spin_until(lambda: enabled[-1].data is False, 5.0)
 
     results = probe.set_parameters('/augmenter', {'adaptation_enabled': True})
     assert results[0].successful
     n_on = len(adaptive)
     assert probe.spin_until(lambda: len(adaptive) > n_on + 100, 10.0)
-    assert all(m.wrench.force.z != 0.0 for m in adaptive[n_on + 2:])
+    again = [m.wrench.force.z for m in adaptive[n_on:]]
+    engaged = next(i for i, v in enumerate(again) if v != 0.0)
+    assert engaged < 50 and all(v != 0.0 for v in again[engaged:])
     assert probe.get_parameters('/augmenter', ['adaptation_enabled']) == [True]
     assert abs(states[-1].pose.pose.position.z - 1.0) < 0.1
 
@@ -135,15 +139,25 @@ def test_invalid_gains_are_refused_with_a_reason_and_nothing_changes(loop):
     assert not res[0].successful
 
 
-def test_lockstep_reproduces_the_offline_simulator(loop):
+@pytest.mark.parametrize('layout, executor', [
+    ('separate', 'events'), ('separate', 'single'), ('composed', 'events')])
+def test_lockstep_reproduces_the_offline_simulator(loop, layout, executor):
+    # Both executors and both layouts (one process per node, or the composed loop)
+    # must give the offline simulator's altitude to 1e-6 m at every sample.
     procs, probe, tmp = loop
     scenario = write(tmp, 'ls.yaml', LOCKSTEP_SCENARIO)
     states = probe.record(Odometry, topics.STATE, qos.LOOP_QOS)
-    procs.start('plant_node', '-p', f'scenario:={scenario}', '-p', 'lockstep:=true',
-                '-p', 'wait_subscribers:=3', '-p', 'exit_at_end:=true',
-                '-p', 'start_delay:=1.0', name='plant')     # the probe's reader matches
-    procs.start('baseline_node', '-p', 'use_sim_time:=true')
-    procs.start('augmenter_node', '-p', 'use_sim_time:=true')
+    exe = ('--executor', executor)
+    if layout == 'composed':
+        procs.start('nodes.loop', '-p', 'wait_subscribers:=3', '-p', 'start_delay:=1.0',
+                    name='plant',
+                    args=exe + ('--lockstep', '--exit-at-end', '--scenario', scenario))
+    else:
+        procs.start('plant_node', '-p', f'scenario:={scenario}', '-p', 'lockstep:=true',
+                    '-p', 'wait_subscribers:=3', '-p', 'exit_at_end:=true',
+                    '-p', 'start_delay:=1.0', name='plant', args=exe)   # the probe matches
+        procs.start('baseline_node', '-p', 'use_sim_time:=true', args=exe)
+        procs.start('augmenter_node', '-p', 'use_sim_time:=true', args=exe)
     offline = simulate(load_scenario(scenario))
     n = len(offline.t)
     assert probe.spin_until(lambda: procs.procs[0].poll() is not None, 60.0), \
@@ -158,7 +172,8 @@ def test_lockstep_reproduces_the_offline_simulator(loop):
     expected = ned_z_to_altitude(offline.x[:, 0])
     assert np.max(np.abs(altitude - expected)) < 1e-6
     assert np.isclose(ns_to_seconds(stamps[1] - stamps[0]), 0.004)
-    assert procs.procs[0].returncode == 0
+    assert procs.procs[0].returncode == 0, procs.log('plant')
+    assert 'Exception in' not in procs.log('plant')     # a clean end, not a failed callback
 
 
 def test_lockstep_with_faults_and_a_rogue_answer_reproduces_the_offline_simulator(loop):

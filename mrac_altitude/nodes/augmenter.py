@@ -18,7 +18,7 @@ from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from std_msgs.msg import Bool, Float64MultiArray
 
-from .main import run
+from .main import EXIT_BAD_INPUT, NodeStartError, run
 from ..core.augmenter import DEFAULT_GAMMA, MracObaAugmenter, ON_DISABLE_MODES
 from ..core.design import DesignError
 from ..core.frames import (force_up_to_ned, ned_to_force_up, state_enu_to_ned,
@@ -67,15 +67,21 @@ class AugmenterNode(Node):
 
         self.health = Health(self.get_fully_qualified_name(), 'mrac_altitude/augmenter')
         p = self.get_parameter
-        self.augmenter = MracObaAugmenter(
-            design_from(current_values(self, DESIGN_PARAMETERS)), gamma=p('gamma').value,
-            on_disable=p('on_disable').value, enabled=p('adaptation_enabled').value,
-            initial_weights=p('initial_weights').value)
+        try:
+            self.augmenter = MracObaAugmenter(
+                design_from(current_values(self, DESIGN_PARAMETERS)), gamma=p('gamma').value,
+                on_disable=p('on_disable').value, enabled=p('adaptation_enabled').value,
+                initial_weights=p('initial_weights').value)
+        except (DesignError, ValueError) as exc:
+            raise NodeStartError(f'bad parameter: {exc}', EXIT_BAD_INPUT) from exc
         self._warm_up()
         self.gate = msgs.StampGate(seconds_to_ns(p('max_future').value))
         self.pending_state: Dict[int, tuple] = {}
         self.pending_baseline: Dict[int, float] = {}
         self.last_answer: Optional[tuple] = None
+        # One message per per-sample publisher, filled in place (no construction per sample).
+        self._msg_adaptive, self._msg_estimate = WrenchStamped(), WrenchStamped()
+        self._msg_ref = Odometry()
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
         self.pub_adaptive = qos.quiet_publisher(self, WrenchStamped, topics.THRUST_ADAPTIVE,
@@ -193,8 +199,9 @@ class AugmenterNode(Node):
         ref_alt, ref_speed = state_ned_to_enu(out.x_ref)
         self.last_answer = (t_ns, thrust_up, thrust_baseline_up)
         self._republish()
-        self.pub_reference.publish(msgs.make_state(t_ns, ref_alt, ref_speed))
-        self.pub_estimate.publish(msgs.make_force(t_ns, estimate_up, topics.WORLD_FRAME))
+        self.pub_reference.publish(msgs.make_state(t_ns, ref_alt, ref_speed, out=self._msg_ref))
+        self.pub_estimate.publish(msgs.make_force(t_ns, estimate_up, topics.WORLD_FRAME,
+                                                  out=self._msg_estimate))
         self.pub_weights.publish(msgs.make_weights(out.weights))
         self.health.put('loop_gain_kappa', round(out.loop_gain, 4))
         self.health.put('matched_uncertainty_n', round(estimate_up, 4))
@@ -203,7 +210,8 @@ class AugmenterNode(Node):
         if self.last_answer is None:
             return
         t_ns, thrust_up, thrust_baseline_up = self.last_answer
-        self.pub_adaptive.publish(msgs.make_force(t_ns, thrust_up, topics.BODY_FRAME))
+        self.pub_adaptive.publish(msgs.make_force(t_ns, thrust_up, topics.BODY_FRAME,
+                                                  out=self._msg_adaptive))
         if self.get_parameter('publish_command').value:
             self.pub_command.publish(msgs.make_force(t_ns, thrust_up + thrust_baseline_up,
                                                      topics.BODY_FRAME))
@@ -221,7 +229,7 @@ class AugmenterNode(Node):
 
 def main(args: Optional[List[str]] = None) -> int:
     """Entry point of `ros2 run mrac_altitude augmenter`."""
-    return run(AugmenterNode, args)
+    return run(AugmenterNode, args, 'augmenter')
 
 
 if __name__ == '__main__':

@@ -14,7 +14,7 @@ from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 
-from .main import run
+from .main import EXIT_BAD_INPUT, NodeStartError, run
 from ..core.baseline import BaselineController
 from ..core.design import DesignError
 from ..core.frames import altitude_to_ned_z, ned_to_force_up, state_enu_to_ned
@@ -51,10 +51,14 @@ class BaselineNode(Node):
                 read_only=True, float_range=(0.05, 60.0))
 
         self.health = Health(self.get_fully_qualified_name(), 'mrac_altitude/baseline')
-        self.controller = self._make_controller(current_values(self, self._param_names()))
+        try:
+            self.controller = self._make_controller(current_values(self, self._param_names()))
+        except (DesignError, ValueError) as exc:
+            raise NodeStartError(f'bad parameter: {exc}', EXIT_BAD_INPUT) from exc
         self.setpoint = float(self.get_parameter('setpoint').value)
         self.state_gate = msgs.StampGate(self._ns('max_future'))
         self.last_answer: Optional[tuple] = None
+        self._msg_thrust = msgs.WrenchStamped()     # filled in place at every sample
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
         self.pub_thrust = qos.quiet_publisher(self, msgs.WrenchStamped, topics.THRUST_BASELINE,
@@ -121,7 +125,8 @@ class BaselineNode(Node):
         kind, t_ns, altitude, speed = received
         if kind == 'repeat':
             if self.last_answer is not None:
-                self.pub_thrust.publish(msgs.make_force(*self.last_answer, topics.BODY_FRAME))
+                self.pub_thrust.publish(msgs.make_force(*self.last_answer, topics.BODY_FRAME,
+                                                        out=self._msg_thrust))
             return
         last = self.state_gate.last_ns
         dt = 0.0 if last is None else ns_to_seconds(t_ns - last)
@@ -137,7 +142,8 @@ class BaselineNode(Node):
         self.state_gate.accept(t_ns)
         self.health.sample_processed()
         self.last_answer = (t_ns, thrust_up)
-        self.pub_thrust.publish(msgs.make_force(t_ns, thrust_up, topics.BODY_FRAME))
+        self.pub_thrust.publish(msgs.make_force(t_ns, thrust_up, topics.BODY_FRAME,
+                                                out=self._msg_thrust))
 
     def _report(self) -> None:
         now = self.get_clock().now().nanoseconds
@@ -152,7 +158,7 @@ class BaselineNode(Node):
 
 def main(args: Optional[List[str]] = None) -> int:
     """Entry point of `ros2 run mrac_altitude baseline`."""
-    return run(BaselineNode, args)
+    return run(BaselineNode, args, 'baseline')
 
 
 if __name__ == '__main__':

@@ -1,17 +1,53 @@
-"""The one way every executable of the package runs its node."""
+"""
+The one way every executable of the package runs its node (or nodes).
 
+Every executable spins on rclpy's EventsExecutor by default; ``--executor
+single`` on its command line (or ``MRAC_ALTITUDE_EXECUTOR=single`` in the
+environment) falls back to rclpy's SingleThreadedExecutor.
+
+Why the EventsExecutor once stalled the loop, and how this module avoids it:
+in the pinned rclpy (7.1.x wheels) ``EventsExecutor.spin()`` and
+``spin_once()`` *without a timeout* block in ``EventsQueue::Run()``, which waits
+on a condition variable until ``steady_clock::time_point::max()``; in this
+build that wait never wakes for the events other threads queue (a timer's
+expiry from the timers thread, a message from the rmw listener).  rclpy.spin()
+calls ``spin_once()`` without a timeout, so a node spun that way ran the
+callbacks already queued at start (the plant logged "ready" and even
+published its first sample) and then nothing: no answer, no retry timer, no
+SIGTERM.  Reproduced with one node and one 20 ms timer: 0 calls in 4 s with
+``spin()``, 50 per second with ``spin_once(timeout_sec=1.0)``.  Spinning in
+bounded slices (``spin_until_future_complete`` on a future that never
+completes, ``SPIN_SLICE_S`` at a time) avoids the unbounded wait and still
+runs every ready callback inside one C++ call.
+"""
+
+import os
 import signal
-from typing import Callable, List, Optional
+import sys
+import traceback
+from typing import Callable, List, Optional, Sequence, Tuple, Union
 
 import rclpy
-from rclpy.executors import ExternalShutdownException
+from rclpy._rclpy_pybind11 import InvalidHandle, RCLError
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.task import Future
 
 
 EXIT_COULD_NOT_START = 1
 """Exit code of a node that could not start (unwritable output, missing resource)."""
 EXIT_BAD_INPUT = 2
 """Exit code of a node refused at start for bad input (a parameter, a scenario file)."""
+EXIT_CRASHED = 1
+"""Exit code after an unexpected exception in a callback (logged with its traceback)."""
+
+EXECUTORS = ('events', 'single')
+"""Names accepted by ``--executor``: rclpy's EventsExecutor or SingleThreadedExecutor."""
+DEFAULT_EXECUTOR = 'events'
+EXECUTOR_ENV = 'MRAC_ALTITUDE_EXECUTOR'
+"""Environment variable choosing the executor when ``--executor`` is not given."""
+SPIN_SLICE_S = 0.5
+"""Longest single wait of the EventsExecutor (s); see the module docstring."""
 
 
 class NodeStartError(RuntimeError):
@@ -32,43 +68,146 @@ def _sigint_only_shuts_down(signum, frame) -> None:
     """Let SIGINT only shut rclpy down (its handler chains here), never raise mid-callback."""
 
 
-def run(make_node: Callable[[], Node], args: Optional[List[str]] = None,
+def split_executor_option(args: Optional[Sequence[str]]) -> Tuple[str, Optional[List[str]]]:
+    """
+    Take ``--executor NAME`` (or ``--executor=NAME``) out of the command line.
+
+    Only the part before ``--ros-args`` is searched.  Returns the executor name
+    (default: $MRAC_ALTITUDE_EXECUTOR, else 'events') and the remaining arguments
+    (None stays None: rclpy then reads sys.argv, from which the option is removed).
+    """
+    source = list(args) if args is not None else None
+    argv = source if source is not None else sys.argv
+    name = os.environ.get(EXECUTOR_ENV, '') or DEFAULT_EXECUTOR
+    end = argv.index('--ros-args') if '--ros-args' in argv else len(argv)
+    rest, i = [], 0
+    while i < len(argv):
+        arg = argv[i]
+        if i < end and arg == '--executor' and i + 1 < end:
+            name = argv[i + 1]
+            i += 2
+            continue
+        if i < end and arg.startswith('--executor='):
+            name = arg.split('=', 1)[1]
+            i += 1
+            continue
+        rest.append(arg)
+        i += 1
+    if source is None:
+        sys.argv[:] = rest
+        return name, None
+    return name, rest
+
+
+def make_executor(name: str, context=None):
+    """Return rclpy's EventsExecutor ('events') or SingleThreadedExecutor ('single')."""
+    if name == 'single':
+        return SingleThreadedExecutor(context=context)
+    if name == 'events':
+        from rclpy.experimental import EventsExecutor
+        return EventsExecutor(context=context)
+    raise NodeStartError(f"--executor must be one of {', '.join(EXECUTORS)}, got {name!r}",
+                         EXIT_BAD_INPUT)
+
+
+def spin_nodes(executor, nodes: Sequence[Node]) -> None:
+    """Spin ``nodes`` on ``executor`` until its context shuts down (never an unbounded wait)."""
+    for node in nodes:
+        executor.add_node(node)
+    context = executor.context
+    if isinstance(executor, SingleThreadedExecutor):
+        while context.ok():
+            executor.spin_once()
+        return
+    never = Future(executor=executor)
+    while context.ok():
+        executor.spin_until_future_complete(never, timeout_sec=SPIN_SLICE_S)
+
+
+def finish(node: Node, code: int = 0) -> None:
+    """
+    End the process's job from inside a callback: run() returns ``code``.
+
+    Shuts the node's context down, so every node spun with it (the composed
+    loop) stops after the current callback; unlike raising SystemExit from a
+    callback, no executor logs it as a failed callback.
+    """
+    if getattr(node, 'exit_code', None) is None:
+        node.exit_code = int(code)
+    node.context.try_shutdown()
+
+
+def _shutdown_race(exc: BaseException) -> bool:
+    """Return True for the errors a shutdown racing the executor raises (context gone)."""
+    return isinstance(exc, (RCLError, InvalidHandle)) and not rclpy.ok()
+
+
+def _exit_code(nodes: Sequence[Node]) -> int:
+    """Return the first code a node gave to finish(), else 0."""
+    codes = [n.exit_code for n in nodes if getattr(n, 'exit_code', None) is not None]
+    return codes[0] if codes else 0
+
+
+MakeNodes = Callable[[], Union[Node, Sequence[Node]]]
+
+
+def run(make_node: MakeNodes, args: Optional[List[str]] = None,
         name: str = 'node') -> int:
     """
-    Init rclpy, spin the node until Ctrl-C, SIGTERM or shutdown, clean up; exit code.
+    Init rclpy, spin the node(s) until Ctrl-C, SIGTERM or shutdown, clean up; exit code.
 
-    A node may end its job by raising SystemExit(code) from a callback.  After
-    spinning, ``destroy_node()`` runs, then the node's ``close()`` if it has one
-    (e.g. the recorder's bag), then ``rclpy.try_shutdown()``.
+    ``make_node`` returns one node or a sequence of nodes (the composed loop):
+    all are spun on one executor.  A node ends its job with finish(node, code)
+    (or by raising SystemExit(code) from a callback).  NodeStartError from construction is
+    logged as one line and gives its code.  The errors of a shutdown racing the
+    executor (RCLError / InvalidHandle once the context is no longer valid)
+    are a normal stop; any other exception is logged with its traceback and
+    gives EXIT_CRASHED.  Afterwards every node's ``destroy_node()`` runs, then
+    its ``close()`` if it has one (e.g. the recorder's bag), then
+    ``rclpy.try_shutdown()``.
     """
+    executor_name, args = split_executor_option(args)
     # Installed before rclpy.init, whose handler shuts the context down and then
     # chains here instead of raising KeyboardInterrupt inside a callback.
     signal.signal(signal.SIGINT, _sigint_only_shuts_down)
-    rclpy.init(args=args)
-    node = None
+    logger = rclpy.logging.get_logger(name)
+    try:
+        rclpy.init(args=args)
+    except RCLError as exc:         # e.g. a malformed -p or remapping rule
+        logger.error(f'bad command line: {str(exc).splitlines()[0]}')
+        return EXIT_BAD_INPUT
+    nodes: List[Node] = []
+    executor = None
     code = 0
     try:
-        node = make_node()
-        rclpy.spin(node)
+        executor = make_executor(executor_name)
+        made = make_node()
+        nodes = list(made) if isinstance(made, (list, tuple)) else [made]
+        spin_nodes(executor, nodes)
+        code = _exit_code(nodes)
     except (KeyboardInterrupt, ExternalShutdownException):
-        pass
+        code = _exit_code(nodes)
     except SystemExit as exc:
         code = int(exc.code or 0)
     except NodeStartError as exc:
-        rclpy.logging.get_logger(name).error(str(exc))
+        logger.error(str(exc))
         code = exc.code
-    except Exception:  # noqa: B902
-        # A shutdown racing the executor (seen under load: RCLError 'context is not
-        # valid', or a failed take during teardown) is a normal stop, not a failure.
-        if rclpy.ok():
-            raise
+    except Exception as exc:  # noqa: B902 - anything else is logged, never swallowed
+        if not _shutdown_race(exc):
+            logger.fatal(f'stopped by an unexpected error: {exc!r}\n'
+                         + traceback.format_exc())
+            code = EXIT_CRASHED
     finally:
         try:
-            if node is not None:
-                node.destroy_node()
+            if executor is not None:
+                executor.shutdown()
+            for node in nodes:
+                try:
+                    node.destroy_node()
+                finally:
+                    close = getattr(node, 'close', None)
+                    if callable(close):
+                        close()
         finally:
-            close = getattr(node, 'close', None)
-            if callable(close):
-                close()
             rclpy.try_shutdown()
     return code

@@ -33,7 +33,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import TimeReference
 from std_msgs.msg import Bool, Float64
 
-from .main import EXIT_BAD_INPUT, NodeStartError, run
+from .main import EXIT_BAD_INPUT, finish, NodeStartError, run
 from ..core.answers import (AnswerRule, DEFAULT_ANSWER_LIMIT, DEFAULT_COMMAND_TIMEOUT,
                             Verdict)
 from ..core.frames import (altitude_to_ned_z, force_up_to_ned, ned_to_force_up,
@@ -48,6 +48,88 @@ from ..ros.params import declare, default_scenario_path
 
 LOCKSTEP_T0_NS = NS_PER_S
 """Lockstep sim time starts at 1 s, so no sample has an unstamped message's zero stamp."""
+WAIT_LOG_PERIOD_S = 3.0
+"""A wait that can last forever says what it waits for this often (s, wall time)."""
+MATCH_TIMEOUT_S = 10.0
+"""Longest wait (s) for a subscriber on the graph to match a publisher (e.g. incompatible QoS)."""
+
+
+class StartWait:
+    """
+    What the plant waits for before its first sample, logged every few seconds.
+
+    In order: ``wait_subscribers`` matched subscribers on state; no subscriber on
+    the graph whose match with one of the plant's publishers is still pending
+    (bounded by MATCH_TIMEOUT_S, e.g. for an incompatible QoS); a recorder
+    on the graph (a publisher of recorder/ready) reporting ready, bounded by
+    ``recorder_timeout`` unless ``wait_for_recorder`` asks to wait without limit;
+    then ``start_delay``.
+    """
+
+    def __init__(self, node: 'PlantNode', subscribers: int, wait_for_recorder: bool,
+                 recorder_timeout: float, start_delay: float) -> None:
+        """Wait for ``node`` with these settings (s, wall time)."""
+        self.node = node
+        self.subscribers = int(subscribers)
+        self.wait_for_recorder = wait_for_recorder
+        self.recorder_timeout = recorder_timeout
+        self.start_delay = start_delay
+        self.recorder_ready = False
+        self.created_at = time.monotonic()
+        self.logged_at = self.created_at
+        self.ready_since: Optional[float] = None
+        self.started_at = self.created_at
+
+    def pending(self) -> List[str]:
+        """Return what is still awaited, in words (empty: ready to fly)."""
+        node = self.node
+        waited = time.monotonic() - self.created_at
+        have = node.pub_state.get_subscription_count()
+        if have < self.subscribers:
+            return [f'{self.subscribers} subscribers on {node.pub_state.topic_name} '
+                    f'(have {have})']
+        out = []
+        if waited < MATCH_TIMEOUT_S:
+            for pub in node.publishers:
+                on_graph = node.count_subscribers(pub.topic_name)
+                if on_graph > pub.get_subscription_count():
+                    out.append(f'{pub.topic_name}: {on_graph - pub.get_subscription_count()} '
+                               'subscriber(s) on the graph not matched yet')
+        recorder_on_graph = node.count_publishers(
+            node.resolve_topic_name(topics.RECORDER_READY)) > 0
+        if not self.recorder_ready and (self.wait_for_recorder or (
+                recorder_on_graph and waited < self.recorder_timeout)):
+            out.append('a recorder to report recorder/ready' if recorder_on_graph else
+                       'a recorder (wait_for_recorder: none on the graph yet)')
+        return out
+
+    def ready(self) -> bool:
+        """Return True once nothing is awaited and start_delay has passed; logs the wait."""
+        if self.ready_since is not None and self.started_at > self.ready_since:
+            return True
+        pending = self.pending()
+        now = time.monotonic()
+        if pending:
+            self.ready_since = None
+            if now - self.logged_at >= WAIT_LOG_PERIOD_S:
+                self.logged_at = now
+                self.node.get_logger().info(f'waiting {now - self.created_at:.0f} s for: '
+                                            + '; '.join(pending))
+            return False
+        if self.ready_since is None:
+            self.ready_since = now
+            waited = now - self.created_at
+            if waited >= self.recorder_timeout and not self.recorder_ready and (
+                    self.node.count_publishers(
+                        self.node.resolve_topic_name(topics.RECORDER_READY)) > 0):
+                self.node.get_logger().warn(f'the recorder did not report ready within '
+                                            f'{self.recorder_timeout:g} s; flying anyway')
+        if now - self.ready_since < self.start_delay:
+            return False
+        self.started_at = now
+        self.node.get_logger().info(f'first sample after {now - self.created_at:.3f} s of '
+                                    'waiting for the other nodes')
+        return True
 
 
 class PlantNode(Node):
@@ -95,6 +177,10 @@ class PlantNode(Node):
                 read_only=True, int_range=(0, 100))
         declare(self, 'wait_for_recorder', False, 'Also wait until a recorder reports on '
                 'recorder/ready that every topic it records has a publisher', read_only=True)
+        declare(self, 'recorder_timeout', 10.0, 'Wait at most this long (s, wall time) for '
+                'a recorder found on the graph to report recorder/ready before the first '
+                'sample (wait_for_recorder: wait without limit)', read_only=True,
+                float_range=(0.0, 3600.0))
         declare(self, 'start_delay', 0.0, 'Wait this long (s, wall time) after the '
                 'subscribers are there before the first sample, e.g. for a recorder to '
                 'discover every publisher', read_only=True, float_range=(0.0, 60.0))
@@ -115,6 +201,13 @@ class PlantNode(Node):
                 read_only=True, float_range=(0.05, 60.0))
 
         p = self.get_parameter
+        self.lockstep = bool(p('lockstep').value)
+        if self.lockstep and p('use_sim_time').value:
+            # The lockstep plant is the clock's source: waiting for its own /clock would
+            # hang.  Like a simulator, it runs on its own time and ignores the request.
+            self.get_logger().warn('use_sim_time:=true ignored: a lockstep plant publishes '
+                                   '/clock itself (only the other nodes use sim time)')
+            self.set_parameters([Parameter('use_sim_time', value=False)])
         self.scenario = self._load(p('scenario').value)
         self.rate_hz = self.scenario.rate_hz if self.scenario else p('rate_hz').value
         self.period_ns = int(round(NS_PER_S / self.rate_hz))
@@ -147,7 +240,6 @@ class PlantNode(Node):
         self.answers = AnswerRule(faults, p('command_timeout').value,
                                   wait_adaptive=p('lockstep_wait_adaptive').value,
                                   answer_limit=p('thrust_answer_limit').value)
-        self.lockstep = bool(p('lockstep').value)
         self.health = Health(self.get_fully_qualified_name(), 'mrac_altitude/plant')
         self.k = -1                      # index of the last published sample
         self.t0_ns = 0
@@ -157,6 +249,16 @@ class PlantNode(Node):
         self.recorder_ready = False
         self.last_setpoint: Optional[float] = None
         self.next_clock_ns = 0
+        # Read once: read-only parameters, or (publish_setpoint) kept by _apply_parameters.
+        self.clock_period_ns = seconds_to_ns(p('clock_period').value)
+        self.exit_at_end = bool(p('exit_at_end').value)
+        self.publish_setpoint = bool(p('publish_setpoint').value)
+        self.start_wait = StartWait(self, p('wait_subscribers').value,
+                                    bool(p('wait_for_recorder').value),
+                                    p('recorder_timeout').value, p('start_delay').value)
+        # One message per per-sample publisher, filled in place (no construction per sample).
+        self._msg_state, self._msg_dist, self._msg_total = (Odometry(), WrenchStamped(),
+                                                            WrenchStamped())
         self.add_on_set_parameters_callback(self._check_parameters)
         self.add_post_set_parameters_callback(self._apply_parameters)
         if faults.active:
@@ -182,9 +284,9 @@ class PlantNode(Node):
                                qos.LOOP_QOS)
         qos.quiet_subscription(self, WrenchStamped, topics.THRUST_ADAPTIVE, self._on_adaptive,
                                qos.LOOP_QOS)
-        if p('wait_for_recorder').value:
-            qos.quiet_subscription(self, Bool, topics.RECORDER_READY, self._on_recorder_ready,
-                                   qos.LATCHED_QOS)
+        # Always: a recorder already on the graph is waited for (bounded), see StartWait.
+        qos.quiet_subscription(self, Bool, topics.RECORDER_READY, self._on_recorder_ready,
+                               qos.LATCHED_QOS)
         self.create_timer(p('diagnostics_period').value, self._report)
         if self.lockstep:
             self.create_timer(0.02, self._lockstep_watchdog)
@@ -215,6 +317,8 @@ class PlantNode(Node):
                 self.noise.std[1] = prm.value
             elif prm.name == 'command_timeout':
                 self.answers.set_command_timeout(prm.value)
+            elif prm.name == 'publish_setpoint':
+                self.publish_setpoint = bool(prm.value)
 
     # --- answers ----------------------------------------------------------------------
     def _answer(self, msg: WrenchStamped, what: str, offer) -> None:
@@ -231,6 +335,7 @@ class PlantNode(Node):
 
     def _on_recorder_ready(self, msg: Bool) -> None:
         self.recorder_ready = self.recorder_ready or bool(msg.data)
+        self.start_wait.recorder_ready = self.recorder_ready
 
     def _on_baseline(self, msg: WrenchStamped) -> None:
         self._answer(msg, 'thrust_baseline', self.answers.offer_baseline)
@@ -254,23 +359,24 @@ class PlantNode(Node):
         t = self.k * self.dt
         if self.pub_clock is not None and t_ns >= self.next_clock_ns:
             self.pub_clock.publish(Clock(clock=msgs.ns_to_stamp(t_ns)))
-            self.next_clock_ns = t_ns + seconds_to_ns(self.get_parameter('clock_period').value)
+            self.next_clock_ns = t_ns + self.clock_period_ns
         if not repeat:
             self.measured = self.noise.measure(self.plant.x)
         self.answers.publish(t_ns)
-        if self.setpoint_profile is not None and self.get_parameter('publish_setpoint').value:
+        if self.setpoint_profile is not None and self.publish_setpoint:
             setpoint = self.setpoint_profile(t)
             if setpoint != self.last_setpoint:
                 self.pub_setpoint.publish(msgs.make_setpoint(t_ns, setpoint))
                 self.last_setpoint = setpoint
         altitude, speed = state_ned_to_enu(self.measured)
         var = self.noise.std ** 2
-        self.pub_state.publish(msgs.make_state(t_ns, altitude, speed, var[0], var[1]))
+        self.pub_state.publish(msgs.make_state(t_ns, altitude, speed, var[0], var[1],
+                                               out=self._msg_state))
         self.published_at = time.monotonic()
         if not repeat:
             self.pub_mass.publish(msgs.make_float(self.plant.mass(t)))
             self.pub_dist.publish(msgs.make_force(t_ns, self.disturbance_up(t),
-                                                  topics.WORLD_FRAME))
+                                                  topics.WORLD_FRAME, out=self._msg_dist))
 
     def _applied_thrust_ned(self, t_ns: int) -> float:
         """Thrust (N, NED) over [t_k, t_k+1] as the answer rule selects it; report it."""
@@ -282,7 +388,8 @@ class PlantNode(Node):
         self.health.warn('thrust_adaptive', applied.adaptive_stale and self.answers.adaptive_seen,
                          'thrust/adaptive stale (counted as 0)')
         thrust = self.plant.applied_thrust(applied.thrust_baseline, applied.thrust_adaptive)
-        self.pub_total.publish(msgs.make_force(t_ns, ned_to_force_up(thrust), topics.BODY_FRAME))
+        self.pub_total.publish(msgs.make_force(t_ns, ned_to_force_up(thrust), topics.BODY_FRAME,
+                                               out=self._msg_total))
         source = ('pair' if applied.paired else
                   'baseline' if applied.baseline_stamp_ns is not None else 'none')
         self.pub_applied.publish(msgs.make_time_reference(
@@ -293,26 +400,28 @@ class PlantNode(Node):
         """Integrate from sample k to k+1 and publish sample k+1 (or finish)."""
         t_ns = self._sample_ns(self.k)
         if self.scenario is not None and self.k + 1 >= self.scenario.num_samples:
-            if self.get_parameter('exit_at_end').value:
-                self.get_logger().info(f'scenario finished after {self.k + 1} samples')
-                raise SystemExit(0)
+            if self.exit_at_end:
+                if getattr(self, 'exit_code', None) is None:
+                    late = self.health.counters.get('late_answers', 0)
+                    steps = max(self.k, 1)
+                    self.get_logger().info(
+                        f'scenario finished after {self.k + 1} samples in '
+                        f'{time.monotonic() - self.start_wait.started_at:.3f} s of wall time; '
+                        f'answers late (not in within one period) at {late} of {steps} steps '
+                        f'({100.0 * late / steps:.2f} %)')
+                finish(self, 0)
+                return
         thrust = self._applied_thrust_ned(t_ns)
         self.plant.step(thrust, self.dt)
         if not all(math.isfinite(v) for v in self.plant.x):
             self.get_logger().fatal('plant state diverged; stopping')
-            raise SystemExit(3)
+            finish(self, 3)
+            return
         self.k += 1
         self._publish_sample()
 
     def _controllers_ready(self) -> bool:
-        need = self.get_parameter('wait_subscribers').value
-        if self.pub_state.get_subscription_count() < need:
-            return False
-        if self.get_parameter('wait_for_recorder').value and not self.recorder_ready:
-            return False
-        if self.ready_since is None:
-            self.ready_since = time.monotonic()
-        return time.monotonic() - self.ready_since >= self.get_parameter('start_delay').value
+        return self.start_wait.ready()
 
     def _tick(self) -> None:
         """Real-time timer."""
@@ -325,6 +434,7 @@ class PlantNode(Node):
             return
         if self.k == 0 and not self._answers_ready():
             # Hold at the initial state until the controllers answer, then fly.
+            self._log_answer_wait(time.monotonic() - self.start_wait.started_at)
             self._publish_sample(repeat=True)
             return
         self._step()
@@ -345,9 +455,23 @@ class PlantNode(Node):
                 self.k = 0
                 self._publish_sample()
             return
-        if time.monotonic() - self.published_at > self.get_parameter('lockstep_retry').value:
+        waited = time.monotonic() - self.published_at
+        if waited > self.get_parameter('lockstep_retry').value:
             self.health.count('lockstep_retries')
+            self._log_answer_wait(waited)
             self._publish_sample(repeat=True)
+
+    def _log_answer_wait(self, waited: float) -> None:
+        """Every WAIT_LOG_PERIOD_S of a stalled sample, say that it waits for its answers."""
+        now = time.monotonic()
+        if waited < WAIT_LOG_PERIOD_S or now - self.start_wait.logged_at < WAIT_LOG_PERIOD_S:
+            return
+        self.start_wait.logged_at = now
+        wanted = 'thrust/baseline' + (' and thrust/adaptive' if self.answers.wait_adaptive
+                                      else '')
+        self.get_logger().warn(f'sample {self.k} waits {waited:.0f} s for its answers on '
+                               f'{wanted} (republished every '
+                               f'{self.get_parameter("lockstep_retry").value:g} s)')
 
     def _report(self) -> None:
         now = self._sample_ns(max(self.k, 0)) if self.lockstep else \
@@ -383,7 +507,7 @@ _REASONS = {
 
 def main(args: Optional[List[str]] = None) -> int:
     """Entry point of `ros2 run mrac_altitude plant`."""
-    return run(PlantNode, args)
+    return run(PlantNode, args, 'plant')
 
 
 if __name__ == '__main__':

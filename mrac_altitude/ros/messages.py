@@ -71,12 +71,24 @@ def _finite(*values: float) -> bool:
 
 
 # --- message <-> values (ENU) ---------------------------------------------------
+def _stamp(msg, t_ns: int) -> None:
+    """Set msg.header.stamp to ``t_ns`` in place."""
+    stamp = msg.header.stamp
+    stamp.sec, stamp.nanosec = divmod(int(t_ns), NS_PER_S)
+
+
 def make_state(t_ns: int, altitude: float, vertical_speed: float,
                altitude_var: float = 0.0, speed_var: float = 0.0,
-               frame_id: str = WORLD_FRAME, child_frame_id: str = BODY_FRAME) -> Odometry:
-    """Odometry with altitude (m, up) and vertical speed (m/s, up) at a sample time."""
-    msg = Odometry()
-    msg.header.stamp = ns_to_stamp(t_ns)
+               frame_id: str = WORLD_FRAME, child_frame_id: str = BODY_FRAME,
+               out: Optional[Odometry] = None) -> Odometry:
+    """
+    Odometry with altitude (m, up) and vertical speed (m/s, up) at a sample time.
+
+    ``out``: a message to fill in place and return (a node's per-sample path
+    reuses one message per publisher rather than building a new one).
+    """
+    msg = Odometry() if out is None else out
+    _stamp(msg, t_ns)
     msg.header.frame_id = frame_id
     msg.child_frame_id = child_frame_id
     msg.pose.pose.position.z = float(altitude)
@@ -113,10 +125,11 @@ def receive_state(node, msg: Odometry, gate: StampGate, health) -> Optional[tupl
         return None
 
 
-def make_force(t_ns: int, force_up: float, frame_id: str) -> WrenchStamped:
-    """Make a WrenchStamped: vertical force (N, up) stamped with its sample time."""
-    msg = WrenchStamped()
-    msg.header.stamp = ns_to_stamp(t_ns)
+def make_force(t_ns: int, force_up: float, frame_id: str,
+               out: Optional[WrenchStamped] = None) -> WrenchStamped:
+    """Make (or fill ``out``) a WrenchStamped: vertical force (N, up) at its sample time."""
+    msg = WrenchStamped() if out is None else out
+    _stamp(msg, t_ns)
     msg.header.frame_id = frame_id
     msg.wrench.force.z = float(force_up)
     return msg

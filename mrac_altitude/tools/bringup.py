@@ -1,13 +1,21 @@
 """
-Start the loop (plant, baseline, augmenter; optionally the recorder) as processes.
+Start the loop (plant, baseline, augmenter; optionally the recorder).
 
 For machines without ``ros2 launch``; ``launch/mrac_altitude.launch.py`` does the
-same for those with it.  Each node is its own process with the shipped
-parameters (``config/mrac_altitude.yaml``).  Ctrl-C or SIGTERM stops them all;
-with ``--exit-at-end`` the run ends with the scenario.
+same for those with it.  By default each node is its own process with the
+shipped parameters (``config/mrac_altitude.yaml``); ``--composed`` runs them all
+in one process instead (``nodes/loop.py``: fast, for simulation campaigns).
+Ctrl-C or SIGTERM stops them all; with ``--exit-at-end`` the run ends with the
+scenario.
 
-    python -m mrac_altitude.bringup [--lockstep] [--namespace /uav1]
+    python -m mrac_altitude.bringup [--lockstep] [--composed] [--namespace /uav1]
         [--scenario FILE] [--adaptation on|off] [--record BAG] [--exit-at-end]
+        [--executor events|single] [--timeout S]
+
+Exit code: 0 when the plant finished (or Ctrl-C stopped a healthy loop);
+otherwise non-zero with a line naming the node that died and its code
+(EXIT_NODE_DIED, or the node's own code), or saying that ``--timeout`` fired
+(EXIT_TIMEOUT).
 """
 
 import argparse
@@ -21,6 +29,10 @@ from typing import Dict, List, Optional
 from ..ros.paths import share_file
 
 NODES = ('plant', 'baseline', 'augmenter')
+EXIT_NODE_DIED = 1
+"""A node exited (or failed to stop cleanly) before the plant finished."""
+EXIT_TIMEOUT = 3
+"""--timeout fired before the plant finished."""
 
 
 def default_params_file() -> str:
@@ -33,6 +45,15 @@ def node_commands(ns: argparse.Namespace) -> Dict[str, List[str]]:
     common = ['--ros-args', '--params-file', ns.params_file]
     if ns.namespace:
         common += ['-r', f'__ns:={ns.namespace}']
+    executor = ['--executor', ns.executor] if ns.executor else []
+    py = [sys.executable, '-m']
+    if ns.composed:
+        flags = [f for f, on in (('--lockstep', ns.lockstep), ('--exit-at-end', ns.exit_at_end))
+                 if on]
+        flags += ['--scenario', ns.scenario] if ns.scenario else []
+        flags += ['--adaptation', ns.adaptation] if ns.adaptation else []
+        flags += ['--record', ns.record, '--storage', ns.storage] if ns.record else []
+        return {'loop': py + ['mrac_altitude.nodes.loop'] + executor + flags + common}
     sim_time = ['-p', f'use_sim_time:={"true" if ns.lockstep else "false"}']
     plant = ['-p', f'lockstep:={"true" if ns.lockstep else "false"}',
              '-p', f'exit_at_end:={"true" if ns.exit_at_end else "false"}']
@@ -50,30 +71,32 @@ def node_commands(ns: argparse.Namespace) -> Dict[str, List[str]]:
         'baseline': sim_time,
         'augmenter': augmenter,
     }
-    py = [sys.executable, '-m']
-    out = {name: py + [f'mrac_altitude.nodes.{name}'] + common + extra
+    out = {name: py + [f'mrac_altitude.nodes.{name}'] + executor + common + extra
            for name, extra in cmds.items()}
     if ns.record:
-        rec = py + ['mrac_altitude.nodes.recorder', '--ros-args', '-p', f'output:={ns.record}',
-                    '-p', f'storage:={ns.storage}'] + sim_time
+        rec = py + ['mrac_altitude.nodes.recorder'] + executor + [
+            '--ros-args', '-p', f'output:={ns.record}', '-p', f'storage:={ns.storage}'] + sim_time
         if ns.namespace:
             rec += ['-r', f'__ns:={ns.namespace}']
         out = {'recorder': rec, **out}
     return out
 
 
-def stop(procs: Dict[str, subprocess.Popen], timeout: float = 5.0) -> None:
-    """SIGINT every process still running, then SIGKILL after ``timeout``."""
+def stop(procs: Dict[str, subprocess.Popen], timeout: float = 10.0) -> List[str]:
+    """SIGINT every process still running, SIGKILL after ``timeout``; names of the killed."""
     for p in procs.values():
         if p.poll() is None:
             p.send_signal(signal.SIGINT)
     deadline = time.monotonic() + timeout
-    for p in procs.values():
+    killed = []
+    for name, p in procs.items():
         try:
             p.wait(max(0.1, deadline - time.monotonic()))
         except subprocess.TimeoutExpired:
             p.kill()
             p.wait()
+            killed.append(name)
+    return killed
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -81,6 +104,10 @@ def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog='bringup', description='Start the MRAC-OBA loop.')
     p.add_argument('--lockstep', action='store_true',
                    help='plant publishes /clock and waits for every answer')
+    p.add_argument('--composed', action='store_true',
+                   help='all nodes in one process (fast); default: one process per node')
+    p.add_argument('--executor', choices=('events', 'single'),
+                   help="rclpy executor of every node (default: the nodes' own, events)")
     p.add_argument('--namespace', default='', help='namespace of the whole loop')
     p.add_argument('--params-file', default=default_params_file())
     p.add_argument('--scenario', help='scenario YAML for the plant')
@@ -95,7 +122,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(args: Optional[List[str]] = None) -> int:
-    """Start the processes and supervise them; returns the plant's exit code."""
+    """Start the processes and supervise them; returns the exit code (see the module)."""
     ns = build_parser().parse_args(args)
     procs: Dict[str, subprocess.Popen] = {}
     stopping = []
@@ -105,28 +132,42 @@ def main(args: Optional[List[str]] = None) -> int:
 
     old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
     start = time.monotonic()
+    failure = ''
+    code = 0
     try:
         for name, cmd in node_commands(ns).items():
             procs[name] = subprocess.Popen(cmd, env=os.environ.copy())
-            if name == 'recorder':
-                time.sleep(1.0)         # let the recorder subscribe before the flight starts
+        flying = 'loop' if ns.composed else 'plant'
         while not stopping:
-            if procs['plant'].poll() is not None:
-                break
-            dead = [n for n, p in procs.items() if p.poll() is not None]
+            dead = {n: p.returncode for n, p in procs.items() if p.poll() is not None}
+            if dead.get(flying) == 0:
+                break                   # the plant finished its scenario
             if dead:
-                print(f'bringup: {", ".join(dead)} exited; stopping', file=sys.stderr)
+                name, rc = next(iter(dead.items()))
+                who = 'the composed loop (plant, baseline, augmenter)' if ns.composed else name
+                failure = f'{who} exited with code {rc} before the flight ended'
+                code = rc if rc and rc > 0 else EXIT_NODE_DIED
                 break
             if ns.timeout and time.monotonic() - start > ns.timeout:
-                print('bringup: timeout; stopping', file=sys.stderr)
+                failure = f'--timeout {ns.timeout:g} s fired before the flight ended'
+                code = EXIT_TIMEOUT
                 break
             time.sleep(0.05)
     finally:
-        stop(procs)
+        killed = stop(procs)
         for s, handler in old.items():
             signal.signal(s, handler)
-    code = procs['plant'].returncode if 'plant' in procs else 1
-    return 0 if code in (0, -signal.SIGINT) and not stopping else (code or 0)
+    if not failure:
+        bad = {n: p.returncode for n, p in procs.items()
+               if p.returncode not in (0, -signal.SIGINT)}
+        if killed or bad:
+            failure = ('did not stop cleanly: ' + ', '.join(
+                [f'{n} (killed)' for n in killed]
+                + [f'{n} (code {rc})' for n, rc in bad.items() if n not in killed]))
+            code = EXIT_NODE_DIED
+    if failure:
+        print(f'bringup: {failure}; stopped the loop', file=sys.stderr)
+    return code
 
 
 if __name__ == '__main__':

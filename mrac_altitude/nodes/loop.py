@@ -1,0 +1,96 @@
+"""
+The whole loop in one process: plant, baseline, augmenter (and optionally the recorder).
+
+    ros2 run mrac_altitude loop [--lockstep] [--scenario FILE] [--adaptation on|off]
+        [--record BAG [--storage mcap|sqlite3]] [--exit-at-end] [--executor events|single]
+        [--ros-args --params-file config/mrac_altitude.yaml -r __ns:=/uav1]
+
+The rclpy counterpart of a component container: the same node classes, names,
+topics and parameters as the separate executables, spun on one executor in
+one process, so a sample's hops never leave the process.  Use it for speed
+(lockstep simulation campaigns); use the separate processes (the default of
+``ros2 launch`` and ``bringup``) for isolation and on a real vehicle.
+"""
+
+import argparse
+import sys
+from typing import List, Optional
+
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+
+from .augmenter import AugmenterNode
+from .baseline import BaselineNode
+from .main import run, split_executor_option
+from .plant import PlantNode
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """Command-line interface (before --ros-args)."""
+    p = argparse.ArgumentParser(prog='loop', description='The MRAC-OBA loop in one process.')
+    p.add_argument('--lockstep', action='store_true',
+                   help='plant publishes /clock and waits for every answer')
+    p.add_argument('--scenario', help='scenario YAML for the plant')
+    p.add_argument('--adaptation', choices=('on', 'off'),
+                   help='initial adaptation_enabled of the augmenter')
+    p.add_argument('--record', help='also record a bag to this (new) folder, in-process')
+    p.add_argument('--storage', choices=('mcap', 'sqlite3'), default='mcap')
+    p.add_argument('--exit-at-end', action='store_true', help='stop with the scenario')
+    return p
+
+
+def overrides(ns: argparse.Namespace) -> dict:
+    """Return the parameter overrides each flag sets, per node (name -> list of Parameter)."""
+    # Only what a flag asks for: the rest comes from --ros-args (params file, -p), as
+    # for the separate executables (overrides given here would win over those).
+    sim = [Parameter('use_sim_time', value=True)] if ns.lockstep else []
+    plant = [Parameter('lockstep', value=True)] if ns.lockstep else []
+    if ns.exit_at_end:
+        plant.append(Parameter('exit_at_end', value=True))
+    if ns.scenario:
+        plant.append(Parameter('scenario', value=str(ns.scenario)))
+    if ns.record:
+        plant += [Parameter('wait_subscribers', value=3),
+                  Parameter('wait_for_recorder', value=True),
+                  Parameter('start_delay', value=0.2)]
+    augmenter = list(sim)
+    if ns.adaptation:
+        augmenter.append(Parameter('adaptation_enabled', value=ns.adaptation == 'on'))
+    out = {'baseline': sim, 'augmenter': augmenter, 'plant': plant}
+    if ns.record:
+        out = {'recorder': sim + [Parameter('output', value=str(ns.record)),
+                                  Parameter('storage', value=ns.storage)], **out}
+    return out
+
+
+def make_nodes(ns: argparse.Namespace) -> List[Node]:
+    """Create the loop's nodes (the recorder first, the plant last); none left on failure."""
+    classes = {'baseline': BaselineNode, 'augmenter': AugmenterNode, 'plant': PlantNode}
+    if ns.record:
+        from .recorder import RecorderNode
+        classes = {'recorder': RecorderNode, **classes}
+    nodes: List[Node] = []
+    try:
+        for name, params in overrides(ns).items():
+            nodes.append(classes[name](parameter_overrides=params))
+    except BaseException:
+        for node in reversed(nodes):
+            node.destroy_node()
+            close = getattr(node, 'close', None)
+            if callable(close):
+                close()
+        raise
+    return nodes
+
+
+def main(args: Optional[List[str]] = None) -> int:
+    """Entry point of `ros2 run mrac_altitude loop`."""
+    argv = list(sys.argv if args is None else ['loop'] + list(args))
+    executor, argv = split_executor_option(argv)
+    end = argv.index('--ros-args') if '--ros-args' in argv else len(argv)
+    ns = build_parser().parse_args(argv[1:end])
+    return run(lambda: make_nodes(ns), [argv[0], '--executor', executor] + argv[end:], 'loop')
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())
