@@ -192,7 +192,7 @@ def table(results: Dict[tuple, List[dict]]) -> str:
         sync_txt = (f"{syncs:.0f} ({_fmt(_median(runs, 'sync_mean_ms'))} / "
                     f"{_fmt(_median(runs, 'sync_max_ms'))})" if syncs is not None else '-')
         ok = f"{sum(r['ok'] for r in runs)}/{len(runs)}"
-        lines.append(f"| {repo} | {rate:g} | {storage} | {ok} | "
+        lines.append(f'| {repo} | {rate:g} | {storage} | {ok} | '
                      f"{_fmt(sps)} | {slow} | {_fmt(_median(runs, 'messages'), '.0f')} | "
                      f"{_fmt(_median(runs, 'recorder_cpu_s'), '.2f')} | "
                      f"{_fmt(_median(runs, 'cpu_us_per_msg'), '.0f')} | {sync_txt} |")
