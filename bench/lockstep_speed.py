@@ -28,6 +28,7 @@ import datetime
 import os
 from pathlib import Path
 import re
+import resource
 import shutil
 import signal
 import statistics
@@ -63,6 +64,7 @@ def _stamp(line: str) -> Optional[float]:
 def run_command(cmd: List[str], env: dict, log: Path, timeout: float) -> dict:
     """Run one configuration; return total wall time, flight time and the plant's counts."""
     start = time.monotonic()
+    usage0 = resource.getrusage(resource.RUSAGE_CHILDREN)
     with log.open('w') as out:
         proc = subprocess.Popen(cmd, env=env, stdout=out, stderr=subprocess.STDOUT,
                                 start_new_session=True, cwd=log.parent)
@@ -82,12 +84,14 @@ def run_command(cmd: List[str], env: dict, log: Path, timeout: float) -> dict:
             except ProcessLookupError:
                 pass
             proc.wait()
+    usage1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = (usage1.ru_utime + usage1.ru_stime) - (usage0.ru_utime + usage0.ru_stime)
     text = log.read_text()
     first = next((_stamp(ln) for ln in text.splitlines()
                   if 'first sample' in ln), None)
     last = next((_stamp(ln) for ln in text.splitlines()
                  if 'finished after' in ln), None)
-    res = {'code': proc.returncode, 'total': total,
+    res = {'code': proc.returncode, 'total': total, 'cpu': cpu,
            'flight': (last - first) if first and last else float('nan')}
     m = FINISHED.search(text)
     if m:
@@ -115,8 +119,8 @@ def commands(work: Path, rep: int) -> Dict[str, List[str]]:
         'loop separate + recorder': bringup + ['--record', bag('loop_sep')],
         'loop composed': bringup + ['--composed'],
         'loop composed + recorder': bringup + ['--composed', '--record', bag('loop_comp')],
-        'relay separate': ['bash', '-c', f'{sep_relay} & exec {" ".join(relay)} plant '
-                           '--lockstep; '],
+        'relay separate': ['bash', '-c', f'{sep_relay} & {" ".join(relay)} plant --lockstep; '
+                           'kill -INT $(jobs -p); wait'],
         'relay separate + recorder': ['bash', '-c', f'{sep_relay} & '
                                       f'{" ".join(rec)} output:={bag("relay_sep")} & '
                                       f'{" ".join(relay)} plant --lockstep --wait-recorder; '
@@ -153,16 +157,17 @@ def main_bench(ns: argparse.Namespace) -> int:
             res = run_command(cmd, env, log, ns.timeout)
             results.setdefault(name, []).append(res)
             print(f'{name} #{rep + 1}: flight {res["flight"]:.2f} s, total '
-                  f'{res["total"]:.2f} s, exit {res["code"]}'
+                  f'{res["total"]:.2f} s, CPU {res["cpu"]:.2f} s, exit {res["code"]}'
                   + (f', late {res["late"]}/{res["steps"]}' if 'late' in res else ''),
                   file=sys.stderr, flush=True)
-    busy1 = machine_busy()
-    busy = 100.0 * (busy1[0] - busy0[0]) / max(1, busy1[1] - busy0[1])
-    text = report(results, ns, load0, os.getloadavg(), busy)
+        busy1 = machine_busy()      # the doc is rewritten after every repetition
+        busy = 100.0 * (busy1[0] - busy0[0]) / max(1, busy1[1] - busy0[1])
+        ns.done = rep + 1
+        text = report(results, ns, load0, os.getloadavg(), busy)
+        if not ns.no_doc:
+            write_doc(text)
+            print(f'written to {DOC}', file=sys.stderr)
     print(text)
-    if not ns.no_doc:
-        write_doc(text)
-        print(f'\nwritten to {DOC}', file=sys.stderr)
     if not ns.keep_logs:
         shutil.rmtree(work, ignore_errors=True)
     return 0
@@ -190,23 +195,29 @@ def report(results: Dict[str, List[dict]], ns, load0, load1, busy: float) -> str
              f'{" ".join(f"{v:.1f}" for v in load0)}, at end '
              f'{" ".join(f"{v:.1f}" for v in load1)}; machine busy over the runs {busy:.0f} %')
     lines = [f'Command (from the repository root, after `source scripts/env.sh`): '
-             f'`python bench/lockstep_speed.py --repeat {ns.repeat}`', '', f'Machine: {facts}.',
-             '', 'Lockstep thesis flight (5001 samples, 20 s of flight). Median of '
-             f'{ns.repeat} runs (range in brackets); flight = first to last sample in the '
-             "plant's log, total = the command's wall time with start-up and shutdown.", '',
-             '| configuration | loop flight s | loop total s | relay flight s | loop / relay '
-             '(flight, median) | loop / relay (flight, best) | x real time (loop flight, '
-             'median / best) |', '|---|---|---|---|---|---|---|']
+             f'`python bench/lockstep_speed.py --repeat {ns.repeat}` ({ns.done} of {ns.repeat} '
+             'repetitions done)', '', f'Machine: {facts}.',
+             '', 'Lockstep thesis flight (5001 samples, 20 s of flight). Median of the '
+             "runs (range in brackets); flight = first to last sample in the plant's log, "
+             "total = the command's wall time with start-up and shutdown, CPU = user + "
+             'system seconds of all its processes (what a loaded machine cannot inflate '
+             'the way it inflates wall time).', '',
+             '| configuration | loop flight s | loop total s | loop CPU s | relay flight s '
+             '| relay CPU s | loop / relay (flight, median / best) | loop / relay (CPU) '
+             '| x real time (loop flight, median / best) |',
+             '|---|---|---|---|---|---|---|---|---|']
     for layout in ('separate', 'composed'):
         for rec in ('', ' + recorder'):
             loop = results.get(f'loop {layout}{rec}', [])
             relay = results.get(f'relay {layout}{rec}', [])
             lf, rf = _med(loop, 'flight'), _med(relay, 'flight')
             lb, rb = _best(loop, 'flight'), _best(relay, 'flight')
+            lc, rc = _med(loop, 'cpu'), _med(relay, 'cpu')
             lines.append(f'| {layout}{rec} | {lf:.2f} ({_range(loop, "flight")}) | '
-                         f'{_med(loop, "total"):.2f} | {rf:.2f} ({_range(relay, "flight")}) | '
-                         f'{lf / rf:.2f} | {lb / rb:.2f} | {FLIGHT_S / lf:.1f} / '
-                         f'{FLIGHT_S / lb:.1f} |')
+                         f'{_med(loop, "total"):.2f} | {lc:.2f} | '
+                         f'{rf:.2f} ({_range(relay, "flight")}) | {rc:.2f} | '
+                         f'{lf / rf:.2f} / {lb / rb:.2f} | {lc / rc:.2f} | '
+                         f'{FLIGHT_S / lf:.1f} / {FLIGHT_S / lb:.1f} |')
     rt = {k: v for k, v in results.items() if k.startswith('real time')}
     if rt:
         lines += ['', 'Real time, 250 Hz thesis flight (the plant counts a step whose answers '

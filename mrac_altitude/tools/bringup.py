@@ -82,7 +82,7 @@ def node_commands(ns: argparse.Namespace) -> Dict[str, List[str]]:
     return out
 
 
-def stop(procs: Dict[str, subprocess.Popen], timeout: float = 10.0) -> List[str]:
+def stop(procs: Dict[str, subprocess.Popen], timeout: float = 20.0) -> List[str]:
     """SIGINT every process still running, SIGKILL after ``timeout``; names of the killed."""
     for p in procs.values():
         if p.poll() is None:
