@@ -27,6 +27,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PointStamped, WrenchStamped
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import SetParametersResult
+from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
@@ -48,6 +49,14 @@ from ..ros.params import declare, default_scenario_path
 
 LOCKSTEP_T0_NS = NS_PER_S
 """Lockstep sim time starts at 1 s, so no sample has an unstamped message's zero stamp."""
+SETPOINT_ACK_TIMEOUT_S = 1.0
+"""
+Lockstep: a setpoint change is acknowledged by its readers before the state goes out.
+
+The two are different topics, and an events-based executor runs callbacks in
+the order the messages arrive: without the acknowledgement the state of the
+step's sample could reach the baseline before the new setpoint (seen under load).
+"""
 WAIT_LOG_PERIOD_S = 3.0
 """A wait that can last forever says what it waits for this often (s, wall time)."""
 MATCH_TIMEOUT_S = 10.0
@@ -368,6 +377,10 @@ class PlantNode(Node):
             if setpoint != self.last_setpoint:
                 self.pub_setpoint.publish(msgs.make_setpoint(t_ns, setpoint))
                 self.last_setpoint = setpoint
+                if self.lockstep and not self.pub_setpoint.wait_for_all_acked(
+                        Duration(seconds=SETPOINT_ACK_TIMEOUT_S)):
+                    self.get_logger().warn('a subscriber did not acknowledge the new setpoint '
+                                           f'within {SETPOINT_ACK_TIMEOUT_S:g} s')
         altitude, speed = state_ned_to_enu(self.measured)
         var = self.noise.std ** 2
         self.pub_state.publish(msgs.make_state(t_ns, altitude, speed, var[0], var[1],
