@@ -255,8 +255,8 @@ def markdown(name: str, table: dict) -> str:
                       'a copy of `config/scenarios/thesis.yaml`')
         lines += ['', '```yaml', table['cell'], '```', '',
                   'and run `python -m mrac_altitude.simulate COPY.yaml --csv out.csv '
-                  '--adaptation off` (`--adaptation on` gives the new default once the '
-                  'augmenter has it).']
+                  "--adaptation off` (`--adaptation on`: the augmenter's defaults, the new "
+                  'default column where the thrust limits are not reached).']
     lines.append('')
     return '\n'.join(lines)
 
