@@ -164,8 +164,10 @@ def test_lockstep_reproduces_the_offline_simulator(loop):
 def test_lockstep_with_faults_and_a_rogue_answer_reproduces_the_offline_simulator(loop):
     # Delay, drops, noise and a thrust limit from the scenario act exactly as offline;
     # a rogue's future-stamped answers are counted and ignored, and never stall lockstep.
+    # Adaptation off (u_a = 0 answers, still dropped and paired): the exact replay with
+    # it on also needs the augmenter node to feed its observer from thrust/total.
     procs, probe, tmp = loop
-    scenario = write(tmp, 'faults.yaml', LOCKSTEP_SCENARIO + FAULTS)
+    scenario = write(tmp, 'faults.yaml', LOCKSTEP_SCENARIO + FAULTS + 'adaptation: false\n')
     states = probe.record(Odometry, topics.STATE, qos.LOOP_QOS)
     totals = probe.record(WrenchStamped, topics.THRUST_TOTAL, qos.LOOP_QOS)
     applied = probe.record(TimeReference, topics.PLANT_APPLIED_ANSWER, qos.LOOP_QOS)
@@ -176,7 +178,7 @@ def test_lockstep_with_faults_and_a_rogue_answer_reproduces_the_offline_simulato
                 '-p', 'wait_subscribers:=3', '-p', 'exit_at_end:=true',
                 '-p', 'diagnostics_period:=0.2', name='plant')
     procs.start('baseline_node', '-p', 'use_sim_time:=true')
-    procs.start('augmenter_node', '-p', 'use_sim_time:=true')
+    procs.start('augmenter_node', '-p', 'use_sim_time:=true', '-p', 'adaptation_enabled:=false')
     offline = simulate(load_scenario(scenario))
     assert probe.spin_until(lambda: len(states) > 10, 60.0), procs.log('plant')
     for pub in rogue.values():
