@@ -267,8 +267,12 @@ def test_namespaced_loop_runs_beside_the_default_one(loop):
     states = {ns: probe.record(Odometry, f'{ns}/state', qos.LOOP_QOS) for ns in files}
     adaptive = {ns: probe.record(WrenchStamped, f'{ns}/thrust/adaptive', qos.LOOP_QOS)
                 for ns in files}
+    # Two lockstep simulators are two clocks: the second loop's /clock is remapped into
+    # its namespace (for its plant and its controllers' time source), as a user would.
+    remaps = {ns: (['-r', f'__ns:={ns}', '-r', f'/clock:={ns}/clock'] if ns else [])
+              for ns in files}
     for ns in files:
-        label, remap = ns.replace('/', '_'), (['-r', f'__ns:={ns}'] if ns else [])
+        label, remap = ns.replace('/', '_'), remaps[ns]
         procs.start('baseline_node', *remap, '-p', 'use_sim_time:=true', name=f'baseline{label}')
         procs.start('augmenter_node', *remap, '-p', 'use_sim_time:=true',
                     name=f'augmenter{label}')
@@ -279,7 +283,7 @@ def test_namespaced_loop_runs_beside_the_default_one(loop):
         probe.node.count_publishers(f'{ns}/thrust/adaptive') >= 1 for ns in files), 30.0)
     plants = [procs.start('plant_node', '-p', f'scenario:={scenario}', '-p', 'lockstep:=true',
                           '-p', 'wait_subscribers:=3', '-p', 'exit_at_end:=true',
-                          '-p', 'start_delay:=1.0', *(['-r', f'__ns:={ns}'] if ns else []),
+                          '-p', 'start_delay:=1.0', *remaps[ns],
                           name=f'plant{ns.replace("/", "_")}')
               for ns, scenario in files.items()]
     assert probe.spin_until(lambda: all(p.poll() is not None for p in plants), 90.0)
