@@ -76,10 +76,14 @@ def test_loop_reaches_setpoint_and_adaptation_switches_at_runtime(loop):
     procs, probe, tmp = loop
     # Real time in Python on a shared 2-core machine adds samples of delay; the thesis's
     # Gamma = 1e4 I tolerates one sample at 250 Hz, 3e2 I six (README), so this test
-    # flies 3e2 I: it checks the loop and the switch, not the tuning.
+    # flies 3e2 I: it checks the loop and the switch, not the tuning (nor the timing
+    # guard, tested in test_faults_dds.py: here it is kept out of the way), and
+    # transition_time 0 keeps the instant switch.
     start_loop(procs, write(tmp, 's.yaml', HOLD_SCENARIO.format(rate=250.0, alt=1.0)),
                extra_plant=['-p', 'initial_altitude:=0.8', '-p', 'wait_subscribers:=3'],
-               extra_aug=['-p', 'gamma:=[300.0, 300.0, 300.0, 300.0, 300.0]'])
+               extra_aug=['-p', 'gamma:=[300.0, 300.0, 300.0, 300.0, 300.0]',
+                          '-p', 'delay_margin:=10.0', '-p', 'guard_resume_after:=0.0',
+                          '-p', 'transition_time:=0.0'])
     states = probe.record(Odometry, topics.STATE, qos.LOOP_QOS)
     adaptive = probe.record(WrenchStamped, topics.THRUST_ADAPTIVE, qos.LOOP_QOS)
     enabled = probe.record(Bool, topics.ADAPTATION_ENABLED, qos.LATCHED_QOS)

@@ -5,17 +5,34 @@ Thin shell around core.augmenter.MracObaAugmenter: the observer, the update
 law and u_a.  A state sample is processed once the baseline's answer with the
 same stamp has arrived; the sample time comes from the stamps.  The parameter
 ``adaptation_enabled`` switches the adaptive term at runtime
-(``ros2 param set /augmenter adaptation_enabled false``).
+(``ros2 param set /augmenter adaptation_enabled false``), fading u_a over
+``transition_time``.
+
+Guard (rules in core.supervisor): the age of each state sample when processed
+and the lag of the answers the plant applied (from ``thrust/total``) are
+measured and reported; answers later than the delay margin fade u_a out and
+freeze adaptation until timing is back.  A core fault switches adaptation off
+(the parameter too) and raises an ERROR diagnostic.  With ``weights_file`` the
+weights are saved periodically and a restart warm-starts from them (or from
+``augmenter/weights`` of another publisher within ``warm_start_wait``) and
+fades back in.
 """
 
+from concurrent.futures import ProcessPoolExecutor
 import math
+import multiprocessing
+import os
+import time
 from typing import Dict, List, Optional
 
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import WrenchStamped
 from nav_msgs.msg import Odometry
+import numpy as np
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import TimeReference
 from std_msgs.msg import Bool, Float64MultiArray
 
 from .main import run
@@ -23,7 +40,11 @@ from ..core.augmenter import DEFAULT_GAMMA, MracObaAugmenter, ON_DISABLE_MODES
 from ..core.design import DesignError
 from ..core.frames import (force_up_to_ned, ned_to_force_up, state_enu_to_ned,
                            state_ned_to_enu)
+from ..core.supervisor import (applied_lag, delay_margin_of, finite_weights, GuardConfig,
+                               NEVER_APPLIED, PeriodStats, TimingGuard)
 from ..core.units import ns_to_seconds, seconds_to_ns
+from ..io import margin_cache
+from ..io.weights import load_weights, save_weights, WeightsFileError
 from ..ros import messages as msgs, qos, topics
 from ..ros.health import Health
 from ..ros.params import current_values, declare, declare_design, design_from, DESIGN_PARAMETERS
@@ -64,14 +85,19 @@ class AugmenterNode(Node):
                 'thrust command')
         declare(self, 'diagnostics_period', 1.0, 'Period of /diagnostics (s)',
                 read_only=True, float_range=(0.05, 60.0))
+        self._declare_guard_parameters()
 
         self.health = Health(self.get_fully_qualified_name(), 'mrac_altitude/augmenter')
         p = self.get_parameter
-        self.augmenter = MracObaAugmenter(
-            design_from(current_values(self, DESIGN_PARAMETERS)), gamma=p('gamma').value,
-            on_disable=p('on_disable').value, enabled=p('adaptation_enabled').value,
-            initial_weights=p('initial_weights').value)
+        warm = self._weights_from_file()
+        # In real time u_a engages once timing has been seen good (lockstep is exact).
+        prove_timing = not p('use_sim_time').value
+        self.augmenter = self._make_core(enabled=p('adaptation_enabled').value
+                                         and warm is None and not prove_timing)
         self._warm_up()
+        self._init_guard()
+        if prove_timing:
+            self.start_disengaged = 'start: waiting for good timing'
         self.gate = msgs.StampGate(seconds_to_ns(p('max_future').value))
         self.pending_state: Dict[int, tuple] = {}
         self.pending_baseline: Dict[int, float] = {}
@@ -95,15 +121,318 @@ class AugmenterNode(Node):
         qos.quiet_subscription(self, Odometry, topics.STATE, self._on_state, qos.LOOP_QOS)
         qos.quiet_subscription(self, WrenchStamped, topics.THRUST_BASELINE, self._on_baseline,
                                qos.LOOP_QOS)
+        qos.quiet_subscription(self, WrenchStamped, topics.THRUST_TOTAL, self._on_total,
+                               qos.LOOP_QOS)
+        qos.quiet_subscription(self, TimeReference, topics.PLANT_APPLIED_ANSWER,
+                               self._on_applied_answer, qos.LOOP_QOS)
         self.create_timer(p('diagnostics_period').value, self._report)
-        self.pub_enabled.publish(msgs.make_bool(self.augmenter.enabled))
+        self._start_warm(warm)
+        self.pub_enabled.publish(msgs.make_bool(self.user_enabled))
         self.get_logger().info('augmenter ready\n' + self.augmenter.design.report())
+
+    def _declare_guard_parameters(self) -> None:
+        """Parameters of bumpless switching, the timing guard and the warm start."""
+        declare(self, 'transition_time', 0.5,
+                'Fade u_a in or out over this long (s) when adaptation is switched, the guard '
+                'acts or a warm start re-engages (0: instant switch)', read_only=True,
+                float_range=(0.0, 60.0))
+        declare(self, 'delay_margin', 0.0,
+                'Answers applied later than this (s) fade u_a out and freeze adaptation '
+                "(0: the design's delay margin)", float_range=(0.0, 10.0))
+        declare(self, 'guard_trip_count', 3,
+                'Late observations among the last guard_window that disengage u_a',
+                read_only=True, int_range=(1, 1000))
+        declare(self, 'guard_window', 25,
+                'Recent observations (state ages and applied lags) the guard considers',
+                read_only=True, int_range=(1, 1000))
+        declare(self, 'guard_resume_after', 1.0,
+                'Seconds (sample time) without a late observation before u_a fades back in',
+                float_range=(0.0, 600.0))
+        declare(self, 'weights_file', '',
+                'Save What here every weights_save_period (atomic) and warm-start from it '
+                "on start ('': no file)", read_only=True)
+        declare(self, 'weights_save_period', 1.0,
+                'Period (s, wall time) of saving What to weights_file', read_only=True,
+                float_range=(0.05, 3600.0))
+        declare(self, 'warm_start_wait', 0.0,
+                'Without a usable weights_file, wait this long (s, wall time) for '
+                'augmenter/weights of another publisher to warm-start from (0: cold start)',
+                read_only=True, float_range=(0.0, 60.0))
+
+    def _make_core(self, enabled: bool) -> MracObaAugmenter:
+        """Build the core augmenter from the parameters."""
+        p = self.get_parameter
+        return MracObaAugmenter(design_from(current_values(self, DESIGN_PARAMETERS)),
+                                gamma=p('gamma').value, on_disable=p('on_disable').value,
+                                enabled=enabled, initial_weights=p('initial_weights').value,
+                                transition_time=p('transition_time').value)
 
     def _warm_up(self) -> None:
         """Run the core once on a throwaway copy so the first real sample is not late."""
         scratch = MracObaAugmenter(self.augmenter.design, gamma=self.augmenter.gamma)
         for k in range(3):
             scratch.step([0.0, 0.0], -10.0, 0.004)
+
+    # --- guard, faults, warm start ----------------------------------------------
+    def _init_guard(self) -> None:
+        p = self.get_parameter
+        self.user_enabled = bool(p('adaptation_enabled').value)
+        self.lockstep_inputs = bool(p('use_sim_time').value)
+        self.fault = ''
+        self.warming = False
+        self.applied_ned: Dict[int, float] = {}
+        self.age_stats = PeriodStats()
+        self.lag_stats = PeriodStats()
+        self.margin: Optional[float] = None
+        self.margin_source = ''
+        self.guard: Optional[TimingGuard] = None
+        self.last_saved_ns: Optional[int] = None
+        self.pending_guard_change = False
+        self.margin_job = None
+        self.sample_times: List[float] = []
+        self.rate_settled = False
+        self.margin_pool: Optional[ProcessPoolExecutor] = None
+        self.design_margin: Optional[tuple] = None      # (rate Hz, seconds or None)
+        self.start_disengaged = ''
+        self.last_authority: Optional[float] = None
+
+    def _note_sample_time(self, dt: float) -> None:
+        """Collect sample times until the rate is settled (median of 25 regular ones)."""
+        if self.rate_settled or dt > self.get_parameter('state_timeout').value:
+            self.sample_times = self.sample_times or [dt]
+            return
+        self.sample_times.append(dt)
+        if len(self.sample_times) >= 25:
+            self.sample_times = [float(np.median(self.sample_times))]
+            self.rate_settled = True
+            self.pending_guard_change = True
+
+    def _guard_config(self) -> GuardConfig:
+        """Thresholds from the parameters; the margin from the design unless set."""
+        p = self.get_parameter
+        margin = p('delay_margin').value
+        rate = 1.0 / min(self.sample_times)
+        if margin > 0.0:
+            self.margin, self.margin_source = margin, 'parameter delay_margin'
+        elif self.design_margin is not None and self.design_margin[1] is not None:
+            self.margin = self.design_margin[1]
+            self.margin_source = f'design, linearised loop at {self.design_margin[0]:g} Hz'
+        else:
+            self.margin, self.margin_source = delay_margin_of(self.augmenter, rate)
+            if self.rate_settled and self.design_margin is None and self._cached_margin(rate):
+                return self._guard_config()
+            if self.rate_settled and self.design_margin is None:
+                self._start_margin_job(rate)
+            if self.design_margin is None:
+                self.margin_source += ' until the design margin is computed'
+        return GuardConfig(delay_margin=self.margin, trip_count=p('guard_trip_count').value,
+                           window=max(p('guard_window').value, p('guard_trip_count').value),
+                           resume_after=p('guard_resume_after').value)
+
+    def _cached_margin(self, rate_hz: float) -> bool:
+        """Take the margin from the cache if it is there (a file read, no computing)."""
+        key = margin_cache.margin_key(self.augmenter.design, round(rate_hz, 3),
+                                      list(self.augmenter.gamma),
+                                      self.augmenter.robust)
+        seconds = margin_cache.lookup(key)
+        if seconds is not None:
+            self.design_margin = (round(rate_hz, 3), seconds)
+        return seconds is not None
+
+    def _start_margin_pool(self) -> None:
+        """Start the (niced) worker process, only when a margin is not in the cache."""
+        if self.get_parameter('delay_margin').value > 0.0:
+            return
+        self.margin_pool = ProcessPoolExecutor(
+            max_workers=1, mp_context=multiprocessing.get_context('spawn'),
+            initializer=margin_cache.worker_init)
+
+    def _start_margin_job(self, rate_hz: float) -> None:
+        """Compute the design's delay margin in a worker process (it takes seconds)."""
+        if self.margin_job is not None:
+            return
+        if self.margin_pool is None:
+            self._start_margin_pool()
+        if self.margin_pool is None:
+            return
+        self.margin_rate = round(rate_hz, 3)
+        self.margin_job = self.margin_pool.submit(
+            margin_cache.compute_and_cache, self.augmenter.design, self.margin_rate,
+            list(self.augmenter.gamma), self.augmenter.robust)
+
+    def _collect_margin_job(self) -> None:
+        """Take the worker's margin once it is there; the guard switches to it."""
+        job = self.margin_job
+        if job is None or not job.done():
+            return
+        self.margin_job = None
+        try:
+            seconds = job.result()
+        except Exception as exc:  # noqa: B902 - a failed computation keeps the fallback
+            self.get_logger().warn(f'delay margin not computed ({exc}); keeping '
+                                   f'{self.margin_source}')
+            seconds = None
+        self.design_margin = (self.margin_rate, seconds)
+        if seconds is not None:
+            self.guard.set_config(self._guard_config())
+            self.get_logger().info(f'timing guard: delay margin {1e3 * self.margin:.1f} ms '
+                                   f'({self.margin_source})')
+
+    def close(self) -> None:
+        """Stop the margin worker (run() calls this after destroy_node)."""
+        if self.margin_pool is not None:
+            self.margin_pool.shutdown(wait=False, cancel_futures=True)
+
+    def _observe_timing(self, t_ns: int, lag_s: float, what: str) -> None:
+        """One lag observation for the guard; fade out / back in when it decides so."""
+        if self.guard is not None:
+            self._guard_decided(self.guard.observe(ns_to_seconds(t_ns), lag_s, what))
+
+    def _interrupt_guard(self, t_ns: int, reason: str) -> None:
+        if self.guard is not None:
+            self._guard_decided(self.guard.interrupt(ns_to_seconds(t_ns), reason))
+
+    def _guard_decided(self, decision) -> None:
+        if decision.changed:
+            if decision.engaged:
+                self.get_logger().info('timing back within the delay margin: u_a fades in')
+            else:
+                self.get_logger().warn(f'{decision.reason}: u_a fades out, adaptation frozen')
+            self._apply_enabled()
+
+    def _apply_enabled(self) -> None:
+        """Give the core the effective switch: the user's, the guard's, faults, warm start."""
+        engaged = (not self.start_disengaged if self.guard is None else self.guard.engaged)
+        want = self.user_enabled and engaged and not self.fault and not self.warming
+        self.augmenter.set_frozen(not engaged)
+        if want != self.augmenter.enabled:
+            self.augmenter.set_enabled(want)
+
+    def _on_total(self, msg: WrenchStamped) -> None:
+        """Thrust the plant applied over the interval from the stamp: the law's input."""
+        try:
+            t_ns, thrust_up = msgs.parse_force(msg)
+        except msgs.RejectedMessage as exc:
+            self.health.reject(self.get_logger(), 'thrust_total', str(exc))
+            return
+        self.applied_ned[t_ns] = float(force_up_to_ned(thrust_up))
+        while len(self.applied_ned) > PENDING_LIMIT:
+            del self.applied_ned[min(self.applied_ned)]
+        if self.lockstep_inputs:
+            self._process()
+
+    def _on_applied_answer(self, msg: TimeReference) -> None:
+        """Which sample's answers the plant applied over the interval: the applied lag."""
+        lag = applied_lag(msgs.stamp_to_ns(msg.header.stamp), msgs.stamp_to_ns(msg.time_ref),
+                          msg.source)
+        if lag is not None:
+            self.lag_stats.add(lag)
+            self._observe_timing(msgs.stamp_to_ns(msg.header.stamp), lag, 'applied lag')
+
+    def _applied_ready(self) -> bool:
+        """
+        In lockstep, wait for the thrust applied over the last interval (exact replay).
+
+        The plant publishes it with the next state, before any answer, but the
+        executor may take thrust/baseline first; in real time nothing waits (the
+        core assumes the commanded thrust when it is missing).
+        """
+        last = self.gate.last_ns
+        return (not self.lockstep_inputs or last is None or last in self.applied_ned
+                or len(self.pending_state) > 2)
+
+    def _on_fault(self, fault: str) -> None:
+        """Handle a core fault: adaptation off (the parameter too), ERROR diagnostic, logged."""
+        self.health.count('faults')
+        if self.fault:
+            return                  # already off; the core repeats it while e is out
+        self.fault = fault
+        self.health.error('fault', True, f'adaptation switched off: {fault}')
+        self.get_logger().error(f'augmenter fault, adaptation switched off and weights '
+                                f'reset: {fault}')
+        self.set_parameters([Parameter('adaptation_enabled', Parameter.Type.BOOL, False)])
+
+    def _weights_from_file(self):
+        """Weights of weights_file if it holds valid ones (logged either way), else None."""
+        path = self.get_parameter('weights_file').value
+        if not path:
+            return None
+        if not os.path.exists(path):
+            self.get_logger().info(f'no weights file {path} yet: cold start')
+            return None
+        try:
+            weights, stamp_ns = load_weights(path)
+        except (WeightsFileError, ValueError) as exc:
+            self.get_logger().warn(f'weights file ignored: {exc}')
+            return None
+        self.get_logger().info(f'warm start from {path} (saved at stamp '
+                               f'{ns_to_seconds(stamp_ns):.3f} s): {list(weights)}')
+        return weights
+
+    def _start_warm(self, weights) -> None:
+        """Warm-start from file weights, or wait for the graph's, then fade in."""
+        p = self.get_parameter
+        if p('weights_file').value:
+            self.create_timer(p('weights_save_period').value, self._save_weights)
+        if weights is not None:
+            self._engage_warm(weights, 'file')
+        elif p('warm_start_wait').value > 0.0:
+            self.warming = True
+            self._apply_enabled()
+            self.warm_deadline = time.monotonic() + p('warm_start_wait').value
+            self.warm_sub = self.create_subscription(
+                Float64MultiArray, topics.WEIGHTS, self._on_graph_weights, qos.TELEMETRY_QOS)
+            self.warm_timer = self.create_timer(0.05, self._warm_wait_tick)
+            self.get_logger().info(f'waiting up to {p("warm_start_wait").value:g} s for '
+                                   f'{topics.WEIGHTS} to warm-start from')
+
+    def _engage_warm(self, weights, source: str) -> None:
+        """Take warm weights; u_a fades in once the guard has seen good timing."""
+        try:
+            self.augmenter.set_weights(weights)     # the core validates (projection bound)
+        except ValueError as exc:
+            self.get_logger().warn(f'warm-start weights from {source} ignored: {exc}')
+            source = f'none ({source} refused)'
+        else:
+            self.start_disengaged = f'warm start from {source}: waiting for good timing'
+        self.health.put('warm_start', source)
+        self.warming = False
+        self._apply_enabled()
+
+    def _on_graph_weights(self, msg: Float64MultiArray) -> None:
+        if not self.warming:
+            return
+        try:
+            weights = finite_weights(msg.data)
+        except ValueError as exc:
+            self.health.reject(self.get_logger(), 'weights', str(exc))
+            return
+        self.get_logger().info(f'warm start from {topics.WEIGHTS}: {list(weights)}')
+        self._end_warm_wait()
+        self._engage_warm(weights, 'graph')
+
+    def _warm_wait_tick(self) -> None:
+        if self.warming and time.monotonic() >= self.warm_deadline:
+            self.get_logger().info(f'no {topics.WEIGHTS} within warm_start_wait: cold start')
+            self._end_warm_wait()
+            self.health.put('warm_start', 'none (cold)')
+            self.warming = False
+            self._apply_enabled()
+
+    def _end_warm_wait(self) -> None:
+        self.destroy_timer(self.warm_timer)
+        self.destroy_subscription(self.warm_sub)
+
+    def _save_weights(self) -> None:
+        """Save What to weights_file (atomic) if a sample moved it and no fault is raised."""
+        last = self.gate.last_ns
+        if last is None or last == self.last_saved_ns or self.fault or self.warming:
+            return
+        try:
+            save_weights(self.get_parameter('weights_file').value, self.augmenter.weights, last)
+            self.last_saved_ns = last
+        except (OSError, WeightsFileError) as exc:
+            self.health.reject(self.get_logger(), 'weights_file', str(exc))
 
     # --- parameters -------------------------------------------------------------
     def _on_set_parameters(self, params) -> SetParametersResult:
@@ -130,12 +459,25 @@ class AugmenterNode(Node):
         if 'max_future' in changes:
             self.gate.max_future_ns = seconds_to_ns(changes['max_future'])
         if 'adaptation_enabled' in changes:
-            enabled = bool(changes['adaptation_enabled'])
-            if enabled != self.augmenter.enabled:
-                self.augmenter.set_enabled(enabled)
-                self.get_logger().info(f'adaptation {"enabled" if enabled else "disabled"}')
-            self.pub_enabled.publish(msgs.make_bool(enabled))
+            self._set_user_enabled(bool(changes['adaptation_enabled']))
+        if design is not None or 'gamma' in changes:
+            self.design_margin = None           # recomputed for the new loop
+        if self.guard is not None and (design is not None or {
+                'delay_margin', 'guard_resume_after', 'gamma'} & set(changes)):
+            self.pending_guard_change = True
         return SetParametersResult(successful=True, reason='')
+
+    def _set_user_enabled(self, enabled: bool) -> None:
+        """Take the user's (or a fault's) adaptation_enabled: fades; true clears a fault."""
+        if enabled != self.user_enabled:
+            self.get_logger().info(f'adaptation {"enabled" if enabled else "disabled"}')
+        self.user_enabled = enabled
+        if enabled and self.fault:
+            self.get_logger().info(f'fault cleared by adaptation_enabled true: {self.fault}')
+            self.fault = ''
+            self.health.error('fault', False)
+        self._apply_enabled()
+        self.pub_enabled.publish(msgs.make_bool(enabled))
 
     # --- topics -----------------------------------------------------------------
     def _on_state(self, msg: Odometry) -> None:
@@ -163,6 +505,8 @@ class AugmenterNode(Node):
     def _process(self) -> None:
         """Process every state sample whose baseline answer has arrived, in order."""
         for t_ns in sorted(set(self.pending_state) & set(self.pending_baseline)):
+            if not self._applied_ready():
+                break
             altitude, speed = self.pending_state.pop(t_ns)
             self._step(t_ns, altitude, speed, self.pending_baseline.pop(t_ns))
         done = self.gate.last_ns
@@ -179,8 +523,12 @@ class AugmenterNode(Node):
         if last is not None and dt > self.get_parameter('state_timeout').value:
             self.health.count('state_gaps')
             self.augmenter.reset()      # restart the observer at y; weights kept
-        out = self.augmenter.step(state_enu_to_ned(altitude, speed),
-                                  force_up_to_ned(thrust_baseline_up), dt)
+            self._interrupt_guard(t_ns, f'no state sample for {dt:.3f} s')
+        self._observe_age(t_ns, dt)
+        out = self._core_step(t_ns, last, altitude, speed, thrust_baseline_up, dt)
+        if out.fault:
+            self._on_fault(out.fault)
+        self.last_authority = out.authority
         thrust_up = float(ned_to_force_up(out.thrust_adaptive))
         estimate_up = float(ned_to_force_up(out.matched_uncertainty))
         if not (math.isfinite(thrust_up) and math.isfinite(estimate_up)):
@@ -195,9 +543,42 @@ class AugmenterNode(Node):
         self._republish()
         self.pub_reference.publish(msgs.make_state(t_ns, ref_alt, ref_speed))
         self.pub_estimate.publish(msgs.make_force(t_ns, estimate_up, topics.WORLD_FRAME))
-        self.pub_weights.publish(msgs.make_weights(out.weights))
+        if not self.warming:
+            self.pub_weights.publish(msgs.make_weights(out.weights))
         self.health.put('loop_gain_kappa', round(out.loop_gain, 4))
         self.health.put('matched_uncertainty_n', round(estimate_up, 4))
+
+    def _observe_age(self, t_ns: int, dt: float) -> None:
+        """Measure the sample's age (node clock minus stamp); set the guard up at dt > 0."""
+        if dt > 0.0:
+            self._note_sample_time(dt)
+            if self.guard is None:
+                self.guard = TimingGuard(self._guard_config())
+                self.get_logger().info(f'timing guard: delay margin {1e3 * self.margin:.1f} '
+                                       f'ms ({self.margin_source})')
+                if self.start_disengaged:
+                    self._interrupt_guard(t_ns, self.start_disengaged)
+            elif self.pending_guard_change:
+                before = self.guard.config.delay_margin
+                self.guard.set_config(self._guard_config())
+                self.pending_guard_change = False
+                if self.margin != before:
+                    self.get_logger().info(f'timing guard: delay margin {1e3 * self.margin:.1f}'
+                                           f' ms ({self.margin_source})')
+            else:
+                self._collect_margin_job()
+        age = max(0.0, ns_to_seconds(self.get_clock().now().nanoseconds - t_ns))
+        self.age_stats.add(age)         # reported, not a rule (core.supervisor says why)
+
+    def _core_step(self, t_ns: int, last: Optional[int], altitude: float, speed: float,
+                   thrust_baseline_up: float, dt: float):
+        """One core step; the thrust applied over the interval ending now, if reported."""
+        applied = self.applied_ned.pop(last, None) if last is not None else None
+        for t in [t for t in self.applied_ned if last is not None and t < last]:
+            del self.applied_ned[t]
+        return self.augmenter.step(state_enu_to_ned(altitude, speed),
+                                   force_up_to_ned(thrust_baseline_up), dt,
+                                   thrust_applied_ned=applied)
 
     def _republish(self) -> None:
         if self.last_answer is None:
@@ -215,8 +596,29 @@ class AugmenterNode(Node):
                                    'no sample processed within state_timeout')
         self.health.warn('baseline', len(self.pending_state) > 5,
                          'state arriving without thrust/baseline')
-        self.health.put('adaptation_enabled', self.augmenter.enabled)
+        self.health.put('adaptation_enabled', self.user_enabled)
+        self._report_guard()
         self.pub_diag.publish(self.health.array(now))
+
+    def _report_guard(self) -> None:
+        """State age and applied lag (p50/max over the period), margin, guard state."""
+        for key, stats in (('state_age', self.age_stats), ('applied_lag', self.lag_stats)):
+            taken = stats.take()
+            if taken is not None:
+                p50, peak, _ = taken
+                self.health.put(f'{key}_p50_ms', round(1e3 * p50, 3))
+                self.health.put(f'{key}_max_ms', 'never applied' if peak == NEVER_APPLIED
+                                else round(1e3 * peak, 3))
+        if self.margin is not None:
+            self.health.put('delay_margin_ms', round(1e3 * self.margin, 3))
+            self.health.put('delay_margin_source', self.margin_source)
+        guard = self.guard
+        self.health.put('guard', 'engaged' if guard is None or guard.engaged else 'faded out')
+        self.health.put('guard_trips', 0 if guard is None else guard.trips)
+        self.health.warn('timing', guard is not None and not guard.engaged,
+                         f'u_a faded out: {guard.reason}' if guard is not None else '')
+        if self.last_authority is not None:
+            self.health.put('authority', round(self.last_authority, 3))
 
 
 def main(args: Optional[List[str]] = None) -> int:

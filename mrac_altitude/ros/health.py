@@ -18,6 +18,7 @@ class Health:
         self.counters: dict = {}
         self.values: dict = {}
         self.warnings: dict = {}
+        self.errors: dict = {}
         self._logged_at: dict = {}
         self._processed_at = -math.inf
         self._processed_since_report = 0
@@ -62,10 +63,19 @@ class Health:
         else:
             self.warnings.pop(key, None)
 
+    def error(self, key: str, active: bool, text: str = '') -> None:
+        """Raise or clear an error condition (ERROR level until cleared)."""
+        if active:
+            self.errors[key] = text or key
+        else:
+            self.errors.pop(key, None)
+
     def status(self) -> DiagnosticStatus:
-        """Return the current DiagnosticStatus (WARN while any warning is active)."""
-        level = DiagnosticStatus.WARN if self.warnings else DiagnosticStatus.OK
-        message = '; '.join(self.warnings.values()) if self.warnings else 'OK'
+        """Return the current DiagnosticStatus (ERROR or WARN while any is active)."""
+        level = (DiagnosticStatus.ERROR if self.errors else
+                 DiagnosticStatus.WARN if self.warnings else DiagnosticStatus.OK)
+        active = list(self.errors.values()) + list(self.warnings.values())
+        message = '; '.join(active) if active else 'OK'
         pairs = [KeyValue(key=k, value=str(v)) for k, v in sorted(self.counters.items())]
         pairs += [KeyValue(key=k, value=str(v)) for k, v in sorted(self.values.items())]
         return DiagnosticStatus(level=level, name=self.name, message=message,

@@ -1,0 +1,230 @@
+"""
+Timing and safety guard of the adaptive term (ROS-free).
+
+Why a guard
+-----------
+The adaptive loop of MRAC-OBA has a finite delay margin: with the answers
+applied d samples late the closed loop is stable only up to some d_max that
+depends on Gamma and the rate (issue 7: the thesis's Gamma = 1e4 I at 250 Hz
+survives one sample and diverges at two).  A companion computer that is
+loaded, or a link that stalls, can be later than that.  The baseline alone
+tolerates more, so the safe answer to "too late" is to hand the vehicle to
+the baseline: fade u_a out (bumpless) and freeze the weights so the update
+law cannot wind up on an error that the delay, not the plant, produces; and
+to re-engage once timing has been good for a while (hysteresis, so a loop
+on the edge does not chatter between the two).
+
+What is measured
+----------------
+* the *age* of a state sample when the augmenter processes it (its clock
+  minus the sample's stamp): the part of the lag spent before the augmenter;
+* the *applied lag* of the answers: for the interval starting at sample k the
+  plant reports (``plant/applied_answer``) which sample's answers it applied;
+  k minus that sample is how late the pair took effect (``applied_lag``); an
+  interval flown on u_b alone (u_a too late, dropped or missing) is infinitely
+  late.
+
+The guard decides on the applied lag, the quantity the adaptive loop's
+stability depends on (it already contains the state's age: a sample processed
+late is answered late).  The age is reported beside it but is not a rule: it
+is measured against the augmenter's clock, so a sample clock that runs slow
+(a simulator below real time) or is not synchronised with the augmenter's
+makes it drift without any effect on the loop.  ``TimingGuard`` disengages
+after ``trip_count`` late observations among the last ``window`` (one late
+sample now and then is harmless; a run of them is what diverges), and
+re-engages after ``resume_after`` seconds (sample time) without a late
+observation.  An interruption (no samples for longer than the state timeout:
+a link down, the plant paused) disengages it at once, so u_a fades back in
+rather than jumping back when samples return.
+"""
+
+from collections import deque
+from dataclasses import dataclass
+import math
+from typing import Deque, Optional, Sequence, Tuple
+
+import numpy as np
+
+from .units import ns_to_seconds
+
+NEVER_APPLIED = math.inf
+"""Applied lag of an adaptive answer the plant never used (it flew u_b alone)."""
+
+
+@dataclass(frozen=True)
+class GuardConfig:
+    """Thresholds of the timing guard (seconds of sample time)."""
+
+    delay_margin: float
+    """Largest lag (s) at which the adaptive loop is still stable (from the design)."""
+    trip_count: int = 3
+    """Late observations among the last ``window`` that disengage u_a."""
+    window: int = 25
+    """Number of recent observations considered (state ages and applied lags)."""
+    resume_after: float = 1.0
+    """Seconds (sample time) without a late observation before u_a fades back in."""
+
+    def __post_init__(self) -> None:
+        """Refuse thresholds that make no sense, with the reason."""
+        if not (math.isfinite(self.delay_margin) and self.delay_margin > 0.0):
+            raise ValueError(f'delay_margin must be positive and finite, got '
+                             f'{self.delay_margin!r}')
+        if not 1 <= self.trip_count <= self.window:
+            raise ValueError(f'trip_count must lie in 1..window ({self.window}), got '
+                             f'{self.trip_count!r}')
+        if not (math.isfinite(self.resume_after) and self.resume_after >= 0.0):
+            raise ValueError(f'resume_after must be >= 0, got {self.resume_after!r}')
+
+
+@dataclass(frozen=True)
+class GuardDecision:
+    """What the guard says after an observation."""
+
+    engaged: bool
+    """True: u_a may act and adapt; False: fade u_a out and freeze adaptation."""
+    changed: bool
+    """True when this observation switched ``engaged``."""
+    reason: str
+    """Why the guard disengaged (or '' while engaged)."""
+
+
+class TimingGuard:
+    """Disengage the adaptive term when answers are later than the delay margin."""
+
+    def __init__(self, config: GuardConfig) -> None:
+        """Start engaged with no observation."""
+        self.config = config
+        self._late: Deque[bool] = deque(maxlen=config.window)
+        self._last_late_s = -math.inf
+        self.engaged = True
+        self.reason = ''
+        self.trips = 0
+
+    def set_config(self, config: GuardConfig) -> None:
+        """Change the thresholds (e.g. a new delay margin); history is kept."""
+        self.config = config
+        self._late = deque(self._late, maxlen=config.window)
+
+    def observe(self, now_s: float, lag_s: float, what: str) -> GuardDecision:
+        """
+        Take one observation: a lag (s) of ``what`` at sample time ``now_s`` (s).
+
+        ``what`` names the measurement ('state age' or 'applied lag') for the
+        reason given when the guard disengages.
+        """
+        late = not (lag_s <= self.config.delay_margin)     # NaN and inf are late
+        self._late.append(late)
+        if late:
+            self._last_late_s = max(self._last_late_s, now_s)
+        changed = False
+        if self.engaged and sum(self._late) >= self.config.trip_count:
+            self.engaged, changed = False, True
+            self.trips += 1
+            shown = 'never applied' if lag_s == NEVER_APPLIED else f'{1e3 * lag_s:.1f} ms'
+            self.reason = (f'{what} {shown} beyond the delay margin '
+                           f'{1e3 * self.config.delay_margin:.1f} ms '
+                           f'({sum(self._late)} of the last {len(self._late)} late)')
+        elif not self.engaged and now_s - self._last_late_s >= self.config.resume_after:
+            self.engaged, changed = True, True
+            self.reason = ''
+            self._late.clear()
+        return GuardDecision(self.engaged, changed, self.reason)
+
+    def interrupt(self, now_s: float, reason: str) -> GuardDecision:
+        """Disengage at once (e.g. a gap in the samples); resume as after a late sample."""
+        self._last_late_s = max(self._last_late_s, now_s)
+        changed = self.engaged
+        if changed:
+            self.trips += 1
+        self.engaged, self.reason = False, reason
+        return GuardDecision(False, changed, reason)
+
+
+def applied_lag(stamp_ns: int, time_ref_ns: int, source: str) -> Optional[float]:
+    """
+    Lag (s) of the answers the plant applied over the interval from ``stamp_ns``.
+
+    From the plant's report (``plant/applied_answer``): ``time_ref_ns`` is the
+    state sample whose u_b it applied, ``source`` 'pair' when u_a of that
+    sample was applied with it, 'baseline' when u_a counted as 0 (too late,
+    dropped or missing: NEVER_APPLIED), anything else (no answer yet): None.
+    """
+    if source == 'pair':
+        return ns_to_seconds(int(stamp_ns) - int(time_ref_ns))
+    if source == 'baseline':
+        return NEVER_APPLIED
+    return None
+
+
+class PeriodStats:
+    """Median and largest value of a measurement over one reporting period."""
+
+    def __init__(self) -> None:
+        """Start empty."""
+        self._values: list = []
+
+    def add(self, value: float) -> None:
+        """Add one value (non-finite values count towards the maximum only)."""
+        self._values.append(float(value))
+
+    def take(self) -> Optional[Tuple[float, float, int]]:
+        """Return (p50, max, count) of the period and start a new one; None if empty."""
+        if not self._values:
+            return None
+        values = np.asarray(self._values)
+        self._values = []
+        finite = values[np.isfinite(values)]
+        p50 = float(np.median(finite)) if finite.size else math.inf
+        return p50, float(np.max(values)), int(values.size)
+
+
+def delay_margin_of(source, rate_hz: Optional[float] = None,
+                    fallback_samples: float = 1.0) -> Tuple[float, str]:
+    """
+    Delay margin (s) the design gives, and where it came from.
+
+    Looks for a ``delay_margin`` (s) or ``delay_margin_samples`` on ``source``
+    (the core augmenter or its design); without one, ``fallback_samples``
+    samples at ``rate_hz`` (the thesis law at 250 Hz tolerates one sample).
+    """
+    for obj in (source, getattr(source, 'design', None)):
+        if obj is None:
+            continue
+        value = getattr(obj, 'delay_margin', None)
+        value = value() if callable(value) else value
+        if value is not None and math.isfinite(value) and value > 0.0:
+            return float(value), 'design'
+        samples = getattr(obj, 'delay_margin_samples', None)
+        samples = samples() if callable(samples) else samples
+        if samples is not None and rate_hz and math.isfinite(samples) and samples > 0:
+            return float(samples) / rate_hz, 'design'
+    rate = rate_hz or 250.0
+    return fallback_samples / rate, f'fallback: {fallback_samples:g} sample at {rate:g} Hz'
+
+
+def finite_weights(values: Sequence[float], size: int = 5) -> np.ndarray:
+    """Return ``values`` as an array of ``size`` finite floats; ValueError otherwise."""
+    w = np.asarray(values, dtype=float).ravel()
+    if w.shape != (size,) or not np.all(np.isfinite(w)):
+        raise ValueError(f'weights must be {size} finite values, got {list(values)!r}')
+    return w
+
+
+def design_delay_margin(design, rate_hz: float, gamma: Sequence[float],
+                        robust=None) -> Optional[float]:
+    """
+    Delay margin (s) of the sampled loop from the core's linearisation, if it has one.
+
+    Seconds of compute (core.margins steps the loop's Jacobian for every delay),
+    so the node runs it in a worker process.  None when the core has no
+    ``margins`` module or the loop is unstable even without delay.
+    """
+    try:
+        from .margins import delay_margin
+    except ImportError:
+        return None
+    if design is None:
+        return None                     # a warm-up call: the imports only
+    kwargs = {} if robust is None else {'robust': robust}
+    margin = delay_margin(design, rate_hz, gamma, **kwargs)
+    return margin.seconds if margin.samples >= 1 else None

@@ -1,0 +1,81 @@
+"""
+The augmenter's saved weights What (warm start after a restart): JSON, atomic.
+
+The file holds ``{"format": "mrac_altitude/weights", "version": 1,
+"labels": ["g", "z", "w", "u_b", "1"], "weights": [5 floats], "stamp_ns": int}``
+(weights of the NED regressor, as on ``augmenter/weights``).  It is written to
+a temporary file in the same folder and moved over the old one with
+``os.replace``, so a crash mid-write leaves the previous file whole.
+"""
+
+import json
+import os
+from pathlib import Path
+import tempfile
+from typing import Sequence, Tuple
+
+import numpy as np
+
+from ..core.design import REGRESSOR_LABELS
+
+FORMAT = 'mrac_altitude/weights'
+VERSION = 1
+
+
+class WeightsFileError(ValueError):
+    """A weights file that cannot be used; the text says why."""
+
+
+def save_weights(path: Path, weights: Sequence[float], stamp_ns: int) -> Path:
+    """Write What (5 finite values) and the stamp of its sample atomically to ``path``."""
+    values = [float(w) for w in weights]
+    if len(values) != len(REGRESSOR_LABELS) or not all(np.isfinite(values)):
+        raise WeightsFileError(f'refusing to save weights {values!r}: need 5 finite values')
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    text = json.dumps({'format': FORMAT, 'version': VERSION,
+                       'labels': list(REGRESSOR_LABELS), 'weights': values,
+                       'stamp_ns': int(stamp_ns)})
+    fd, tmp = tempfile.mkstemp(prefix=f'.{path.name}.', suffix='.tmp', dir=path.parent)
+    try:
+        with os.fdopen(fd, 'w') as fh:
+            fh.write(text)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except OSError:
+            pass
+        raise
+    return path
+
+
+def load_weights(path: Path) -> Tuple[np.ndarray, int]:
+    """Read (What, stamp_ns) from ``path``; WeightsFileError naming what is wrong."""
+    path = Path(path)
+    try:
+        data = json.loads(path.read_text())
+    except OSError as exc:
+        raise WeightsFileError(f'cannot read {path}: {exc.strerror or exc}')
+    except (ValueError, UnicodeDecodeError) as exc:
+        raise WeightsFileError(f'{path} is not JSON: {exc}')
+    if not isinstance(data, dict) or data.get('format') != FORMAT:
+        raise WeightsFileError(f'{path} is not a {FORMAT} file')
+    if data.get('version') != VERSION:
+        raise WeightsFileError(f'{path}: version {data.get("version")!r}, expected {VERSION}')
+    if data.get('labels') != list(REGRESSOR_LABELS):
+        raise WeightsFileError(f'{path}: labels {data.get("labels")!r}, expected '
+                               f'{list(REGRESSOR_LABELS)}')
+    raw = data.get('weights')
+    if (not isinstance(raw, list) or len(raw) != len(REGRESSOR_LABELS)
+            or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in raw)):
+        raise WeightsFileError(f'{path}: weights must be 5 numbers, got {raw!r}')
+    weights = np.asarray(raw, dtype=float)
+    if not np.all(np.isfinite(weights)):
+        raise WeightsFileError(f'{path}: weights not finite: {raw!r}')
+    stamp = data.get('stamp_ns', 0)
+    if not isinstance(stamp, int) or isinstance(stamp, bool):
+        raise WeightsFileError(f'{path}: stamp_ns must be an integer, got {stamp!r}')
+    return weights, stamp

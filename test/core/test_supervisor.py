@@ -1,0 +1,101 @@
+"""Timing guard rules: lag beyond the delay margin fades u_a out, hysteresis brings it back."""
+
+import math
+
+from mrac_altitude.core.supervisor import (applied_lag, delay_margin_of, GuardConfig,
+                                           NEVER_APPLIED, PeriodStats, TimingGuard)
+import pytest
+
+MARGIN = 0.008
+DT = 0.004
+
+
+def run(guard, lags, t0=0.0):
+    """Feed one lag per sample; return the list of engaged flags."""
+    return [guard.observe(t0 + k * DT, lag, 'applied lag').engaged for k, lag in enumerate(lags)]
+
+
+def test_isolated_late_samples_do_not_trip_but_a_run_does():
+    guard = TimingGuard(GuardConfig(MARGIN, trip_count=3, window=25, resume_after=1.0))
+    lags = [0.0] * 10 + [0.02] + [0.0] * 30 + [0.02] + [0.0] * 30
+    assert all(run(guard, lags))            # 2 late in any 25: stays engaged
+    guard = TimingGuard(GuardConfig(MARGIN, trip_count=3, window=25, resume_after=1.0))
+    flags = run(guard, [0.0] * 5 + [0.012, 0.0, 0.012, 0.004, 0.012])
+    assert flags[:9] == [True] * 9 and flags[9] is False
+    assert guard.trips == 1 and 'applied lag 12.0 ms' in guard.reason
+    assert '8.0 ms' in guard.reason
+
+
+def test_margin_itself_is_not_late_and_nan_or_never_applied_is():
+    guard = TimingGuard(GuardConfig(MARGIN, trip_count=1, window=1))
+    assert guard.observe(0.0, MARGIN, 'state age').engaged
+    assert not guard.observe(0.004, math.nan, 'state age').engaged
+    guard = TimingGuard(GuardConfig(MARGIN, trip_count=1, window=1))
+    d = guard.observe(0.0, NEVER_APPLIED, 'applied lag')
+    assert not d.engaged and d.changed and 'never applied' in d.reason
+
+
+def test_resumes_only_after_resume_after_seconds_without_a_late_sample():
+    guard = TimingGuard(GuardConfig(MARGIN, trip_count=2, window=5, resume_after=0.5))
+    run(guard, [0.02, 0.02])
+    assert not guard.engaged
+    t_last_late = DT
+    # good samples, but one late one at 0.3 s restarts the hold
+    flags = []
+    for k in range(1, 400):
+        t = t_last_late + k * DT
+        lag = 0.02 if abs(t - 0.3) < DT / 2 else 0.0
+        flags.append((t, guard.observe(t, lag, 'applied lag')))
+    resumed = [t for t, d in flags if d.changed and d.engaged]
+    assert len(resumed) == 1
+    assert resumed[0] == pytest.approx(0.3 + 0.5, abs=DT)
+    assert guard.reason == ''
+
+
+def test_config_refuses_nonsense():
+    with pytest.raises(ValueError, match='delay_margin'):
+        GuardConfig(0.0)
+    with pytest.raises(ValueError, match='trip_count'):
+        GuardConfig(MARGIN, trip_count=30, window=25)
+    with pytest.raises(ValueError, match='resume_after'):
+        GuardConfig(MARGIN, resume_after=-1.0)
+
+
+def test_applied_lag_from_the_plants_report():
+    ns = 4_000_000
+    assert applied_lag(9 * ns, 6 * ns, 'pair') == pytest.approx(0.012)
+    assert applied_lag(9 * ns, 9 * ns, 'pair') == 0.0
+    assert applied_lag(9 * ns, 8 * ns, 'baseline') == NEVER_APPLIED     # u_a too late
+    assert applied_lag(9 * ns, 0, 'none') is None
+
+
+def test_period_stats_median_max_and_reset():
+    stats = PeriodStats()
+    assert stats.take() is None
+    for v in (0.001, 0.002, 0.010, math.inf):
+        stats.add(v)
+    p50, peak, n = stats.take()
+    assert p50 == pytest.approx(0.002) and peak == math.inf and n == 4
+    assert stats.take() is None
+
+
+def test_delay_margin_from_the_design_or_a_stated_fallback():
+    class WithMargin:
+        delay_margin = 0.024
+
+    class WithSamples:
+        delay_margin_samples = 6
+
+    assert delay_margin_of(WithMargin(), 250.0) == (0.024, 'design')
+    assert delay_margin_of(WithSamples(), 250.0) == (pytest.approx(0.024), 'design')
+    margin, source = delay_margin_of(object(), 250.0)
+    assert margin == pytest.approx(0.004) and 'fallback' in source
+
+
+def test_an_interruption_disengages_at_once_and_resumes_after_the_hold():
+    guard = TimingGuard(GuardConfig(MARGIN, trip_count=3, window=25, resume_after=0.5))
+    d = guard.interrupt(10.0, 'no state sample for 2.000 s')
+    assert d.changed and not d.engaged and guard.reason.startswith('no state sample')
+    assert not guard.observe(10.3, 0.0, 'applied lag').engaged
+    d = guard.observe(10.5, 0.0, 'applied lag')
+    assert d.engaged and d.changed
