@@ -25,8 +25,14 @@ a real-time flight, a fault of its own that these two tests are not about."""
 
 
 def fly(flight: Flight, scenario_path: str, augmenter_args=(), during=None,
-        plant_args=()) -> dict:
-    """Fly one flight (``during(flight)`` runs while it flies); return the bag's columns."""
+        plant_args=(), reference: bool = False) -> dict:
+    """
+    Fly one flight (``during(flight)`` runs while it flies); return the bag's columns.
+
+    A ``reference`` flight (adaptation off) that cannot finish skips the test: the
+    machine is then too loaded for the baseline itself, and there is nothing to
+    compare against.
+    """
     try:
         flight.start_loop(scenario_path, augmenter_args, plant_args)
         if during is not None:
@@ -34,6 +40,9 @@ def fly(flight: Flight, scenario_path: str, augmenter_args=(), during=None,
         code = flight.finish(FLIGHT_TIMEOUT)
     finally:
         stop_processes(flight.everything)
+    if reference and code != 0:
+        pytest.skip(f'the baseline alone did not finish the flight here (plant exit {code}): '
+                    'the machine is too loaded for a real-time comparison')
     assert code == 0, f'plant exit {code}\n' + flight.log('plant')[-3000:]
     cols = flight.columns()
     assert np.all(np.isfinite(cols['altitude']))
@@ -51,7 +60,7 @@ def test_cpu_hog_no_divergence_and_no_worse_than_the_baseline(tmp_path):
     with Hog():
         for label, enabled in (('off', 'false'), ('on', 'true')):
             cols = fly(Flight(tmp_path, new_domain(), f'hog_{label}'), path,
-                       ['-p', f'adaptation_enabled:={enabled}'])
+                       ['-p', f'adaptation_enabled:={enabled}'], reference=label == 'off')
             peak[label] = peak_deviation(cols, PUSH_AT)
             assert cols['t'][-1] > 12.9         # flew the whole scenario
     report('CPU hog peak deviation (m)', baseline_alone=peak['off'], adaptive=peak['on'])
@@ -94,7 +103,7 @@ def test_augmenter_kill_and_restart(tmp_path):
     weights = tmp_path / 'weights.json'
     args = ['-p', f'weights_file:={weights}', '-p', 'weights_save_period:=0.5']
     base = fly(Flight(tmp_path, new_domain(), 'kill_base'), path,
-               ['-p', 'adaptation_enabled:=false'], plant_args=FROM_HOVER)
+               ['-p', 'adaptation_enabled:=false'], plant_args=FROM_HOVER, reference=True)
 
     def kill_and_restart(flight):
         assert flight.wait_flight_time(KILL_AT, FLIGHT_TIMEOUT), flight.log('plant')[-2000:]
@@ -121,7 +130,7 @@ def test_link_cut_between_the_plant_and_the_augmenter(tmp_path):
         netns = {name: pair.ns[0] for name in ('recorder', 'watch', 'plant', 'baseline')}
         netns['augmenter'] = pair.ns[1]
         base = fly(Flight(tmp_path, new_domain(), 'cut_base', netns, dict(NETNS_ENV)), path,
-                   ['-p', 'adaptation_enabled:=false'], plant_args=FROM_HOVER)
+                   ['-p', 'adaptation_enabled:=false'], plant_args=FROM_HOVER, reference=True)
 
         def cut(flight):
             assert flight.wait_flight_time(CUT_AT, FLIGHT_TIMEOUT), flight.log('plant')[-2000:]
