@@ -284,12 +284,18 @@ class AugmenterNode(Node):
             self.margin_pool.shutdown(wait=False, cancel_futures=True)
 
     def _observe_timing(self, t_ns: int, lag_s: float, what: str) -> None:
-        """One lag observation for the guard; fade out / back in when it decides so."""
-        if self.guard is not None:
+        """
+        One lag observation for the guard; fade out / back in when it decides so.
+
+        In lockstep (use_sim_time) the lags are measured and reported but the guard
+        does not act: there the timing is the scenario's own (its delay faults), and
+        the run must replay the offline simulator exactly.
+        """
+        if self.guard is not None and not self.lockstep_inputs:
             self._guard_decided(self.guard.observe(ns_to_seconds(t_ns), lag_s, what))
 
     def _interrupt_guard(self, t_ns: int, reason: str) -> None:
-        if self.guard is not None:
+        if self.guard is not None and not self.lockstep_inputs:
             self._guard_decided(self.guard.interrupt(ns_to_seconds(t_ns), reason))
 
     def _guard_decided(self, decision) -> None:
