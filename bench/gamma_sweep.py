@@ -8,7 +8,8 @@ with the nominal mass profile and with one ending 34 % below nominal, and report
 the peak altitude deviation after the 50 N step, or 'unstable' when the run does
 not settle.  Also runs the two simplest alternatives the core's docstring argues
 against (forward Euler for observer and weights; the plain zero-order hold of y),
-so the choice is measured, not asserted.
+so the choice is measured, not asserted.  The alternatives are passed in as
+another observer or update law (MracObaAugmenter's ``observer`` and ``law``).
 """
 
 import argparse
@@ -16,8 +17,10 @@ import dataclasses
 from pathlib import Path
 import time
 
-from mrac_altitude.core import augmenter as aug
+from mrac_altitude.core.adaptive_law import NormalisedGradientLaw, RobustConfig
+from mrac_altitude.core.augmenter import MracObaAugmenter
 from mrac_altitude.core.design import make_design
+from mrac_altitude.core.observer import ReferenceObserver
 from mrac_altitude.core.scenario import load_scenario, Profile
 from mrac_altitude.core.simulation import simulate
 import numpy as np
@@ -39,49 +42,75 @@ def verdict(result) -> str:
     return f'{1000 * np.max(np.abs(result.x[after, 0] - result.setpoint_z[after])):.2f}'
 
 
-class _EulerAugmenter(aug.MracObaAugmenter):
-    """Forward Euler for observer and weights, one sample of delay (for comparison only)."""
+class EulerObserver(ReferenceObserver):
+    """Forward Euler for the observer (for comparison only)."""
 
-    def step(self, y_ned, thrust_baseline_ned, dt):
-        y = np.asarray(y_ned, float)
-        f = aug.regressor(y, thrust_baseline_ned)
-        if self._x_ref is None:
-            self._x_ref = y.copy()
-            self._e = np.zeros(2)
-            self._f = f
-        else:
-            d = self.design
-            if self.enabled:
-                self.weights = self.weights + dt * self.gamma * self._f * float(
-                    self._e @ self._pbo)
-            xdot = (d.error_matrix @ self._x_ref + d.Br.ravel() * self._last_u_b
-                    + d.L @ self._last_y)
-            self._x_ref = self._x_ref + dt * xdot
-        self._e = y - self._x_ref
-        self._f = f
-        self._last_y, self._last_u_b = y, float(thrust_baseline_ned)
-        matched = float(self.weights @ f)
-        return aug.AugmenterOutput(self._x_ref.copy(), self._e.copy(), self.weights.copy(),
-                                   -matched if self.enabled else 0.0, matched,
-                                   self.enabled, 0.0)
+    def advance(self, y, dt, matched_input=0.0):
+        """Advance xhat by one forward-Euler step of the continuous observer."""
+        if self.x_ref is None:
+            self.x_ref = y.copy()
+            return self.x_ref
+        d = self.design
+        xdot = (d.error_matrix @ self.x_ref + d.Br.ravel() * self._held_u_b
+                + d.L @ self._held_y + d.Bo.ravel() * matched_input)
+        self.x_ref = self.x_ref + dt * xdot
+        return self.x_ref
+
+    def hold(self, y, thrust_baseline_ned):
+        """Keep y and u_b for the next Euler step."""
+        super().hold(y, thrust_baseline_ned)
+        self._held_y, self._held_u_b = y, thrust_baseline_ned
 
 
-class _ZohAugmenter(aug.MracObaAugmenter):
-    """The package's scheme but y held constant between samples (for comparison only)."""
+class EulerLaw(NormalisedGradientLaw):
+    """Forward Euler for the weights: the last sample's e and f, no normalisation."""
 
-    def _discrete(self, dt):
-        d = super()._discrete(dt)
+    def __init__(self, robust):
+        """Law without the robust terms of ``robust`` beyond what it names."""
+        super().__init__(robust)
+        self._e, self._f = np.zeros(2), None
+
+    def update(self, weights, f, error, dt, gamma, pbo, g_e, target, push=0):
+        """What[k] = What[k-1] + dt Gamma f[k-1] e[k-1]^T P Bo."""
+        f_prev = f if self._f is None else self._f
+        new = weights + dt * gamma * f_prev * float(self._e @ pbo)
+        self._e, self._f = error.copy(), f.copy()
+        return new, 0.0
+
+
+class ZohObserver(ReferenceObserver):
+    """The package's observer but y held constant between samples (for comparison only)."""
+
+    def discrete(self, dt):
+        """Matrices without the first-order hold of y."""
+        d = super().discrete(dt)
         return dataclasses.replace(d, g_y1=np.zeros_like(d.g_y1))
 
 
-def run_table(scenario, augmenter_cls=aug.MracObaAugmenter) -> dict:
+def package(robust=RobustConfig()):
+    """Make the package's augmenter with ``robust`` (default: the package's defaults)."""
+    return lambda design, gamma: MracObaAugmenter(design, gamma=gamma, robust=robust)
+
+
+def thesis_with(observer_cls=None, law_cls=None):
+    """Make augmenters with the thesis's law as printed and another observer or law."""
+    def make(design, gamma):
+        robust = RobustConfig.thesis()
+        return MracObaAugmenter(
+            design, gamma=gamma, robust=robust,
+            observer=observer_cls(design) if observer_cls else None,
+            law=law_cls(robust) if law_cls else None)
+    return make
+
+
+def run_table(scenario, make_augmenter=package()) -> dict:
     """Verdicts per (rate, gamma)."""
     table = {}
     for rate in RATES:
         for g in GAMMAS:
             with np.errstate(all='ignore'):
                 r = simulate(dataclasses.replace(scenario, rate_hz=rate),
-                             augmenter=augmenter_cls(make_design(), gamma=[g] * 5))
+                             augmenter=make_augmenter(make_design(), [g] * 5))
             table[(rate, g)] = verdict(r)
     return table
 
@@ -111,13 +140,19 @@ def main() -> None:
         "'unstable' (not settled within 2 mm, or u_a still moving, in the last 2 s).",
         'Command: `python bench/gamma_sweep.py` (offline, deterministic).', '',
         'Baseline alone: ' + ', '.join(f'{r:g} Hz {v} mm' for r, v in baseline.items()), '',
-        markdown('The package: exact sampled observer, semi-implicit normalised update',
+        markdown('The package (defaults: applied-thrust observer, projection, limits)',
                  run_table(thesis)),
         markdown('The package, mass ending at 1.0 kg (34 % below nominal)', run_table(light)),
+        "The tables below fly the thesis's law as printed (`RobustConfig.thesis()`:",
+        "commanded observer, no projection, no limits) with the package's exact",
+        'sampled observer and normalised semi-implicit step, or one of the alternatives.',
+        '',
+        markdown("The thesis's law, exact sampled observer, semi-implicit normalised update",
+                 run_table(thesis, thesis_with())),
         markdown('For comparison: y held constant between samples, mass ending at 1.0 kg',
-                 run_table(light, _ZohAugmenter)),
+                 run_table(light, thesis_with(observer_cls=ZohObserver))),
         markdown('For comparison: forward Euler for observer and weights', run_table(
-            thesis, _EulerAugmenter)),
+            thesis, thesis_with(EulerObserver, EulerLaw))),
         f'Run time: {time.monotonic() - start:.0f} s.', '',
     ]
     ns.out.write_text('\n'.join(parts))

@@ -66,6 +66,7 @@ and returns a non-empty ``fault``.  Then nothing adapts until ``set_enabled``.
 """
 
 from dataclasses import dataclass
+import math
 from typing import Optional, Sequence
 
 import numpy as np
@@ -247,9 +248,9 @@ class MracObaAugmenter:
         """
         y = np.asarray(y_ned, dtype=float).reshape(2)
         u_b = float(thrust_baseline_ned)
-        if not (np.isfinite(y[0]) and np.isfinite(y[1]) and np.isfinite(u_b)):
+        if not (math.isfinite(y[0]) and math.isfinite(y[1]) and math.isfinite(u_b)):
             raise ValueError('augmenter inputs must be finite')
-        if thrust_applied_ned is not None and not np.isfinite(thrust_applied_ned):
+        if thrust_applied_ned is not None and not math.isfinite(thrust_applied_ned):
             raise ValueError('thrust_applied_ned must be finite')
         observer = self.observer
         started = observer.started
@@ -344,16 +345,18 @@ class MracObaAugmenter:
 
     def _fault(self, error: np.ndarray, weights: np.ndarray, raw: float) -> str:
         """Return the fault rule's reason, '' when e, What and u_a are finite and in bounds."""
-        if not (np.all(np.isfinite(error)) and np.all(np.isfinite(weights))
-                and np.isfinite(raw)):
+        e_z, e_w = float(error[0]), float(error[1])
+        norm2 = float(weights @ weights)
+        if not (math.isfinite(e_z) and math.isfinite(e_w) and math.isfinite(norm2)
+                and math.isfinite(raw)):
             return 'non-finite estimation error, weights or u_a'
         if not self.robust.fault_checks:
             return ''
         limit = self.robust.error_limit
-        if abs(error[0]) > limit[0] or abs(error[1]) > limit[1]:
-            return (f'estimation error e = [{error[0]:.4g} m, {error[1]:.4g} m/s] beyond '
+        if abs(e_z) > limit[0] or abs(e_w) > limit[1]:
+            return (f'estimation error e = [{e_z:.4g} m, {e_w:.4g} m/s] beyond '
                     f'[{limit[0]:g} m, {limit[1]:g} m/s]')
-        norm = float(np.sqrt(weights @ weights))
+        norm = math.sqrt(norm2)
         if norm > self.weight_bound * (1.0 + 1e-9):
             return f'|What| = {norm:.4g} beyond the projection bound {self.weight_bound:.4g}'
         return ''

@@ -25,7 +25,7 @@ import numpy as np
 from .adaptive_law import RobustConfig
 from .augmenter import DEFAULT_GAMMA, MracObaAugmenter
 from .baseline import BaselineController
-from .design import Design, GRAVITY, ideal_weights, regressor
+from .design import Design, GRAVITY, ideal_weight_norm_bound, ideal_weights, regressor
 from .plant import step_plant
 
 UNSEEN_DIRECTIONS = 4
@@ -70,6 +70,9 @@ class _Loop:
         self.dt = 1.0 / rate_hz
         self.mass, self.d, self.delay = mass, disturbance_ned, delay
         self.adaptation, self.substeps = adaptation, substeps
+        self.baseline = BaselineController(design)
+        self.aug = MracObaAugmenter(design, gamma=gamma, robust=robust, enabled=adaptation,
+                                    transition_time=0.0)
 
     def pack(self, eq: dict) -> np.ndarray:
         x = eq['x']
@@ -81,11 +84,9 @@ class _Loop:
         x, integral, x_ref, last_y = s[0:2], s[2], s[3:5], s[5:7]
         last_u_b, last_u_a, last_matched, weights = s[7], s[8], s[9], s[10:15]
         line, applied = list(s[15:15 + self.delay]), s[15 + self.delay]
-        baseline = BaselineController(self.design)
+        baseline, aug = self.baseline, self.aug
         baseline.reset(x)
         baseline.state.integral = float(integral)
-        aug = MracObaAugmenter(self.design, gamma=self.gamma, robust=self.robust,
-                               enabled=self.adaptation, transition_time=0.0)
         aug.observer.x_ref = x_ref.copy()
         aug.observer.hold(last_y.copy(), float(last_u_b))
         aug._last_u_b, aug._last_u_a, aug._last_matched = last_u_b, last_u_a, last_matched
@@ -154,3 +155,48 @@ def delay_margin(design: Design, rate_hz: float, gamma: Sequence[float] = DEFAUL
         margin = delay
     return DelayMargin(samples=margin, seconds=max(margin, 0) / rate_hz,
                        spectral_radius=tuple(radii))
+
+
+def robust_report(design: Design, rate_hz: float, gamma: Sequence[float] = DEFAULT_GAMMA,
+                  robust: RobustConfig = RobustConfig(), with_margins: bool = True) -> str:
+    """
+    Return the robust-law part of the design report: bounds, limits and delay margins.
+
+    The delay margins (both answers late, linearised at hover at 1 m) are given at the
+    stated mass range's ends and at m_nom, beside the baseline alone's; computing
+    them takes about a second each (``with_margins=False`` skips them).
+    """
+    m_lo, m_hi = robust.mass_range_for(design)
+    lines = ['MRAC-OBA robust law',
+             f'  observer input = {robust.observer_input!r}'
+             + (f' (share {robust.applied_share:g})' if robust.observer_input == 'applied'
+                else ''),
+             f'  stated uncertainty: mass {m_lo:.3f} .. {m_hi:.3f} kg, '
+             f'|d| <= {robust.max_disturbance:g} N']
+    if robust.projection:
+        w_star = ideal_weight_norm_bound(design, (m_lo, m_hi), robust.max_disturbance)
+        lines.append(f'  projection: |What| <= W_max = {robust.weight_bound(design):.4g} '
+                     f'(max |W*| = {w_star:.4g} + {100 * robust.projection_tolerance:g} %, '
+                     f'boundary layer eps = {robust.projection_epsilon:g})')
+    else:
+        lines.append('  projection: off')
+    lines.append(f'  leakage: {robust.leakage}'
+                 + (f' (sigma = {robust.leakage_gain:g})' if robust.leakage != 'none' else ''))
+    width = robust.dead_zone_width(design)
+    lines.append('  dead-zone: off' if width == 0.0 else
+                 f'  dead-zone: |e^T P Bo| <= {width:.3g} ({robust.dead_zone_sigmas:g} sigma of '
+                 f'noise {robust.dead_zone_noise})')
+    lo, hi = robust.thrust_limits
+    lines.append(f'  thrust limits {lo:g} .. {hi:g} N up, margin {robust.saturation_margin:g} N, '
+                 f'|u_a| <= {robust.adaptive_thrust_limit:g} N')
+    if with_margins:
+        g = np.asarray(gamma, float)
+        lines.append(f'  delay margin at {rate_hz:g} Hz, Gamma = {np.array2string(g)} '
+                     '(both answers late, linearised at hover):')
+        for m in (m_lo, design.nominal_mass, m_hi):
+            new = delay_margin(design, rate_hz, g, robust, mass=m)
+            base = delay_margin(design, rate_hz, g, robust, mass=m, adaptation=False)
+            lines.append(f'    mass {m:.3f} kg: {new.samples} samples '
+                         f'({1e3 * new.seconds:.1f} ms); baseline alone {base.samples} '
+                         f'({1e3 * base.seconds:.1f} ms)')
+    return '\n'.join(lines)

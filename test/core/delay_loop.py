@@ -21,16 +21,23 @@ import numpy as np
 def run_delayed(scenario, delay: int, augmenter: Optional[MracObaAugmenter] = None,
                 adaptation: bool = True, noise: Optional[SensorNoise] = None,
                 tell_applied: bool = True, thrust_limits=(0.0, float('inf')),
-                stop_beyond: float = 50.0) -> dict:
-    """Fly ``scenario`` with answers ``delay`` samples late; per-sample arrays (NED)."""
+                stop_beyond: float = 50.0, baseline_limits: bool = False) -> dict:
+    """
+    Fly ``scenario`` with answers ``delay`` samples late; per-sample arrays (NED).
+
+    ``thrust_limits`` (N, up) clip the plant's thrust; the baseline gets them (and its
+    clamping anti-windup) only with ``baseline_limits``, or, as core.simulation does,
+    when the lower limit is above 0.
+    """
     design = make_design()
     dt = scenario.sample_time
     n = scenario.num_samples
     if augmenter is None:
         augmenter = MracObaAugmenter(design, enabled=adaptation)
     lo, hi = thrust_limits
-    baseline = BaselineController(design, thrust_min_up=lo if lo > 0.0 else None,
-                                  thrust_max_up=hi if np.isfinite(hi) else None)
+    limited = baseline_limits or lo > 0.0
+    baseline = BaselineController(design, thrust_min_up=lo if limited else None,
+                                  thrust_max_up=hi if limited and np.isfinite(hi) else None)
     plant = VerticalPlant(scenario.mass, lambda t: force_up_to_ned(scenario.disturbance(t)),
                           substeps=4, thrust_min_up=lo, thrust_max_up=hi)
     noise = noise or SensorNoise()
@@ -75,3 +82,44 @@ def settled(rec: dict, tail: float = 2.0, tol: float = 0.01) -> bool:
         return False
     sel = rec['t'] >= rec['t'][-1] - tail
     return bool(np.max(np.abs(rec['z'][sel] - rec['z_ref'][sel])) < tol)
+
+
+def noisy_hover(augmenter: MracObaAugmenter, duration: float, mass: float = 1.6,
+                rate_hz: float = 250.0, altitude_std: float = 0.005,
+                speed_std: float = 0.02, seed: int = 1,
+                checkpoints=(10.0, 60.0, 300.0, 600.0)) -> dict:
+    """
+    Hover at 1 m with constant mass and sensor noise; |What| at checkpoints, maxima.
+
+    The plant step is the exact solution for held thrust and constant mass (what RK4
+    also gives here), written inline so a 10-minute run at 250 Hz stays quick.
+    """
+    from mrac_altitude.core.design import GRAVITY
+    design = augmenter.design
+    dt = 1.0 / rate_hz
+    baseline = BaselineController(design, thrust_min_up=0.0)
+    rng = np.random.default_rng(seed)
+    noise = rng.standard_normal((int(round(duration * rate_hz)), 2)) * [altitude_std, speed_std]
+    z, w = -1.0, 0.0
+    applied = None
+    marks = {int(round(t * rate_hz)): t for t in checkpoints}
+    out = {'norm': {}, 'max_norm': 0.0, 'max_u_a': 0.0, 'max_dev': 0.0}
+    for k in range(noise.shape[0]):
+        y = np.array([z + noise[k, 0], w + noise[k, 1]])
+        u_b = baseline.step(y, -1.0, dt)
+        res = augmenter.step(y, u_b, dt, thrust_applied_ned=applied)
+        u = min(u_b + res.thrust_adaptive, 0.0)         # thrust >= 0 N up
+        applied = u
+        norm = float(np.sqrt(res.weights @ res.weights))
+        out['max_norm'] = max(out['max_norm'], norm)
+        out['max_u_a'] = max(out['max_u_a'], abs(res.thrust_adaptive))
+        out['max_dev'] = max(out['max_dev'], abs(z + 1.0))
+        if k + 1 in marks:
+            out['norm'][marks[k + 1]] = norm
+        a = GRAVITY + u / mass
+        z += w * dt + 0.5 * a * dt * dt
+        w += a * dt
+        if not abs(z) < 1e6:
+            out['max_dev'] = float('inf')
+            break
+    return out
