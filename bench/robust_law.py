@@ -4,11 +4,12 @@ Delay sweep, 10-minute noisy hover and delay margins of the robust MRAC-OBA.
     python bench/robust_law.py [--hover-minutes 10] [--out FILE.md]
 
 Offline and deterministic.  The delay sweep flies the thesis scenario with both
-answers applied d samples late (the tests' harness, test/core/delay_loop.py,
-until the simulator models delay) for the baseline alone, the thesis's law as
+answers applied d samples late (the scenario's faults adaptive_delay and
+baseline_delay, core.simulation) for the baseline alone, the thesis's law as
 printed and the new default, and prints the peak deviation after the 50 N step
 ('diverged' when the last 2 s do not stay within 1 cm).  The hover is at 1 m,
-mass 1.6 kg, noise 5 mm and 0.02 m/s, Gamma 1e4 I and 1e5 I.  The margins come
+mass 1.6 kg, noise 5 mm and 0.02 m/s, Gamma 1e4 I and 1e5 I (test/core/hover_loop.py,
+the same core objects with the constant-mass plant in closed form).  The margins come
 from core/margins.py (the loop linearised at hover).
 """
 
@@ -21,11 +22,12 @@ import time
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / 'test' / 'core'))
 
-from delay_loop import noisy_hover, peak_after, run_delayed, settled  # noqa: E402, I100
+from hover_loop import noisy_hover  # noqa: E402, I100
 from mrac_altitude.core.augmenter import MracObaAugmenter, RobustConfig  # noqa: E402
 from mrac_altitude.core.design import make_design  # noqa: E402
 from mrac_altitude.core.margins import robust_report  # noqa: E402
-from mrac_altitude.core.scenario import load_scenario  # noqa: E402
+from mrac_altitude.core.scenario import Faults, load_scenario  # noqa: E402
+from mrac_altitude.core.simulation import simulate  # noqa: E402
 import numpy as np  # noqa: E402
 
 LAWS = {
@@ -35,25 +37,28 @@ LAWS = {
 }
 
 
-def cell(rec) -> str:
-    """Peak deviation after the step (mm), or 'diverged'."""
-    return f'{1000 * peak_after(rec, 10.0):.2f}' if settled(rec) else 'diverged'
+def cell(r) -> str:
+    """Peak deviation after the step (mm), or 'diverged' (last 2 s not within 1 cm)."""
+    err = r.x[:, 0] - r.setpoint_z
+    if not (np.all(np.isfinite(err)) and np.max(np.abs(err[r.t >= r.t[-1] - 2.0])) < 0.01):
+        return 'diverged'
+    return f'{1000 * np.max(np.abs(err[r.t >= 10.0])):.2f}'
 
 
 def delay_table(rate: float, delays) -> str:
     """Markdown table of peak deviation per delay, one row per law."""
-    sc = dataclasses.replace(load_scenario(ROOT / 'config' / 'scenarios' / 'thesis.yaml'),
-                             rate_hz=rate)
+    thesis = load_scenario(ROOT / 'config' / 'scenarios' / 'thesis.yaml')
     lines = [f'### {rate:g} Hz, both answers d samples late', '',
              '| law | ' + ' | '.join(str(d) for d in delays) + ' |',
              '|---|' + '---|' * len(delays)]
     for name, make in LAWS.items():
         row = []
         for d in delays:
+            sc = dataclasses.replace(thesis, rate_hz=rate, adaptation=make is not None,
+                                     faults=Faults(adaptive_delay=d / rate,
+                                                   baseline_delay=d / rate))
             with np.errstate(all='ignore'):
-                rec = (run_delayed(sc, d, adaptation=False) if make is None
-                       else run_delayed(sc, d, augmenter=make()))
-            row.append(cell(rec))
+                row.append(cell(simulate(sc, augmenter=make() if make else None)))
         lines.append(f'| {name} | ' + ' | '.join(row) + ' |')
     return '\n'.join(lines) + '\n'
 

@@ -3,14 +3,14 @@
 import dataclasses
 import itertools
 
-from delay_loop import noisy_hover, peak_after, run_delayed, settled
+from hover_loop import noisy_hover
 from mrac_altitude.core.adaptive_law import NormalisedGradientLaw, RobustConfig
 from mrac_altitude.core.augmenter import MracObaAugmenter
 from mrac_altitude.core.design import (ideal_weight_norm_bound, ideal_weights, make_design,
                                        regressor)
 from mrac_altitude.core.margins import delay_margin, robust_report
 from mrac_altitude.core.scenario import parse_scenario
-from mrac_altitude.core.simulation import simulate
+from mrac_altitude.core.simulation import LoopConfig, simulate
 import numpy as np
 import pytest
 
@@ -22,7 +22,29 @@ THESIS = {
 WINDUP = {        # mass 1.3 kg, +15 N upward push for 1 s: needs less than 0 N of thrust
     'duration': 8.0, 'rate_hz': 250.0, 'setpoint': [[0.0, 1.0]], 'mass': [[0.0, 1.3]],
     'disturbance': [[0.0, 0.0], [4.0, 0.0], [4.0, 15.0], [5.0, 15.0], [5.0, 0.0]],
+    'thrust_limits': [0.0, 1000.0],
 }
+
+
+def fly(spec: dict, delay: int = 0, adaptation: bool = True, augmenter=None, **kwargs):
+    """Simulate with both answers ``delay`` samples late (the scenario's faults)."""
+    spec = dict(spec, adaptation=adaptation)
+    if delay:
+        late = delay / spec['rate_hz']
+        spec['faults'] = {'adaptive_delay': late, 'baseline_delay': late}
+    with np.errstate(all='ignore'):
+        return simulate(parse_scenario(spec), augmenter=augmenter, **kwargs)
+
+
+def settled(r, tail: float = 2.0, tol: float = 0.01) -> bool:
+    """Return True if the run stayed finite and its last ``tail`` s within ``tol`` m."""
+    err = r.x[:, 0] - r.setpoint_z
+    return bool(np.all(np.isfinite(err)) and np.max(np.abs(err[r.t >= r.t[-1] - tail])) < tol)
+
+
+def peak_after(r, t0: float) -> float:
+    """Largest |z - z_ref| (m) from t0 on."""
+    return float(np.max(np.abs(r.x[r.t >= t0, 0] - r.setpoint_z[r.t >= t0])))
 
 
 def test_projection_bound_is_max_ideal_weight_over_the_stated_box_plus_tolerance():
@@ -95,33 +117,29 @@ def test_no_regression_in_the_thesis_scenario():
     assert peak == pytest.approx(0.00296, abs=0.0002)
 
 
-def _baseline_stable(sc, delay):
-    return settled(run_delayed(sc, delay, adaptation=False))
-
-
 @pytest.mark.parametrize('rate,delays', [(250.0, range(13)), (50.0, range(4))])
 def test_delay_sweep_stable_wherever_the_baseline_is(rate, delays):
-    sc = parse_scenario(dict(THESIS, rate_hz=rate))
+    spec = dict(THESIS, rate_hz=rate)
     peaks = {}
     baseline_ok = 0
     for delay in delays:
-        base = _baseline_stable(sc, delay)
+        base = settled(fly(spec, delay, adaptation=False))
         baseline_ok += base
-        rec = run_delayed(sc, delay)
-        if base:
-            assert settled(rec), f'{rate} Hz, {delay} samples late: diverged, baseline did not'
-        peaks[delay] = peak_after(rec, 10.0)
+        if not base:
+            continue                # nothing to hold the new law to (it diverges too)
+        r = fly(spec, delay)
+        assert settled(r), f'{rate} Hz, {delay} samples late: diverged, baseline did not'
+        peaks[delay] = peak_after(r, 10.0)
     assert baseline_ok == (8 if rate == 250.0 else 2)     # 0..7 at 250 Hz, 0..1 at 50 Hz
     if rate == 250.0:
         assert peaks[0] <= 0.005
-        # The issue asks for <= 10 mm up to 2 samples: measured 6.4 and 10.7 mm (see the
-        # report; 9.8 mm with applied_share 0.9, which costs the margin below 1.0 kg).
+        # The issue asks for <= 10 mm up to 2 samples: measured 6.37 and 10.68 mm (see
+        # the report; 9.8 mm with applied_share 0.9, which cuts the margin at 1.0 kg from 7 to 1).
         assert peaks[1] <= 0.0070
         assert peaks[2] <= 0.0110
     # The thesis's law as printed diverges where the new default holds.
     thesis = MracObaAugmenter(make_design(), robust=RobustConfig.thesis())
-    late = 3 if rate == 250.0 else 1
-    assert not settled(run_delayed(sc, late, augmenter=thesis))
+    assert not settled(fly(spec, 2 if rate == 250.0 else 1, augmenter=thesis))
 
 
 def test_delay_margin_is_computed_from_the_linearised_loop():
@@ -137,22 +155,22 @@ def test_delay_margin_is_computed_from_the_linearised_loop():
 
 
 def test_saturation_windup_case_keeps_the_command_within_limits_and_recovers():
-    sc = parse_scenario(WINDUP)
     margin = RobustConfig().saturation_margin
     # The baseline has the vehicle's limits and its anti-windup (thrust_limits_enabled):
     # without them u_b alone winds up to -1260 N, beyond anything u_a may correct.
-    rec = run_delayed(sc, 0, stop_beyond=1e9, baseline_limits=True)
-    command_up = -(rec['u_b'] + rec['u_a'])
+    loop = LoopConfig(baseline_thrust_limits=(0.0, 1000.0))
+    r = fly(WINDUP, loop=loop)
+    command_up = -(r.thrust_baseline + r.thrust_adaptive)
     assert command_up.min() >= -margin - 1e-9
-    dev = np.abs(rec['z'] - rec['z_ref'])
-    assert dev.max() > 0.5                   # the push really lifted the vehicle
-    beyond = rec['t'][dev > 0.05]
+    assert np.min(-r.thrust_applied) == 0.0        # the plant really hit its lower limit
+    dev = np.abs(r.x[:, 0] - r.setpoint_z)
+    assert dev.max() > 0.5                          # the push really lifted the vehicle
+    beyond = r.t[dev > 0.05]
     assert beyond[-1] <= 5.0 + 2.0            # back within 5 cm at most 2 s after the push
-    assert np.linalg.norm(rec['weights'], axis=1).max() < 5.0      # no weight windup
-    thesis = run_delayed(sc, 0, augmenter=MracObaAugmenter(make_design(),
-                                                           robust=RobustConfig.thesis()),
-                         stop_beyond=1e9, baseline_limits=True)
-    assert (-(thesis['u_b'] + thesis['u_a'])).min() < -100.0
+    assert np.linalg.norm(r.weights, axis=1).max() < 5.0      # no weight windup
+    thesis = fly(WINDUP, loop=loop,
+                 augmenter=MracObaAugmenter(make_design(), robust=RobustConfig.thesis()))
+    assert (-(thesis.thrust_baseline + thesis.thrust_adaptive)).min() < -100.0
 
 
 def test_adaptive_thrust_limit_bounds_u_a():
@@ -165,13 +183,13 @@ def test_adaptive_thrust_limit_bounds_u_a():
 def test_toggle_fades_total_thrust_by_at_most_1_n_per_sample():
     sc = parse_scenario(THESIS)
     schedule = [(12.0, False), (15.0, True)]
-    r = simulate(sc, adaptation_schedule=schedule)
+    r = simulate(sc, schedule=schedule)
     window = (r.t >= 11.9) & (r.t <= 16.0)
     assert np.max(np.abs(np.diff(r.thrust_applied[window]))) <= 1.0
     k_off = int(round(12.0 * 250))
     assert r.thrust_adaptive[k_off + 125] == 0.0        # faded out after 0.5 s
     assert abs(r.thrust_adaptive[k_off + 60]) > 1.0     # ... and not before
-    instant = simulate(sc, adaptation_schedule=schedule,
+    instant = simulate(sc, schedule=schedule,
                        augmenter=MracObaAugmenter(make_design(), transition_time=0.0))
     assert np.max(np.abs(np.diff(instant.thrust_applied[window]))) > 5.0
 
