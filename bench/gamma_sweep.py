@@ -34,6 +34,11 @@ def verdict(result) -> str:
     """Peak deviation after the step in mm, or 'unstable'."""
     if not np.all(np.isfinite(result.x)):
         return 'unstable'
+    # A diverging u_a is refused by the plant's answer rule (answer_limit), which then
+    # flies the baseline alone: still the law's failure.
+    if (not np.all(np.isfinite(result.thrust_adaptive))
+            or np.max(np.abs(result.thrust_adaptive)) > 1e4):
+        return 'unstable'
     tail = result.t >= result.t[-1] - 2.0
     if (np.max(np.abs(result.x[tail, 0] - result.setpoint_z[tail])) > 2e-3
             or np.ptp(result.thrust_adaptive[tail]) > 0.5):
