@@ -34,17 +34,32 @@ SYSTEM_KEYS = {
     # Python module -> rosdep key.  Every key was confirmed as a top-level key of
     # ros/rosdistro rosdep/python.yaml (commit 8468e88c, no network needed here).
     'control': 'python-control-pip',       # pip: control (python-control)
+    'distributed': 'python3-dask-distributed-pip',   # shipped: rosdep/mrac_altitude.yaml
     'hypothesis': 'python3-hypothesis',
     'matplotlib': 'python3-matplotlib',
     'numpy': 'python3-numpy',
     'pytest': 'python3-pytest',
     'rosbags': 'python3-rosbags-pip',      # pip: rosbags; added in ros/rosdistro#37795
     'scipy': 'python3-scipy',
+    'tqdm': 'python3-tqdm',                # added in ros/rosdistro#24725
     'yaml': 'python3-yaml',
 }
 """Third-party Python modules outside ROS and their rosdep keys."""
 
-STANDARD_KEYS = ROS_PACKAGES | set(SYSTEM_KEYS.values())
+SHIPPED_KEYS_FILE = ROOT / 'rosdep' / 'mrac_altitude.yaml'
+"""The rosdep source shipped with the package for keys rosdistro lacks (README: how to add)."""
+
+
+def shipped_keys() -> Set[str]:
+    """Return the keys the shipped rosdep file defines, each with a rule per platform."""
+    import yaml
+    rules = yaml.safe_load(SHIPPED_KEYS_FILE.read_text())
+    for key, platforms in rules.items():
+        assert {'debian', 'ubuntu'} <= set(platforms), f'{key}: needs debian and ubuntu rules'
+    return set(rules)
+
+
+STANDARD_KEYS = ROS_PACKAGES | set(SYSTEM_KEYS.values()) - {'python3-dask-distributed-pip'}
 
 
 def rosdep_key(module: str) -> str:
@@ -117,6 +132,11 @@ def test_every_key_is_a_standard_rosdep_key():
     keys = dependencies('depend', 'build_depend', 'buildtool_depend', 'exec_depend',
                         'test_depend', 'build_export_depend', 'doc_depend')
     assert 'python3-rosbags-pip' in keys
-    unknown = keys - STANDARD_KEYS
-    assert not unknown, (f'keys not confirmed in rosdistro: {sorted(unknown)}; a key '
-                         'rosdistro lacks needs a rosdep source file shipped with the package')
+    unknown = keys - STANDARD_KEYS - shipped_keys()
+    assert not unknown, (f'keys neither confirmed in rosdistro nor defined by '
+                         f'{SHIPPED_KEYS_FILE.name}: {sorted(unknown)}')
+
+
+def test_the_shipped_rosdep_file_defines_only_keys_rosdistro_lacks():
+    assert shipped_keys() == {'python3-dask-distributed-pip'}
+    assert not shipped_keys() & STANDARD_KEYS
