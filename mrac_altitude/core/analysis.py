@@ -26,6 +26,21 @@ def _col(cols: Mapping[str, np.ndarray], name: str) -> Optional[np.ndarray]:
     return v if v.size and np.any(np.isfinite(v)) else None
 
 
+def _last(values: np.ndarray, sel: np.ndarray) -> Optional[float]:
+    picked = values[sel]
+    return float(picked[-1]) if picked.size else None
+
+
+def _step(t: np.ndarray, alt: np.ndarray, t_step: float, initial: float, final: float,
+          t_end: float) -> Dict:
+    """Step metrics as a dict; a window with fewer than 2 samples gives None, too_short."""
+    if np.count_nonzero((t >= t_step) & (t <= t_end)) < 2:
+        return {'t_step': float(t_step), 'initial': float(initial), 'final': float(final),
+                'rise_time': None, 'overshoot_pct': None, 'settling_time': None,
+                'steady_state_error': None, 'too_short': True}
+    return step_metrics(t, alt, t_step, initial, final, t_end).as_dict()
+
+
 def analyse_flight(cols: Mapping[str, np.ndarray],
                    disturbance_times: Optional[Sequence[float]] = None) -> List[Dict]:
     """
@@ -35,7 +50,9 @@ def analyse_flight(cols: Mapping[str, np.ndarray],
     when given, from ``disturbance_times`` (s).  Each returned dict has the
     segment's bounds and state, its setpoint steps, disturbance steps, RMS errors
     against the setpoint and the reference model, RMS and peak of u_a, and the
-    final estimated vs true matched uncertainty where recorded.
+    final estimated vs true matched uncertainty where recorded.  A setpoint
+    step whose window holds fewer than two samples has its metrics None and
+    ``too_short`` True (reported as n/a).
     """
     t = np.asarray(cols['t'], float)
     alt = np.asarray(cols['altitude'], float)
@@ -68,11 +85,11 @@ def analyse_flight(cols: Mapping[str, np.ndarray],
 
         seg_steps = []
         if index == 0 and abs(alt[0] - sp[0]) > INITIAL_STEP_THRESHOLD_M:
-            seg_steps.append(step_metrics(t, alt, t0, alt[0], sp[0], window_end(t0)))
+            seg_steps.append(_step(t, alt, t0, alt[0], sp[0], window_end(t0)))
         for ts in sp_steps:
             if t0 < ts <= t1:
                 i = np.searchsorted(t, ts)
-                seg_steps.append(step_metrics(t, alt, ts, sp[i - 1], sp[i], window_end(ts)))
+                seg_steps.append(_step(t, alt, ts, sp[i - 1], sp[i], window_end(ts)))
         seg_dist = [disturbance_metrics(t, alt, sp, ts, window_end(ts))
                     for ts in d_steps if t0 <= ts <= t1]
         entry = {
@@ -80,16 +97,16 @@ def analyse_flight(cols: Mapping[str, np.ndarray],
             't_start': t0,
             't_end': t1,
             'adaptation': on,
-            'setpoint_steps': [s.as_dict() for s in seg_steps],
+            'setpoint_steps': seg_steps,
             'disturbance_steps': [d.as_dict() for d in seg_dist],
             'rms_error_setpoint': rms(alt[sel] - sp[sel]),
             'rms_error_reference': rms(alt[sel] - ref[sel]) if ref is not None else None,
             'rms_thrust_adaptive': rms(ua[sel]) if ua is not None else None,
             'peak_thrust_adaptive': peak_abs(ua[sel]) if ua is not None else None,
             'final_matched_uncertainty_estimate':
-                float(est[sel][-1]) if est is not None else None,
+                _last(est, sel) if est is not None else None,
             'final_matched_uncertainty_true':
-                float(truth[sel][-1]) if truth is not None else None,
+                _last(truth, sel) if truth is not None else None,
         }
         out.append(entry)
     return out

@@ -25,7 +25,7 @@ from dataclasses import dataclass, field
 from typing import Optional, Sequence
 
 import numpy as np
-from scipy.linalg import solve_continuous_lyapunov
+from scipy.linalg import expm, solve_continuous_lyapunov
 from scipy.signal import place_poles
 
 GRAVITY = 9.81
@@ -47,6 +47,23 @@ THESIS_BASELINE_POLES = (-5.0, -10.0, -20.0)
 """Closed-loop poles of the baseline on the reference model (section 4.1)."""
 THESIS_BASELINE_GAINS = (468.1, 31.71, 1510.0)
 """Kt that THESIS_BASELINE_POLES give (eq. 4.8 prints 31.7), to 4 significant digits."""
+
+GAMMA_MAX = 1.0e10
+"""Largest diagonal entry of Gamma accepted: the largest value bench/gamma_sweep.py shows
+stable (50 and 250 Hz, mass 34 % below nominal); beyond it f^T Gamma f heads for float
+overflow (Gamma = 1e308 I turns the weights NaN) while buying no rejection."""
+OBSERVER_POLE_DT_LIMIT = 10.0
+"""Largest |pole| dt of the observer at the running sample time: the observer is sampled
+exactly (expm), so it is stable at any rate, but beyond this the estimation error dies
+within one sample (e^-10) and a larger gain only feeds sensor noise into the update law."""
+BASELINE_POLE_DT_LIMIT = 1.0
+"""Largest |pole| dt of the baseline's closed-loop poles: a controller cannot shape
+dynamics faster than it samples (the thesis's -20 1/s passes from 20 Hz up)."""
+
+MAX_SAMPLE_RATE_HZ = 10000.0
+"""Fastest sample rate the package flies (a scenario's limit): a node that has not yet
+measured its rate checks a design against this one, so poles no rate could handle are
+refused at once."""
 
 REGRESSOR_LABELS = ('g', 'z', 'w', 'u_b', '1')
 """Order of the regressor f = [g, z, w, u_b, 1] and of the weights (3.16)."""
@@ -239,6 +256,80 @@ def make_design(nominal_mass: float = THESIS_NOMINAL_MASS,
 
     return Design(nominal_mass=m_nom, k1=k1_arr, k2=k2_f, A=A, Bo=Bo, C=C, Ar=Ar, Br=Br,
                   L=L, Q=Q, P=P_sym, Kt=Kt, observer_poles=obs_poles, baseline_poles=closed)
+
+
+def check_values(name: str, values, count: int) -> np.ndarray:
+    """Return ``values`` as ``count`` finite floats; DesignError naming ``name`` otherwise."""
+    try:
+        arr = np.asarray(values, dtype=float).ravel()
+    except (TypeError, ValueError) as exc:
+        raise DesignError(f'{name} must be {count} numbers, got {values!r}') from exc
+    if arr.shape != (count,):
+        raise DesignError(f'{name} must have {count} values, got {arr.size}')
+    if not np.all(np.isfinite(arr)):
+        raise DesignError(f'{name} must be finite, got {arr.tolist()}')
+    return arr
+
+
+def check_poles(name: str, poles, count: int) -> np.ndarray:
+    """Return ``count`` finite poles with negative real parts; DesignError otherwise."""
+    arr = check_values(name, poles, count)
+    if np.any(arr >= 0.0):
+        raise DesignError(f'{name} must be negative, got {arr.tolist()}')
+    return arr
+
+
+def check_gamma(gamma) -> np.ndarray:
+    """Return the diagonal of Gamma: 5 finite values in [0, GAMMA_MAX]; DesignError otherwise."""
+    g = check_values('gamma', gamma, 5)
+    if np.any(g < 0.0) or np.any(g > GAMMA_MAX):
+        raise DesignError(f'gamma values must lie in [0, {GAMMA_MAX:g}], got {g.tolist()}')
+    return g
+
+
+def baseline_discrete_matrix(design: Design, dt: float) -> np.ndarray:
+    """
+    Return the sampled baseline loop on the reference model over dt (s), state [z, w, r].
+
+    The reference model x' = Ar x + Br u is held over dt (zero-order hold), the
+    integral is r[k] = r[k-1] + dt z[k] and u[k] = -Kt [z[k], w[k], r[k]], as
+    core.baseline does; returns the 3x3 map of [x[k], r[k-1]].
+    """
+    n = design.Ar.shape[0]
+    M = np.zeros((n + 1, n + 1))
+    M[:n, :n] = design.Ar
+    M[:n, n:] = design.Br
+    E = expm(M * dt)
+    ad, bd = E[:n, :n], E[:n, n:]
+    kx, kr = design.Kt[:2].reshape(1, 2), float(design.Kt[2])
+    cz = np.array([[1.0, 0.0]])
+    top = np.hstack([ad - bd @ (kx + kr * dt * cz), -bd * kr])
+    return np.vstack([top, np.hstack([dt * cz, [[1.0]]])])
+
+
+def check_rate(design: Design, rate_hz: float) -> None:
+    """
+    Check a design against the sample rate (Hz); DesignError naming the failed check.
+
+    Every observer pole within OBSERVER_POLE_DT_LIMIT and every baseline pole
+    within BASELINE_POLE_DT_LIMIT in |pole| dt, and the sampled baseline loop
+    (baseline_discrete_matrix) stable: spectral radius below 1.
+    """
+    rate = float(rate_hz)
+    if not np.isfinite(rate) or rate <= 0.0:
+        raise DesignError(f'sample rate must be positive and finite, got {rate_hz!r}')
+    dt = 1.0 / rate
+    for what, poles, limit in (('observer', design.observer_poles, OBSERVER_POLE_DT_LIMIT),
+                               ('baseline', design.baseline_poles, BASELINE_POLE_DT_LIMIT)):
+        fastest = float(np.max(np.abs(poles)))
+        if fastest * dt > limit * (1.0 + 1e-9):
+            raise DesignError(f'{what} pole {fastest:.4g} 1/s is too fast for {rate:g} Hz: '
+                              f'|pole| dt = {fastest * dt:.3g} > {limit:g} (at most '
+                              f'{limit * rate:.4g} 1/s at this rate)')
+    radius = float(np.max(np.abs(np.linalg.eigvals(baseline_discrete_matrix(design, dt)))))
+    if not radius < 1.0:
+        raise DesignError(f'the sampled baseline loop is unstable at {rate:g} Hz '
+                          f'(spectral radius {radius:.4g})')
 
 
 def ideal_weights(design: Design, mass: float, disturbance_ned: float) -> np.ndarray:

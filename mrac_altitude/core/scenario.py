@@ -54,6 +54,8 @@ MAX_THRUST_N = 1.0e5
 """Largest total thrust limit (N), the plant node's thrust_max range."""
 MAX_DELAY_S = 10.0
 """Largest answer delay fault (s)."""
+MAX_SCENARIO_SAMPLES = 10 ** 12
+"""Most samples a scenario may have (about 127 years at 250 Hz): beyond, counts overflow."""
 
 
 class ScenarioError(ValueError):
@@ -175,7 +177,11 @@ class Scenario:
 def _number(key: str, value: Any, positive: bool = False) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise ScenarioError(f'{key}: must be a number, got {value!r}')
-    v = float(value)
+    try:
+        v = float(value)
+    except OverflowError:
+        raise ScenarioError(f'{key}: must be finite, got an integer of {len(str(value))} '
+                            'digits') from None
     if not np.isfinite(v):
         raise ScenarioError(f'{key}: must be finite, got {value!r}')
     if positive and v <= 0.0:
@@ -274,6 +280,10 @@ def parse_scenario(data: Any) -> Scenario:
     rate_hz = _number('rate_hz', data['rate_hz'], positive=True)
     if rate_hz > MAX_RATE_HZ:
         raise ScenarioError(f'rate_hz: must be at most {MAX_RATE_HZ:g}, got {rate_hz:g}')
+    if duration * rate_hz >= MAX_SCENARIO_SAMPLES:
+        raise ScenarioError(f'duration: {duration:g} s at {rate_hz:g} Hz is '
+                            f'{duration * rate_hz:.3g} samples, more than '
+                            f'{MAX_SCENARIO_SAMPLES:.0e}')
     adaptation = data.get('adaptation', True)
     if not isinstance(adaptation, bool):
         raise ScenarioError(f'adaptation: must be true or false, got {adaptation!r}')
@@ -307,6 +317,8 @@ def load_scenario(path: Union[str, Path]) -> Scenario:
         text = path.read_text(encoding='utf-8')
     except OSError as exc:
         raise ScenarioError(f'{path}: cannot be read: {exc.strerror or exc}') from exc
+    except UnicodeDecodeError as exc:
+        raise ScenarioError(f'{path}: not UTF-8 text (byte {exc.start}: {exc.reason})') from exc
     try:
         data = yaml.safe_load(text)
     except yaml.YAMLError as exc:

@@ -518,6 +518,8 @@ def _columns(rows: Dict[str, List[tuple]], state_rx: List[tuple]) -> Dict[str, n
         if not rows.get(name):
             return None
         width = max(len(r) for r in rows[name]) - 1
+        if width == 0:
+            return None             # e.g. augmenter/weights messages with no data
         padded = [r + (np.nan,) * (width + 1 - len(r)) for r in rows[name]]
         t, v = _sorted(padded)
         return np.column_stack([_held(t, v[:, i], st_rx, True) for i in range(v.shape[1])])

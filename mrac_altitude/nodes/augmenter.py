@@ -37,17 +37,20 @@ from std_msgs.msg import Bool, Float64MultiArray
 
 from .main import EXIT_BAD_INPUT, NodeStartError, run
 from ..core.augmenter import DEFAULT_GAMMA, MracObaAugmenter, ON_DISABLE_MODES
-from ..core.design import DesignError
+from ..core.design import check_gamma, check_rate, DesignError, MAX_SAMPLE_RATE_HZ
 from ..core.frames import (force_up_to_ned, ned_to_force_up, state_enu_to_ned,
                            state_ned_to_enu)
+from ..core.intake import check_stamp, SampleKind, StateIntake
 from ..core.supervisor import (applied_lag, delay_margin_of, finite_weights, GuardConfig,
                                NEVER_APPLIED, PeriodStats, TimingGuard)
-from ..core.units import ns_to_seconds, seconds_to_ns
+from ..core.units import ns_to_seconds
 from ..io import margin_cache
 from ..io.weights import load_weights, save_weights, WeightsFileError
 from ..ros import messages as msgs, qos, topics
 from ..ros.health import Health
-from ..ros.params import current_values, declare, declare_design, design_from, DESIGN_PARAMETERS
+from ..ros.params import (current_values, declare, declare_design, declare_intake,
+                          design_from, DESIGN_PARAMETERS, intake_limits, INTAKE_PARAMETERS,
+                          ParameterError)
 
 PENDING_LIMIT = 50
 
@@ -58,6 +61,12 @@ class AugmenterNode(Node):
     def __init__(self, **kwargs) -> None:
         """Declare parameters, build the augmenter, wire the topics."""
         super().__init__('augmenter', **kwargs)
+        try:
+            self._start()
+        except (ParameterError, DesignError, ValueError) as exc:
+            raise NodeStartError(f'augmenter: {exc}', EXIT_BAD_INPUT) from None
+
+    def _start(self) -> None:
         declare(self, 'adaptation_enabled', True,
                 'Adaptive term on/off; false zeroes u_a from the next sample, true '
                 're-engages from the current (frozen or reset) weights')
@@ -75,9 +84,7 @@ class AugmenterNode(Node):
                 'A gap between samples longer than this (s) restarts the observer at the '
                 'measured state (weights kept) and is reported as stale',
                 float_range=(0.001, 60.0))
-        declare(self, 'max_future', 0.5,
-                'Reject messages stamped more than this (s) ahead of the node clock',
-                float_range=(0.0, 3600.0))
+        declare_intake(self)
         declare(self, 'state_frame', topics.WORLD_FRAME,
                 'Expected header.frame_id of state (empty: accept any)')
         declare(self, 'publish_command', False,
@@ -93,6 +100,8 @@ class AugmenterNode(Node):
         # In real time u_a engages once timing has been seen good (lockstep is exact).
         prove_timing = not p('use_sim_time').value
         try:
+            design_from(current_values(self, DESIGN_PARAMETERS), MAX_SAMPLE_RATE_HZ)
+            check_gamma(p('gamma').value)
             self.augmenter = self._make_core(enabled=p('adaptation_enabled').value
                                              and warm is None and not prove_timing)
         except (DesignError, ValueError) as exc:
@@ -101,7 +110,9 @@ class AugmenterNode(Node):
         self._init_guard()
         if prove_timing:
             self.start_disengaged = 'start: waiting for good timing'
-        self.gate = msgs.StampGate(seconds_to_ns(p('max_future').value))
+        self.intake = StateIntake(intake_limits(current_values(self, INTAKE_PARAMETERS)))
+        self.last_done_ns: Optional[int] = None
+        self.checked_rate_hz: Optional[float] = None
         self.pending_state: Dict[int, tuple] = {}
         self.pending_baseline: Dict[int, float] = {}
         self.last_answer: Optional[tuple] = None
@@ -349,7 +360,7 @@ class AugmenterNode(Node):
         executor may take thrust/baseline first; in real time nothing waits (the
         core assumes the commanded thrust when it is missing).
         """
-        last = self.gate.last_ns
+        last = self.last_done_ns
         return (not self.lockstep_inputs or last is None or last in self.applied_ned
                 or len(self.pending_state) > 2)
 
@@ -437,7 +448,7 @@ class AugmenterNode(Node):
 
     def _save_weights(self) -> None:
         """Save What to weights_file (atomic) if a sample moved it and no fault is raised."""
-        last = self.gate.last_ns
+        last = self.last_done_ns
         if last is None or last == self.last_saved_ns or self.fault or self.warming:
             return
         try:
@@ -452,10 +463,10 @@ class AugmenterNode(Node):
         values = current_values(self, DESIGN_PARAMETERS)
         values.update({k: v for k, v in changes.items() if k in DESIGN_PARAMETERS})
         try:
-            design = (design_from(values) if set(changes) & set(DESIGN_PARAMETERS)
-                      else None)
+            design = (design_from(values, self.intake.rate_hz or MAX_SAMPLE_RATE_HZ)
+                      if set(changes) & set(DESIGN_PARAMETERS) else None)
             if 'gamma' in changes:
-                MracObaAugmenter._check_gamma(changes['gamma'])
+                check_gamma(changes['gamma'])
             if 'on_disable' in changes and changes['on_disable'] not in ON_DISABLE_MODES:
                 raise ValueError(f'on_disable must be one of {ON_DISABLE_MODES}, got '
                                  f'{changes["on_disable"]!r}')
@@ -468,8 +479,10 @@ class AugmenterNode(Node):
             self.augmenter.set_gamma(changes['gamma'])
         if 'on_disable' in changes:
             self.augmenter.on_disable = changes['on_disable']
-        if 'max_future' in changes:
-            self.gate.max_future_ns = seconds_to_ns(changes['max_future'])
+        if set(changes) & set(INTAKE_PARAMETERS):
+            self.intake.limits = intake_limits(
+                {**current_values(self, INTAKE_PARAMETERS),
+                 **{k: v for k, v in changes.items() if k in INTAKE_PARAMETERS}})
         if 'adaptation_enabled' in changes:
             self._set_user_enabled(bool(changes['adaptation_enabled']))
         if design is not None or 'gamma' in changes:
@@ -478,6 +491,19 @@ class AugmenterNode(Node):
                 'delay_margin', 'guard_resume_after', 'gamma'} & set(changes)):
             self.pending_guard_change = True
         return SetParametersResult(successful=True, reason='')
+
+    def _check_running_rate(self) -> None:
+        """Once the sample rate is known (or changes), check the design against it."""
+        rate = self.intake.rate_hz
+        if rate is None or (self.checked_rate_hz and abs(rate / self.checked_rate_hz - 1) < 0.01):
+            return
+        self.checked_rate_hz = rate
+        try:
+            check_rate(self.augmenter.design, rate)
+            self.health.warn('design_rate', False)
+        except DesignError as exc:
+            self.health.warn('design_rate', True, str(exc))
+            self.get_logger().error(f'design unsuitable for the running rate: {exc}')
 
     def _set_user_enabled(self, enabled: bool) -> None:
         """Take the user's (or a fault's) adaptation_enabled: fades; true clears a fault."""
@@ -493,23 +519,30 @@ class AugmenterNode(Node):
 
     # --- topics -----------------------------------------------------------------
     def _on_state(self, msg: Odometry) -> None:
-        received = msgs.receive_state(self, msg, self.gate, self.health)
-        if received is None:
+        sample = msgs.receive_state(self, msg, self.intake, self.health)
+        if sample is None:
             return
-        kind, t_ns, altitude, speed = received
-        if kind == 'repeat':
-            self._republish()
+        if sample.kind is SampleKind.REPEAT:
+            if self.last_answer is not None and self.last_answer[0] == sample.t_ns:
+                self._republish()
             return
-        self.pending_state[t_ns] = (altitude, speed)
+        if sample.reanchored:
+            self.last_done_ns = None    # the last one processed may be the outlier
+        self.pending_state[sample.t_ns] = (sample.altitude, sample.vertical_speed,
+                                           sample.gap or bool(sample.reanchored))
         self._process()
 
     def _on_baseline(self, msg: WrenchStamped) -> None:
         try:
             t_ns, thrust_up = msgs.parse_force(msg)
+            reason = check_stamp(t_ns, self.get_clock().now().nanoseconds,
+                                 self.intake.limits.max_future_ns)
+            if reason:
+                raise msgs.RejectedMessage(reason)
         except msgs.RejectedMessage as exc:
             self.health.reject(self.get_logger(), 'thrust_baseline', str(exc))
             return
-        if self.gate.last_ns is not None and t_ns <= self.gate.last_ns:
+        if self.last_done_ns is not None and t_ns <= self.last_done_ns:
             return                      # answer to a sample already processed (a retry)
         self.pending_baseline[t_ns] = thrust_up
         self._process()
@@ -519,9 +552,9 @@ class AugmenterNode(Node):
         for t_ns in sorted(set(self.pending_state) & set(self.pending_baseline)):
             if not self._applied_ready():
                 break
-            altitude, speed = self.pending_state.pop(t_ns)
-            self._step(t_ns, altitude, speed, self.pending_baseline.pop(t_ns))
-        done = self.gate.last_ns
+            altitude, speed, restart = self.pending_state.pop(t_ns)
+            self._step(t_ns, altitude, speed, self.pending_baseline.pop(t_ns), restart)
+        done = self.last_done_ns
         for pending in (self.pending_state, self.pending_baseline):
             for t in [t for t in pending if done is not None and t <= done]:
                 del pending[t]      # older than what was processed: never completed
@@ -529,9 +562,14 @@ class AugmenterNode(Node):
                 del pending[min(pending)]
                 self.health.count('unmatched_samples')
 
-    def _step(self, t_ns: int, altitude: float, speed: float, thrust_baseline_up: float) -> None:
-        last = self.gate.last_ns
+    def _step(self, t_ns: int, altitude: float, speed: float, thrust_baseline_up: float,
+              restart: bool = False) -> None:
+        last = self.last_done_ns
         dt = 0.0 if last is None else ns_to_seconds(t_ns - last)
+        if restart or dt < 0.0:
+            # The intake flagged a gap or a re-anchor: restart the observer, integrate nothing.
+            self.augmenter.reset()
+            last, dt = None, 0.0
         if last is not None and dt > self.get_parameter('state_timeout').value:
             self.health.count('state_gaps')
             self.augmenter.reset()      # restart the observer at y; weights kept
@@ -548,7 +586,7 @@ class AugmenterNode(Node):
                                'augmenter output not finite; observer restarted')
             self.augmenter.reset()
             return
-        self.gate.accept(t_ns)
+        self.last_done_ns = t_ns
         self.health.sample_processed()
         ref_alt, ref_speed = state_ned_to_enu(out.x_ref)
         self.last_answer = (t_ns, thrust_up, thrust_baseline_up)
@@ -612,6 +650,8 @@ class AugmenterNode(Node):
                          'state arriving without thrust/baseline')
         self.health.put('adaptation_enabled', self.user_enabled)
         self._report_guard()
+        self.health.report_publishers(self, topics.STATE)
+        self._check_running_rate()
         self.pub_diag.publish(self.health.array(now))
 
     def _report_guard(self) -> None:

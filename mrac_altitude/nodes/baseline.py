@@ -16,12 +16,14 @@ from rclpy.node import Node
 
 from .main import EXIT_BAD_INPUT, NodeStartError, run
 from ..core.baseline import BaselineController
-from ..core.design import DesignError
+from ..core.design import check_rate, DesignError, MAX_SAMPLE_RATE_HZ
 from ..core.frames import altitude_to_ned_z, ned_to_force_up, state_enu_to_ned
-from ..core.units import ns_to_seconds, seconds_to_ns
+from ..core.intake import SampleKind, SetpointIntake, StateIntake
 from ..ros import messages as msgs, qos, topics
 from ..ros.health import Health
-from ..ros.params import current_values, declare, declare_design, design_from, DESIGN_PARAMETERS
+from ..ros.params import (current_values, declare, declare_design, declare_intake,
+                          design_from, DESIGN_PARAMETERS, intake_limits, INTAKE_PARAMETERS,
+                          ParameterError)
 
 
 class BaselineNode(Node):
@@ -30,36 +32,22 @@ class BaselineNode(Node):
     def __init__(self, **kwargs) -> None:
         """Declare parameters, build the controller, wire the topics."""
         super().__init__('baseline', **kwargs)
-        declare_design(self, with_observer=False, with_baseline=True)
-        declare(self, 'setpoint', 1.0,
-                'Altitude setpoint (m, up) used until a message arrives on altitude_setpoint',
-                float_range=(-1.0e4, 1.0e4))
-        declare(self, 'thrust_limits_enabled', False,
-                'Apply thrust_min/thrust_max to u_b with clamping anti-windup')
-        declare(self, 'thrust_min', 0.0, 'Lower limit of u_b (N, up)', float_range=(0.0, 1.0e5))
-        declare(self, 'thrust_max', 100.0, 'Upper limit of u_b (N, up)',
-                float_range=(0.0, 1.0e5))
-        declare(self, 'state_timeout', 0.1,
-                'A gap between state samples longer than this (s) is not integrated and is '
-                'reported as stale', float_range=(0.001, 60.0))
-        declare(self, 'max_future', 0.5,
-                'Reject messages stamped more than this (s) ahead of the node clock',
-                float_range=(0.0, 3600.0))
-        declare(self, 'state_frame', topics.WORLD_FRAME,
-                'Expected header.frame_id of state (empty: accept any)')
-        declare(self, 'diagnostics_period', 1.0, 'Period of /diagnostics (s)',
-                read_only=True, float_range=(0.05, 60.0))
-
-        self.health = Health(self.get_fully_qualified_name(), 'mrac_altitude/baseline')
         try:
-            self.controller = self._make_controller(current_values(self, self._param_names()))
-        except (DesignError, ValueError) as exc:
-            raise NodeStartError(f'bad parameter: {exc}', EXIT_BAD_INPUT) from exc
+            self._declare_parameters()
+            self.controller = self._make_controller(current_values(self, self._param_names()),
+                                                    MAX_SAMPLE_RATE_HZ)
+            limits = intake_limits(current_values(self, INTAKE_PARAMETERS))
+        except (ParameterError, DesignError, ValueError) as exc:
+            raise NodeStartError(f'baseline: {exc}', EXIT_BAD_INPUT) from None
+        self.health = Health(self.get_fully_qualified_name(), 'mrac_altitude/baseline')
         self.setpoint = float(self.get_parameter('setpoint').value)
-        self.state_gate = msgs.StampGate(self._ns('max_future'))
+        self.intake = StateIntake(limits)
+        self.setpoint_intake = SetpointIntake(limits.max_future_ns, limits.altitude)
         self.last_answer: Optional[tuple] = None
         self._msg_thrust = msgs.WrenchStamped()     # filled in place at every sample
-        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.checked_rate_hz: Optional[float] = None
+        self.add_on_set_parameters_callback(self._validate_parameters)
+        self.add_post_set_parameters_callback(self._apply_parameters)
 
         self.pub_thrust = qos.quiet_publisher(self, msgs.WrenchStamped, topics.THRUST_BASELINE,
                                               qos.LOOP_QOS)
@@ -73,77 +61,111 @@ class BaselineNode(Node):
         self.get_logger().info(f'baseline ready: Kt = {self.controller.gains.round(3).tolist()}')
 
     # --- parameters -----------------------------------------------------------
+    def _declare_parameters(self) -> None:
+        declare_design(self, with_observer=False, with_baseline=True)
+        declare(self, 'setpoint', 1.0,
+                'Altitude setpoint (m, up) used until a message arrives on altitude_setpoint',
+                float_range=(-1.0e4, 1.0e4))
+        declare(self, 'thrust_limits_enabled', False,
+                'Apply thrust_min/thrust_max to u_b with clamping anti-windup')
+        declare(self, 'thrust_min', 0.0, 'Lower limit of u_b (N, up)', float_range=(0.0, 1.0e5))
+        declare(self, 'thrust_max', 100.0, 'Upper limit of u_b (N, up)',
+                float_range=(0.0, 1.0e5))
+        declare(self, 'state_timeout', 0.1,
+                'A gap between state samples longer than this (s) is not integrated and is '
+                'reported as stale', float_range=(0.001, 60.0))
+        declare_intake(self)
+        declare(self, 'state_frame', topics.WORLD_FRAME,
+                'Expected header.frame_id of state (empty: accept any)')
+        declare(self, 'diagnostics_period', 1.0, 'Period of /diagnostics (s)',
+                read_only=True, float_range=(0.05, 60.0))
+
     def _param_names(self) -> List[str]:
         return list(DESIGN_PARAMETERS) + ['thrust_limits_enabled', 'thrust_min', 'thrust_max']
 
-    def _ns(self, name: str) -> int:
-        return seconds_to_ns(self.get_parameter(name).value)
-
     @staticmethod
-    def _make_controller(values: dict) -> BaselineController:
-        design = design_from(values)
+    def _make_controller(values: dict, rate_hz: Optional[float] = None) -> BaselineController:
+        design = design_from(values, rate_hz)
         if values['thrust_limits_enabled']:
             if values['thrust_min'] >= values['thrust_max']:
                 raise ValueError('thrust_min must be below thrust_max')
             return BaselineController(design, values['thrust_min'], values['thrust_max'])
         return BaselineController(design)
 
-    def _on_set_parameters(self, params) -> SetParametersResult:
-        values = current_values(self, self._param_names())
+    def _validate_parameters(self, params) -> SetParametersResult:
+        """On-set: check the new values together with the others; change nothing."""
+        names = {p.name for p in params}
+        values = current_values(self, self._param_names() + list(INTAKE_PARAMETERS))
         values.update({p.name: p.value for p in params})
+        try:
+            if names & set(self._param_names()):
+                self._make_controller(values, self.intake.rate_hz or MAX_SAMPLE_RATE_HZ)
+            if names & set(INTAKE_PARAMETERS):
+                intake_limits(values)
+        except (DesignError, ValueError) as exc:
+            return SetParametersResult(successful=False, reason=str(exc))
+        return SetParametersResult(successful=True, reason='')
+
+    def _apply_parameters(self, params) -> None:
+        """Post-set: apply accepted values (the integral is kept: no bump)."""
         names = {p.name for p in params}
         if names & set(self._param_names()):
-            try:
-                controller = self._make_controller(values)
-            except (DesignError, ValueError) as exc:
-                return SetParametersResult(successful=False, reason=str(exc))
-            controller.state = self.controller.state     # keep the integral: no bump
+            controller = self._make_controller(current_values(self, self._param_names()))
+            controller.state = self.controller.state
             self.controller = controller
-        for p in params:
-            if p.name == 'setpoint':
-                self.setpoint = float(p.value)
-            elif p.name == 'max_future':
-                self.state_gate.max_future_ns = seconds_to_ns(p.value)
-        return SetParametersResult(successful=True, reason='')
+        if names & set(INTAKE_PARAMETERS):
+            limits = intake_limits(current_values(self, INTAKE_PARAMETERS))
+            self.intake.limits = limits
+            self.setpoint_intake.max_future_ns = limits.max_future_ns
+            self.setpoint_intake.altitude_limit = limits.altitude
+        if 'setpoint' in names:
+            self.setpoint = float(self.get_parameter('setpoint').value)
 
     # --- topics -------------------------------------------------------------------
     def _on_setpoint(self, msg: PointStamped) -> None:
         try:
             t_ns, altitude = msgs.parse_setpoint(msg)
-            now = self.get_clock().now().nanoseconds
-            if now > 0 and t_ns > now + self.state_gate.max_future_ns:
-                raise msgs.RejectedMessage('stamped in the future')
         except msgs.RejectedMessage as exc:
             self.health.reject(self.get_logger(), 'setpoint', str(exc))
+            return
+        reason = self.setpoint_intake.offer(t_ns, altitude, self.get_clock().now().nanoseconds)
+        if reason:
+            self.health.reject(self.get_logger(), 'setpoint', reason)
             return
         self.setpoint = altitude
 
     def _on_state(self, msg: Odometry) -> None:
-        received = msgs.receive_state(self, msg, self.state_gate, self.health)
-        if received is None:
+        sample = msgs.receive_state(self, msg, self.intake, self.health)
+        if sample is None:
             return
-        kind, t_ns, altitude, speed = received
-        if kind == 'repeat':
-            if self.last_answer is not None:
+        if sample.kind is SampleKind.REPEAT:
+            if self.last_answer is not None and self.last_answer[0] == sample.t_ns:
                 self.pub_thrust.publish(msgs.make_force(*self.last_answer, topics.BODY_FRAME,
                                                         out=self._msg_thrust))
             return
-        last = self.state_gate.last_ns
-        dt = 0.0 if last is None else ns_to_seconds(t_ns - last)
-        if dt > self.get_parameter('state_timeout').value:
-            self.health.count('state_gaps')
-            dt = 0.0
-        x = state_enu_to_ned(altitude, speed)
-        u_b = self.controller.step(x, altitude_to_ned_z(self.setpoint), dt)
+        x = state_enu_to_ned(sample.altitude, sample.vertical_speed)
+        u_b = self.controller.step(x, altitude_to_ned_z(self.setpoint), sample.dt)
         thrust_up = float(ned_to_force_up(u_b))
         if not math.isfinite(thrust_up):
             self.health.reject(self.get_logger(), 'state', 'controller output not finite')
             return
-        self.state_gate.accept(t_ns)
         self.health.sample_processed()
-        self.last_answer = (t_ns, thrust_up)
-        self.pub_thrust.publish(msgs.make_force(t_ns, thrust_up, topics.BODY_FRAME,
+        self.last_answer = (sample.t_ns, thrust_up)
+        self.pub_thrust.publish(msgs.make_force(sample.t_ns, thrust_up, topics.BODY_FRAME,
                                                 out=self._msg_thrust))
+
+    def _check_running_rate(self) -> None:
+        """Once the sample rate is known (or changes), check the design against it."""
+        rate = self.intake.rate_hz
+        if rate is None or (self.checked_rate_hz and abs(rate / self.checked_rate_hz - 1) < 0.01):
+            return
+        self.checked_rate_hz = rate
+        try:
+            check_rate(self.controller.design, rate)
+            self.health.warn('design_rate', False)
+        except DesignError as exc:
+            self.health.warn('design_rate', True, str(exc))
+            self.get_logger().error(f'design unsuitable for the running rate: {exc}')
 
     def _report(self) -> None:
         now = self.get_clock().now().nanoseconds
@@ -151,6 +173,8 @@ class BaselineNode(Node):
                                    self.get_parameter('state_timeout').value,
                                    'no state received within state_timeout')
         self.health.put('setpoint_m', self.setpoint)
+        self.health.report_publishers(self, topics.STATE)
+        self._check_running_rate()
         if self.last_answer is not None:
             self.health.put('thrust_baseline_n', round(self.last_answer[1], 4))
         self.pub_diag.publish(self.health.array(now))

@@ -45,7 +45,7 @@ from ..core.scenario import Faults, load_scenario, MAX_THRUST_N, Profile, Scenar
 from ..core.units import NS_PER_S, seconds_to_ns
 from ..ros import messages as msgs, qos, topics
 from ..ros.health import Health
-from ..ros.params import declare, default_scenario_path
+from ..ros.params import declare, default_scenario_path, ParameterError
 
 LOCKSTEP_T0_NS = NS_PER_S
 """Lockstep sim time starts at 1 s, so no sample has an unstamped message's zero stamp."""
@@ -147,6 +147,12 @@ class PlantNode(Node):
     def __init__(self, **kwargs) -> None:
         """Declare parameters, load the scenario, start the loop."""
         super().__init__('plant', **kwargs)
+        try:
+            self._start()
+        except (ParameterError, ScenarioError) as exc:
+            raise NodeStartError(f'plant: {exc}', EXIT_BAD_INPUT) from None
+
+    def _start(self) -> None:
         declare(self, 'scenario', default_scenario_path(),
                 "Scenario YAML (mass, disturbance, setpoint, rate); '' flies without one "
                 '(constant mass, no disturbance, setpoint from the topic)', read_only=True)
@@ -507,6 +513,8 @@ class PlantNode(Node):
         self.health.put('mode', 'lockstep' if self.lockstep else 'real time')
         for key, n in self.answers.counts.items():
             self.health.put(f'answers_{key}', n)
+        for topic in (topics.THRUST_BASELINE, topics.THRUST_ADAPTIVE):
+            self.health.report_publishers(self, topic)
         self.pub_diag.publish(self.health.array(now))
 
 

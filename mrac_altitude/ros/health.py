@@ -70,6 +70,21 @@ class Health:
         else:
             self.errors.pop(key, None)
 
+    def report_publishers(self, node, topic: str, expected: int = 1) -> None:
+        """
+        Put the nodes publishing ``topic`` and warn when there are more than ``expected``.
+
+        Messages carry no publisher id in rclpy, so a second publisher (a rogue
+        node, a second plant) is found in the graph, by node name; called at the
+        diagnostics period, not per sample.
+        """
+        infos = node.get_publishers_info_by_topic(topic)
+        names = sorted(f"{i.node_namespace.rstrip('/')}/{i.node_name}" for i in infos)
+        key = 'publishers_' + topic.strip('/').replace('/', '_')
+        self.put(key, ' '.join(names) or '-')
+        self.warn(key, len(names) > expected,
+                  f'{len(names)} publishers on {topic}: {", ".join(names)}')
+
     def status(self) -> DiagnosticStatus:
         """Return the current DiagnosticStatus (ERROR or WARN while any is active)."""
         level = (DiagnosticStatus.ERROR if self.errors else

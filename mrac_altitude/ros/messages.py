@@ -15,7 +15,9 @@ from std_msgs.msg import Bool, Float64, Float64MultiArray, MultiArrayDimension
 
 from .topics import BODY_FRAME, WORLD_FRAME
 from ..core.design import REGRESSOR_LABELS
-from ..core.units import NS_PER_S, ns_to_seconds
+from ..core.intake import (check_stamp, check_value, Rejection, StateIntake, StateSample,
+                           THRUST_LIMIT)
+from ..core.units import NS_PER_S
 
 
 class RejectedMessage(ValueError):
@@ -31,39 +33,6 @@ def stamp_to_ns(stamp: Time) -> int:
 def ns_to_stamp(t_ns: int) -> Time:
     """Integer nanoseconds -> builtin_interfaces/Time."""
     return Time(sec=int(t_ns // NS_PER_S), nanosec=int(t_ns % NS_PER_S))
-
-
-class StampGate:
-    """
-    Orders samples by stamp: rejects out-of-order and future stamps.
-
-    ``check`` returns 'new' for a sample to process and 'repeat' for the same
-    stamp as the last accepted one (a retry: answer it again, do not
-    integrate); anything else raises RejectedMessage.
-    """
-
-    def __init__(self, max_future_ns: int) -> None:
-        """Accept stamps at most ``max_future_ns`` ahead of the node's clock."""
-        self.max_future_ns = int(max_future_ns)
-        self.last_ns: Optional[int] = None
-
-    def check(self, t_ns: int, now_ns: int) -> str:
-        """Classify a stamp against the last accepted one and the clock."""
-        if t_ns <= 0:
-            raise RejectedMessage('zero or negative stamp')
-        if now_ns > 0 and t_ns > now_ns + self.max_future_ns:
-            raise RejectedMessage(f'stamped {ns_to_seconds(t_ns - now_ns):.3f} s in the future')
-        if self.last_ns is not None:
-            if t_ns == self.last_ns:
-                return 'repeat'
-            if t_ns < self.last_ns:
-                late = ns_to_seconds(self.last_ns - t_ns)
-                raise RejectedMessage(f'out of order by {late:.6f} s')
-        return 'new'
-
-    def accept(self, t_ns: int) -> None:
-        """Record a processed stamp."""
-        self.last_ns = int(t_ns)
 
 
 def _finite(*values: float) -> bool:
@@ -110,19 +79,29 @@ def parse_state(msg: Odometry, frame_id: str = WORLD_FRAME) -> tuple:
     return stamp_to_ns(msg.header.stamp), float(alt), float(vz)
 
 
-def receive_state(node, msg: Odometry, gate: StampGate, health) -> Optional[tuple]:
+def receive_state(node, msg: Odometry, intake: StateIntake, health) -> Optional[StateSample]:
     """
-    Parse and order one state message for a controller node.
+    Parse one state message and pass it through a controller's StateIntake.
 
-    Returns (kind, t_ns, altitude, speed), kind 'new' or 'repeat' (see
-    StampGate), or None after counting and logging a rejection.
+    Returns the accepted StateSample (kind NEW or REPEAT), or None after counting
+    and logging (throttled) a rejection; a re-anchor is logged with its reason.
     """
     try:
         t_ns, altitude, speed = parse_state(msg, node.get_parameter('state_frame').value)
-        return gate.check(t_ns, node.get_clock().now().nanoseconds), t_ns, altitude, speed
     except RejectedMessage as exc:
+        intake.refused()
         health.reject(node.get_logger(), 'state', str(exc))
         return None
+    out = intake.offer(t_ns, altitude, speed, node.get_clock().now().nanoseconds)
+    if isinstance(out, Rejection):
+        health.reject(node.get_logger(), 'state_held' if out.held else 'state', out.reason)
+        return None
+    if out.reanchored:
+        health.count('state_reanchored')
+        node.get_logger().warn(f'state: {out.reanchored}')
+    if out.gap:
+        health.count('state_gaps')
+    return out
 
 
 def make_force(t_ns: int, force_up: float, frame_id: str,
@@ -135,12 +114,18 @@ def make_force(t_ns: int, force_up: float, frame_id: str,
     return msg
 
 
-def parse_force(msg: WrenchStamped) -> tuple:
-    """Parse a WrenchStamped into (t_ns, force N up); RejectedMessage if non-finite."""
-    fz = msg.wrench.force.z
-    if not _finite(fz):
-        raise RejectedMessage('non-finite force')
-    return stamp_to_ns(msg.header.stamp), float(fz)
+def parse_force(msg: WrenchStamped, limit: float = THRUST_LIMIT) -> tuple:
+    """
+    Parse a WrenchStamped into (t_ns, force N up).
+
+    RejectedMessage if the force is not finite within +-``limit`` N or the stamp
+    is zero or negative.
+    """
+    t_ns = stamp_to_ns(msg.header.stamp)
+    reason = check_value('force', msg.wrench.force.z, limit) or check_stamp(t_ns, 0, 0)
+    if reason:
+        raise RejectedMessage(reason)
+    return t_ns, float(msg.wrench.force.z)
 
 
 def make_time_reference(t_ns: int, ref_ns: int, source: str) -> TimeReference:

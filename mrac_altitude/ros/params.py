@@ -3,19 +3,31 @@ Parameter declaration helpers shared by the nodes.
 
 Every parameter is declared with a ParameterDescriptor (description, range,
 read_only) and a typed default, so rclpy checks types and ranges itself; the
-nodes validate cross-parameter rules in their on-set callbacks.
+nodes validate cross-parameter rules in their on-set callbacks (validation only,
+with the public checks of core.design) and apply accepted values in their
+post-set callbacks.  A value refused at start-up (a ``-p`` override of the
+wrong type, out of range, or failing a design check) raises ParameterError,
+which the nodes turn into one line and exit code 2.
 """
 
 from typing import Optional, Sequence
 
 import numpy as np
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rclpy.exceptions import ParameterException
 from rclpy.node import Node
 
 from .paths import share_file
-from ..core.design import (Design, DesignError, make_design, THESIS_BASELINE_GAINS,
-                           THESIS_BASELINE_POLES, THESIS_K1, THESIS_LYAPUNOV_Q,
-                           THESIS_NOMINAL_MASS, THESIS_OBSERVER_GAIN, THESIS_OBSERVER_POLES)
+from ..core.design import (check_poles, check_rate, check_values, Design, DesignError,
+                           make_design, THESIS_BASELINE_GAINS, THESIS_BASELINE_POLES, THESIS_K1,
+                           THESIS_LYAPUNOV_Q, THESIS_NOMINAL_MASS, THESIS_OBSERVER_GAIN,
+                           THESIS_OBSERVER_POLES)
+from ..core.intake import ALTITUDE_LIMIT, IntakeLimits, VERTICAL_SPEED_LIMIT
+from ..core.units import seconds_to_ns
+
+
+class ParameterError(ValueError):
+    """A parameter value refused; the message names the parameter (one line)."""
 
 
 def declare(node: Node, name: str, default, description: str, *,
@@ -30,7 +42,15 @@ def declare(node: Node, name: str, default, description: str, *,
     if int_range is not None:
         desc.integer_range = [IntegerRange(from_value=int(int_range[0]),
                                            to_value=int(int_range[1]), step=1)]
-    return node.declare_parameter(name, default, desc).value
+    try:
+        return node.declare_parameter(name, default, desc).value
+    except ParameterException as exc:
+        # rclpy's text ends in ': <name>'; one line that names the parameter instead.
+        text = ' '.join(str(exc).split())
+        suffix = f': {name}'
+        raise ParameterError(f"parameter '{name}': "
+                             f'{text[:-len(suffix)] if text.endswith(suffix) else text}'
+                             ) from None
 
 
 def _flat(values) -> list:
@@ -74,13 +94,18 @@ def declare_design(node: Node, with_observer: bool, with_baseline: bool) -> None
                 constraints='3 values')
 
 
-def design_from(values: dict) -> Design:
+def design_from(values: dict, rate_hz: Optional[float] = None) -> Design:
     """
     Build (and so validate) a design from parameter values.
 
     Raises DesignError (a ValueError) naming the parameter or the failed design
-    check: an unknown observer_design or baseline_design, a matrix without 4
-    values, or any refusal of ``core.design.make_design``.
+    check: an unknown observer_design or baseline_design, a value of the wrong
+    size or not finite, or any refusal of ``core.design.make_design``.  Every
+    design value present is checked, also one the chosen mode leaves unused
+    (``gains`` while poles are placed, ``observer_poles`` while L is given), so
+    a later switch of mode cannot meet a broken value.  With ``rate_hz`` (the
+    running sample rate) the design is also checked against it
+    (core.design.check_rate).
     """
     observer = values.get('observer_design', 'gain')
     baseline = values.get('baseline_design', 'poles')
@@ -88,21 +113,55 @@ def design_from(values: dict) -> Design:
         raise DesignError(f"observer_design must be 'gain' or 'poles', got {observer!r}")
     if baseline not in ('poles', 'gains'):
         raise DesignError(f"baseline_design must be 'poles' or 'gains', got {baseline!r}")
+    checks = {'k1': (check_values, 2), 'observer_gain': (check_values, 4),
+              'observer_poles': (check_poles, 2), 'lyapunov_q': (check_values, 4),
+              'poles': (check_poles, 3), 'gains': (check_values, 3)}
+    checked = {name: check(name, values[name], count)
+               for name, (check, count) in checks.items() if name in values}
 
-    def matrix(name: str, default) -> Optional[list]:
-        flat = list(values.get(name, default))
-        if len(flat) != 4:
-            raise DesignError(f'{name} must have 4 values (row-major 2x2), got {len(flat)}')
-        return [flat[0:2], flat[2:4]]
+    def matrix(name: str, default) -> list:
+        flat = checked.get(name, default)
+        return [list(flat[0:2]), list(flat[2:4])]
 
-    return make_design(
-        nominal_mass=values['nominal_mass'], k1=list(values['k1']),
+    design = make_design(
+        nominal_mass=values['nominal_mass'], k1=list(checked['k1']),
         observer_gain=(matrix('observer_gain', _flat(THESIS_OBSERVER_GAIN))
                        if observer == 'gain' else None),
-        observer_poles=list(values['observer_poles']) if observer == 'poles' else None,
+        observer_poles=list(checked['observer_poles']) if observer == 'poles' else None,
         lyapunov_q=matrix('lyapunov_q', _flat(THESIS_LYAPUNOV_Q)),
-        baseline_poles=list(values.get('poles', THESIS_BASELINE_POLES)),
-        baseline_gains=list(values['gains']) if baseline == 'gains' else None)
+        baseline_poles=list(checked.get('poles', THESIS_BASELINE_POLES)),
+        baseline_gains=list(checked['gains']) if baseline == 'gains' else None)
+    if rate_hz is not None:
+        check_rate(design, rate_hz)
+    return design
+
+
+INTAKE_PARAMETERS = ('max_future', 'state_timeout', 'altitude_limit', 'vertical_speed_limit',
+                     'use_sim_time')
+"""Parameters of a controller's StateIntake (``state_timeout`` is declared by each node;
+``use_sim_time``, rclpy's own, selects strict order: a simulator waits for every answer, so
+its stream never drops a sample and a jump ahead is held back as a possible outlier)."""
+
+
+def declare_intake(node: Node) -> None:
+    """Declare the stamp and plausibility parameters of a controller's inputs."""
+    declare(node, 'max_future', 0.5,
+            'Reject messages stamped more than this (s) ahead of the node clock',
+            float_range=(0.0, 3600.0))
+    declare(node, 'altitude_limit', ALTITUDE_LIMIT,
+            'Reject state and setpoint altitudes beyond +- this (m)',
+            float_range=(1.0, 1.0e6))
+    declare(node, 'vertical_speed_limit', VERTICAL_SPEED_LIMIT,
+            'Reject state vertical speeds beyond +- this (m/s)', float_range=(0.1, 1.0e4))
+
+
+def intake_limits(values: dict) -> IntakeLimits:
+    """Return the IntakeLimits of parameter values (s and m as declared)."""
+    return IntakeLimits(max_future_ns=seconds_to_ns(values['max_future']),
+                        gap_ns=seconds_to_ns(values['state_timeout']),
+                        altitude=values['altitude_limit'],
+                        vertical_speed=values['vertical_speed_limit'],
+                        hold_jumps=bool(values.get('use_sim_time', False)))
 
 
 def current_values(node: Node, names: Sequence[str]) -> dict:

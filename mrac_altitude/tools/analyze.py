@@ -10,7 +10,10 @@ writes DIR/metrics.json, DIR/report.md and the figures.  Exit code 2 when an
 input cannot be used (the message lists what a bag holds).  A bag whose
 recording was never closed (recorder killed) is refused with the ``recover``
 command to run; with ``--recover`` it is recovered into DIR/recovered/ (the
-original is only read) and that copy is analysed.
+original is only read) and that copy is analysed.  Exit code 2 also when
+labels repeat, or when DIR holds files this package did not write
+(io/outputs.py: DIR must be new, empty or hold only earlier output); 1 when
+the output could not be written.  One line per problem on stderr, no traceback.
 """
 
 import argparse
@@ -23,6 +26,7 @@ from typing import Dict, List, Optional, Sequence, Tuple
 from ..core.analysis import analyse_flight
 from ..io.bags import BagError, BagNeedsRecovery, load_flight
 from ..io.csvlog import CsvFormatError, read_csv
+from ..io.outputs import check_output_dir, claim, open_output_dir, OutputError
 from ..io.recovery import recover_bag, RecoveryError
 from ..ros.topics import SETPOINT, THRUST_BASELINE
 
@@ -107,8 +111,14 @@ def table_rows(flights: Sequence[Tuple[str, List[Dict]]]) -> Tuple[List[str], Li
     def nth(events: str, j: int):
         """Cell getter for field ``key`` of the j-th entry of a segment's ``events``."""
         def field(key, scale=1.0, fmt='.3f'):
-            return lambda s: (_num(s[events][j][key], scale, fmt)
-                              if j < len(s[events]) else '')
+            def get(s):
+                if j >= len(s[events]):
+                    return ''
+                event = s[events][j]
+                if event.get('too_short') and event[key] is None:
+                    return 'n/a'
+                return _num(event[key], scale, fmt)
+            return get
         return field
 
     n_sp = max((len(s['setpoint_steps']) for _, s in columns), default=0)
@@ -173,43 +183,12 @@ def _labels(inputs: Sequence[Path], given: Optional[Sequence[str]]) -> List[str]
     return [n if names.count(n) == 1 else f'{n} [{i + 1}]' for i, n in enumerate(names)]
 
 
-def main(args: Optional[List[str]] = None) -> int:
-    """Run the analyser; returns the process exit code."""
-    ns = build_parser().parse_args(args)
-    if ns.labels is not None and len(ns.labels) != len(ns.inputs):
-        print(f'analyze: error: {len(ns.labels)} labels for {len(ns.inputs)} inputs',
-              file=sys.stderr)
-        return 2
-    labels = _labels(ns.inputs, ns.labels)
-    flights = {}
-    kinds = {}
-    errors = []
-    for label, path in zip(labels, ns.inputs):
-        try:
-            kinds[label], flights[label] = load_input(path)
-        except BagNeedsRecovery as exc:
-            if not ns.recover:
-                errors.append(str(exc))
-                continue
-            try:
-                kinds[label], flights[label] = load_recovered(path, ns.out / 'recovered')
-            except (BagError, RecoveryError, OSError) as exc2:
-                errors.append(f'{path}: recovery failed: {exc2}')
-        except (BagError, CsvFormatError) as exc:
-            errors.append(str(exc))
-    if errors:
-        for e in errors:
-            print(f'analyze: error: {e}', file=sys.stderr)
-        return 2
-
-    results = [(label, analyse_flight(cols, ns.disturbance_times))
-               for label, cols in flights.items()]
-    header, rows = table_rows(results)
-    print(format_text(header, rows))
-
+def _write_outputs(ns, labels, kinds, flights, results, header, rows) -> list:
+    """Write metrics.json, report.md and the figures into the checked --out; figure paths."""
     from . import plots
-    out = ns.out
-    out.mkdir(parents=True, exist_ok=True)
+    out = open_output_dir(ns.out)
+    claim(out, 'metrics.json', 'report.md', 'overview.png',
+          *(f'fig_{name}.png' for name in plots.PANELS))
     figures = plots.thesis_figures(flights, out)
     figures.append(plots.overview_figure(flights, out / 'overview.png'))
     doc = {
@@ -226,6 +205,64 @@ def main(args: Optional[List[str]] = None) -> int:
           '## Figures', '']
     md += [f'![{p.stem}]({p.name})\n' for p in figures]
     (out / 'report.md').write_text('\n'.join(md))
+    return figures
+
+
+def main(args: Optional[List[str]] = None) -> int:
+    """Run the analyser; returns the process exit code."""
+    ns = build_parser().parse_args(args)
+    if ns.labels is not None and len(ns.labels) != len(ns.inputs):
+        print(f'analyze: error: {len(ns.labels)} labels for {len(ns.inputs)} inputs',
+              file=sys.stderr)
+        return 2
+    labels = _labels(ns.inputs, ns.labels)
+    repeated = sorted({label for label in labels if labels.count(label) > 1})
+    if repeated:
+        print(f'analyze: error: label(s) {", ".join(repeated)} given to more than one input; '
+              'each flight needs its own label', file=sys.stderr)
+        return 2
+    try:
+        check_output_dir(ns.out)
+    except OutputError as exc:
+        print(f'analyze: error: --out {exc}', file=sys.stderr)
+        return 2
+    flights = {}
+    kinds = {}
+    errors = []
+    for label, path in zip(labels, ns.inputs):
+        try:
+            kinds[label], flights[label] = load_input(path)
+        except BagNeedsRecovery as exc:
+            if not ns.recover:
+                errors.append(str(exc))
+                continue
+            try:
+                claim(open_output_dir(ns.out), 'recovered')     # ours: io/outputs.py rule
+                kinds[label], flights[label] = load_recovered(path, ns.out / 'recovered')
+            except (BagError, RecoveryError, OSError) as exc2:
+                errors.append(f'{path}: recovery failed: {exc2}')
+        except (BagError, CsvFormatError) as exc:
+            errors.append(str(exc))
+    if errors:
+        for e in errors:
+            print(f'analyze: error: {e}', file=sys.stderr)
+        return 2
+
+    results = [(label, analyse_flight(cols, ns.disturbance_times))
+               for label, cols in flights.items()]
+    header, rows = table_rows(results)
+    print(format_text(header, rows))
+
+    try:
+        figures = _write_outputs(ns, labels, kinds, flights, results, header, rows)
+    except OutputError as exc:
+        print(f'analyze: error: --out {exc}', file=sys.stderr)
+        return 2
+    except OSError as exc:
+        print(f'analyze: error: could not write {exc.filename or ns.out}: '
+              f'{exc.strerror or exc}', file=sys.stderr)
+        return 1
+    out = ns.out
     print(f'wrote {out / "metrics.json"}, {out / "report.md"} and {len(figures)} figures')
     return 0
 

@@ -19,7 +19,6 @@ cannot show (the switch itself is covered by the tests and by
 import argparse
 import os
 from pathlib import Path
-import shutil
 import sys
 import time
 from typing import List, Optional
@@ -27,6 +26,7 @@ from typing import List, Optional
 from . import analyze, bringup
 from ..core.scenario import load_scenario, ScenarioError
 from ..io.bags import summarise
+from ..io.outputs import check_output_dir, claim, open_output_dir, OutputError
 from ..ros import topics
 from ..ros.paths import share_file
 
@@ -68,18 +68,20 @@ def main(args: Optional[List[str]] = None) -> int:
                    help='one process per node instead of the composed loop')
     ns = p.parse_args(args)
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-    if ns.out.exists():
-        print(f'demo: replacing the previous {ns.out}/', file=sys.stderr)
-        shutil.rmtree(ns.out)
-    ns.out.mkdir(parents=True)
+    # Every check before anything is written: OUT must be new, empty or hold only
+    # an earlier demo's output (its marker lists it); only that output is replaced.
     try:
         samples = load_scenario(ns.scenario).num_samples
-    except ScenarioError as exc:
-        print(f'demo: bad scenario: {exc}', file=sys.stderr)
+        check_output_dir(ns.out)
+    except (ScenarioError, OutputError) as exc:
+        print(f'demo: error: {exc}', file=sys.stderr)
         return 2
+    if ns.out.exists() and any(ns.out.iterdir()):
+        print(f'demo: replacing the previous demo output in {ns.out}/', file=sys.stderr)
+    open_output_dir(ns.out, clean=True)
     bags = []
     for mode in ('off', 'on'):
-        bag = ns.out / f'bag_adaptation_{mode}'
+        bag, = claim(ns.out, f'bag_adaptation_{mode}')
         layout = 'separate processes' if ns.separate else 'composed'
         print(f'demo: flying {ns.scenario} with adaptation {mode} (lockstep, {layout}, '
               f'recording {bag})', file=sys.stderr, flush=True)

@@ -4,7 +4,10 @@ Offline simulator command: a scenario in closed loop, to CSV and an optional plo
     python -m mrac_altitude.simulate SCENARIO.yaml --csv OUT.csv \
         [--adaptation on|off] [--plot OUT.png]
 
-Also ``ros2 run mrac_altitude simulate ...``.  Exit code 2 on a bad scenario.
+Also ``ros2 run mrac_altitude simulate ...``.  Exit code 2 on bad input (a bad
+scenario, too many samples to hold in memory, an output path that cannot be
+used: an existing file is not overwritten without ``--force``), 1 when an
+output could not be written; one line on stderr, no traceback.
 """
 
 import argparse
@@ -18,6 +21,11 @@ from ..core.frames import simulation_to_enu
 from ..core.scenario import load_scenario, ScenarioError
 from ..core.simulation import LoopConfig, simulate
 from ..io.csvlog import write_csv
+from ..io.outputs import check_output_file, OutputError
+
+MAX_SAMPLES = 2_000_000
+"""Most samples one run holds in memory (about 0.5 kB each with the CSV columns)."""
+MAX_SUBSTEPS = 1000
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -28,7 +36,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--adaptation', choices=('on', 'off'),
                    help="override the scenario's 'adaptation'")
     p.add_argument('--plot', type=Path, help='write an overview PNG')
-    p.add_argument('--substeps', type=int, default=4, help='RK4 substeps per sample')
+    p.add_argument('--substeps', type=int, default=4,
+                   help=f'RK4 substeps per sample (1..{MAX_SUBSTEPS})')
+    p.add_argument('--force', action='store_true',
+                   help='overwrite existing --csv / --plot files')
     return p
 
 
@@ -42,27 +53,46 @@ def summary_line(label: str, cols: dict) -> str:
             f'RMS(altitude - reference) {1000 * ref:.2f} mm')
 
 
+def _error(text: str, code: int = 2) -> int:
+    print(f'simulate: error: {text}', file=sys.stderr)
+    return code
+
+
 def main(args: Optional[List[str]] = None) -> int:
     """Run the simulator; returns the process exit code."""
     ns = build_parser().parse_args(args)
+    if not 1 <= ns.substeps <= MAX_SUBSTEPS:
+        return _error(f'--substeps must be within 1..{MAX_SUBSTEPS}, got {ns.substeps}')
     try:
         scenario = load_scenario(ns.scenario)
-    except ScenarioError as exc:
-        print(f'simulate: error: {exc}', file=sys.stderr)
-        return 2
-    if ns.substeps < 1:
-        print('simulate: error: --substeps must be >= 1', file=sys.stderr)
-        return 2
+        for out in [ns.csv] + ([ns.plot] if ns.plot else []):
+            check_output_file(out, ns.force)
+    except (ScenarioError, OutputError) as exc:
+        return _error(str(exc))
+    if ns.plot and ns.plot.resolve() == ns.csv.resolve():
+        return _error('--csv and --plot name the same file')
+    needed = scenario.duration * scenario.rate_hz + 1.0       # float: may exceed any int64
+    if needed > MAX_SAMPLES:
+        count = scenario.num_samples if needed < 1e18 else f'{needed:.3g}'
+        return _error(f'{ns.scenario}: duration {scenario.duration:g} s at '
+                      f'{scenario.rate_hz:g} Hz needs {count} samples; '
+                      f'one run holds at most {MAX_SAMPLES} (shorten duration or lower rate_hz)')
     if ns.adaptation is not None:
         scenario = dataclasses.replace(scenario, adaptation=ns.adaptation == 'on')
-    result = simulate(scenario, loop=LoopConfig(substeps=ns.substeps))
+    try:
+        result = simulate(scenario, loop=LoopConfig(substeps=ns.substeps))
+    except MemoryError:
+        return _error(f'not enough memory for {scenario.num_samples} samples', 1)
     cols = simulation_to_enu(result)
-    write_csv(cols, ns.csv)
     label = 'adaptation on' if result.adaptation_enabled.any() else 'adaptation off'
-    if ns.plot:
-        from .plots import overview_figure
-        ns.plot.parent.mkdir(parents=True, exist_ok=True)
-        overview_figure({label: cols}, ns.plot)
+    try:
+        write_csv(cols, ns.csv)
+        if ns.plot:
+            from .plots import overview_figure
+            ns.plot.parent.mkdir(parents=True, exist_ok=True)
+            overview_figure({label: cols}, ns.plot)
+    except OSError as exc:
+        return _error(f'could not write {exc.filename or ns.csv}: {exc.strerror or exc}', 1)
     print(f'wrote {ns.csv} ({len(result.t)} samples at {scenario.rate_hz:g} Hz)')
     print(summary_line(label, cols))
     return 0

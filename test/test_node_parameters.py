@@ -1,0 +1,96 @@
+"""
+Node start-up and live parameters: bad values give one line and exit 2, or a refusal.
+
+Covers issue 11 item 2 (every node: NodeStartError, one line, exit 2 for bad input)
+and issue 12 item 3 (values that would wreck the loop are refused, also while unused).
+"""
+
+import subprocess
+import sys
+
+from mrac_altitude.core.units import seconds_to_ns
+from mrac_altitude.ros import messages as msgs, qos, topics
+from nav_msgs.msg import Odometry
+import pytest
+from ros_harness import new_domain, PARAMS, Probe, Processes, ros_env
+
+
+@pytest.mark.parametrize('module, override, words', [
+    ('augmenter_node', 'gamma:=[-1.0, 1.0, 1.0, 1.0, 1.0]', 'gamma values must lie'),
+    ('augmenter_node', 'gamma:=[1.0e+308, 1.0, 1.0, 1.0, 1.0]', 'gamma values must lie'),
+    ('augmenter_node', 'observer_poles:=[.nan, .nan]', 'observer_poles must be finite'),
+    ('augmenter_node', 'max_future:=-1.0', "parameter 'max_future'"),
+    ('baseline_node', 'gains:=[1.0]', 'gains must have 3 values'),
+    ('baseline_node', 'poles:=[-100000.0, -200000.0, -300000.0]', 'too fast'),
+    ('baseline_node', 'state_timeout:=abc', "parameter 'state_timeout'"),
+    ('plant_node', 'rate_hz:=0.0', "parameter 'rate_hz'"),
+    ('plant_node', 'scenario:=NOT_UTF8', 'not UTF-8'),
+])
+def test_a_bad_start_up_override_gives_one_line_and_exit_2(tmp_path, module, override,
+                                                           words):
+    bad = tmp_path / 'latin1.yaml'
+    bad.write_bytes(b'duration: 1.0  # \xe9\n')
+    override = override.replace('NOT_UTF8', str(bad))
+    done = subprocess.run([sys.executable, '-m', f'mrac_altitude.{module}', '--ros-args',
+                           '--params-file', PARAMS, '-p', override],
+                          env=ros_env(new_domain()), capture_output=True, text=True,
+                          timeout=60, start_new_session=True)
+    out = done.stdout + done.stderr
+    assert done.returncode == 2, out
+    assert 'Traceback' not in out and words in out, out
+    assert len([line for line in out.splitlines() if line.strip()]) == 1, out
+
+
+@pytest.fixture
+def nodes(tmp_path):
+    """Yield the two controllers and a probe on a fresh domain; all ended afterwards."""
+    domain = new_domain()
+    procs = Processes(domain, tmp_path)
+    probe = Probe(domain)
+    procs.start('baseline_node')
+    procs.start('augmenter_node')
+    yield procs, probe
+    probe.close()
+    procs.close()
+
+
+WAIT = 60.0
+"""Bounded wait for a node's parameter service (a loaded machine starts Python slowly)."""
+
+
+def refused(probe, node: str, values: dict) -> str:
+    results = probe.set_parameters(node, values, timeout=WAIT)
+    assert not all(r.successful for r in results), values
+    return ' '.join(r.reason for r in results)
+
+
+def test_live_values_that_would_wreck_the_loop_are_refused(nodes):
+    procs, probe = nodes
+    assert 'gamma values must lie' in refused(probe, '/augmenter', {'gamma': [1.0e308] * 5})
+    # [] arrives as an empty byte array: rclpy refuses its type; the rest our checks.
+    refused(probe, '/augmenter', {'observer_poles': []})
+    refused(probe, '/baseline', {'gains': []})
+    for value in ([float('nan')] * 2, [-1.0] * 100000):
+        assert 'observer_poles' in refused(probe, '/augmenter', {'observer_poles': value})
+        assert 'gains' in refused(probe, '/baseline', {'gains': value})
+    # Unknown rate: poles no supported rate can take are refused at once.
+    assert 'too fast for 10000 Hz' in refused(
+        probe, '/baseline', {'poles': [-1.0e5, -2.0e5, -3.0e5]})
+    # Once samples arrive at 250 Hz, poles too fast for 250 Hz are refused.
+    pub = probe.node.create_publisher(Odometry, topics.STATE, qos.LOOP_QOS)
+    assert probe.spin_until(lambda: pub.get_subscription_count() >= 2, WAIT)
+    t0 = probe.node.get_clock().now().nanoseconds
+    for k in range(5):
+        pub.publish(msgs.make_state(t0 + k * seconds_to_ns(0.004), 0.0, 0.0))
+        probe.spin_for(0.05)
+    probe.spin_for(0.5)
+    assert 'too fast for 250 Hz' in refused(probe, '/baseline',
+                                            {'poles': [-300.0, -400.0, -500.0]})
+    assert 'too fast for 250 Hz' in refused(probe, '/augmenter', {
+        'observer_design': 'poles', 'observer_poles': [-40.0, -5000.0]})
+    # The running values stay, and a good change is still taken.
+    assert probe.get_parameters('/augmenter', ['gamma'], WAIT) == [[1.0e4] * 5]
+    assert probe.get_parameters('/baseline', ['poles'], WAIT) == [[-5.0, -10.0, -20.0]]
+    assert all(r.successful for r in probe.set_parameters(
+        '/baseline', {'poles': [-4.0, -8.0, -16.0]}, WAIT))
+    assert probe.get_parameters('/baseline', ['poles'], WAIT) == [[-4.0, -8.0, -16.0]]
