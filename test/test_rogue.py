@@ -149,9 +149,10 @@ def peak_after(flight: dict, t_step: float) -> float:
 def test_real_time_flight_with_a_rogue_keeps_its_peak_deviation(graph):
     # The clean and the attacked loop fly at once, side by side in two namespaces, so
     # both meet the same machine load (real time on a shared machine varies run to run).
+    # The step comes late enough that the timing guard has engaged u_a in both.
     procs, probe, tmp = graph
     path = tmp / 'rogue_rt.yaml'
-    path.write_text(SCENARIO.format(duration=5.0, rate=50.0, step=3.0))
+    path.write_text(SCENARIO.format(duration=6.5, rate=50.0, step=4.5))
     rogue = Rogue(probe, '/attacked')
     states = {ns: probe.record(Odometry, f'{ns}/state', qos.LOOP_QOS)
               for ns in ('/clean', '/attacked')}
@@ -165,8 +166,8 @@ def test_real_time_flight_with_a_rogue_keeps_its_peak_deviation(graph):
     probe.spin_for(1.5)
     flights = {ns: by_stamp(states[ns], rogue.stamps) for ns in states}
     assert all(len(f) == n for f in flights.values()), {k: len(f) for k, f in flights.items()}
-    peak_clean = peak_after(flights['/clean'], 3.0)
-    peak_rogue = peak_after(flights['/attacked'], 3.0)
+    peak_clean = peak_after(flights['/clean'], 4.5)
+    peak_rogue = peak_after(flights['/attacked'], 4.5)
     print(f'peak deviation after the step: clean {1000 * peak_clean:.2f} mm, with the rogue '
           f'{1000 * peak_rogue:.2f} mm')
     assert peak_clean > 0.02, peak_clean        # the step did push the vehicle
