@@ -26,6 +26,7 @@ import sys
 import time
 from typing import Dict, List, Optional
 
+from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy)
@@ -39,7 +40,6 @@ from std_msgs.msg import Bool
 from .main import EXIT_BAD_INPUT, EXIT_COULD_NOT_START, NodeStartError, run
 from ..core.units import NS_PER_S
 from ..io.bag_writer import BagWriteError, DurableWriter
-from ..ros.params import declare
 from ..ros.qos import LATCHED_QOS, LOOP_QOS, TOPIC_QOS
 from ..ros.topics import RECORDER_READY, TOPIC_TYPES
 
@@ -98,18 +98,25 @@ class RecorderNode(Node):
     def __init__(self, **kwargs) -> None:
         """Declare the parameters, open the bag and subscribe to the known topics."""
         super().__init__('recorder', **kwargs)
-        output = declare(self, 'output', '', 'bag folder to create (default: '
-                         'rosbag2_<date-time> in the current directory); an existing path '
-                         'is refused', read_only=True)
-        storage = declare(self, 'storage', 'mcap', "storage format: 'mcap' or 'sqlite3'",
-                          read_only=True, constraints="'mcap' or 'sqlite3'")
-        topics = declare(self, 'topics', list(TOPIC_TYPES), 'topics to record, resolved in '
-                         'the node namespace; types of topics outside the interface come '
-                         'from the graph', read_only=True)
-        self.flush_period = declare(
-            self, 'flush_period', FLUSH_PERIOD_S, 'sync the bag (MCAP chunk closed and '
-            'fsync-ed, SQLite3 commit) and refresh metadata.yaml this often (s, wall time): '
-            'the most a crash loses', read_only=True, float_range=(0.05, 1.0))
+        # ParameterDescriptor directly rather than ros.params.declare, which imports
+        # the design (scipy): seconds of start-up a recorder must not spend.
+        output = self.declare_parameter('output', '', ParameterDescriptor(
+            description='bag folder to create (default: rosbag2_<date-time> in the current '
+                        'directory); an existing path is refused', read_only=True)).value
+        storage = self.declare_parameter('storage', 'mcap', ParameterDescriptor(
+            description="storage format: 'mcap' or 'sqlite3'", read_only=True,
+            additional_constraints="'mcap' or 'sqlite3'")).value
+        topics = self.declare_parameter('topics', list(TOPIC_TYPES), ParameterDescriptor(
+            description='topics to record, resolved in the node namespace; types of '
+                        'topics outside the interface come from the graph',
+            read_only=True)).value
+        flush = ParameterDescriptor(
+            description='sync the bag (MCAP chunk closed and fsync-ed, SQLite3 commit) and '
+                        'refresh metadata.yaml this often (s, wall time): the most a crash '
+                        'loses', read_only=True,
+            floating_point_range=[FloatingPointRange(from_value=0.05, to_value=1.0, step=0.0)])
+        self.flush_period = self.declare_parameter('flush_period', FLUSH_PERIOD_S,
+                                                   flush).value
         if storage not in STORAGES:
             raise RecorderError(f"storage '{storage}' is not one of {', '.join(STORAGES)}",
                                 EXIT_BAD_INPUT)
