@@ -166,6 +166,7 @@ def test_sigterm_mid_stream_leaves_a_readable_bag(procs, pub, domain, tmp_path):
     p = pub.node.create_publisher(type(msgs.make_state(1, 0.0, 0.0)), 'state',
                                   qos.LOOP_QOS)
     assert pub.spin_until(lambda: p.get_subscription_count() > 0)
+    pub.spin_for(1.0)           # the recorder's side of the match completes too (slow machines)
     k = 0
     end = time.monotonic() + 1.0
     while time.monotonic() < end:                        # publishing while it stops
