@@ -70,11 +70,11 @@ def test_bringup_says_when_the_timeout_fired(tmp_path):
 
 
 @pytest.mark.parametrize('module, args, text', [
-    ('baseline_node', ['-p', 'poles:=[-5.0, -5.0, -5.0]'], 'bad parameter'),
+    ('baseline_node', ['-p', 'poles:=[-5.0, -5.0, -5.0]'], 'baseline_poles must be distinct'),
     ('augmenter_node', ['-p', 'gamma:=[1.0]'], 'bad parameter: gamma'),
     ('plant_node', ['-p', 'thrust_min:=10.0', '-p', 'thrust_max:=5.0'], 'thrust_min'),
     ('plant_node', ['-p', 'scenario:=/nonexistent.yaml'], 'bad scenario'),
-    ('nodes.loop', ['-p', 'poles:=[-5.0, -5.0, -5.0]'], 'bad parameter'),
+    ('nodes.loop', ['-p', 'poles:=[-5.0, -5.0, -5.0]'], 'baseline_poles must be distinct'),
 ])
 def test_a_node_refused_at_start_says_why_in_one_line_and_exits_2(tmp_path, module, args, text):
     procs = Processes(new_domain(), tmp_path)

@@ -223,6 +223,17 @@ class MracObaAugmenter:
             self._reset_pending = False
         self.enabled = enabled
 
+    def cut_authority(self) -> None:
+        """
+        Drop the authority to 0 at once (no fade), keeping the switch as it is.
+
+        For an interruption the plant has already bridged without u_a (a gap in
+        the samples longer than the plant's u_a timeout, a link cut): fading out
+        from full authority would re-apply most of u_a on the first sample after
+        the gap, a jump of the size of u_a; from 0, an enabled term fades back in.
+        """
+        self.authority = 0.0
+
     def set_frozen(self, frozen: bool) -> None:
         """Hold the weights (True) or let them adapt again (False); u_a stays applied."""
         self.frozen = bool(frozen)

@@ -41,6 +41,7 @@ from ..core.design import check_gamma, check_rate, DesignError, MAX_SAMPLE_RATE_
 from ..core.frames import (force_up_to_ned, ned_to_force_up, state_enu_to_ned,
                            state_ned_to_enu)
 from ..core.intake import check_stamp, SampleKind, StateIntake
+from ..core.margins import robust_report
 from ..core.supervisor import (applied_lag, delay_margin_of, finite_weights, GuardConfig,
                                NEVER_APPLIED, PeriodStats, TimingGuard)
 from ..core.units import ns_to_seconds
@@ -145,7 +146,11 @@ class AugmenterNode(Node):
         self.create_timer(p('diagnostics_period').value, self._report)
         self._start_warm(warm)
         self.pub_enabled.publish(msgs.make_bool(self.user_enabled))
-        self.get_logger().info('augmenter ready\n' + self.augmenter.design.report())
+        # The delay margins take seconds to compute: the guard's worker logs them later.
+        self.get_logger().info('augmenter ready\n' + self.augmenter.design.report() + '\n'
+                               + robust_report(self.augmenter.design, MAX_SAMPLE_RATE_HZ,
+                                               self.augmenter.gamma, self.augmenter.robust,
+                                               with_margins=False))
 
     def _declare_guard_parameters(self) -> None:
         """Parameters of bumpless switching, the timing guard and the warm start."""
@@ -566,14 +571,19 @@ class AugmenterNode(Node):
               restart: bool = False) -> None:
         last = self.last_done_ns
         dt = 0.0 if last is None else ns_to_seconds(t_ns - last)
-        if restart or dt < 0.0:
-            # The intake flagged a gap or a re-anchor: restart the observer, integrate nothing.
+        gap = last is not None and dt > self.get_parameter('state_timeout').value
+        if gap:
+            # The plant flew without u_a meanwhile (its u_a timeout is shorter): u_a
+            # restarts from 0 authority and fades in once the guard re-engages.
+            self.health.count('state_gaps')
+            self._interrupt_guard(t_ns, f'no state sample for {dt:.3f} s')
+            if not self.lockstep_inputs:
+                self.augmenter.cut_authority()
+        if restart or gap or dt < 0.0:
+            # A gap or a re-anchor: restart the observer at y (weights kept), integrate
+            # nothing over the interval.
             self.augmenter.reset()
             last, dt = None, 0.0
-        if last is not None and dt > self.get_parameter('state_timeout').value:
-            self.health.count('state_gaps')
-            self.augmenter.reset()      # restart the observer at y; weights kept
-            self._interrupt_guard(t_ns, f'no state sample for {dt:.3f} s')
         self._observe_age(t_ns, dt)
         out = self._core_step(t_ns, last, altitude, speed, thrust_baseline_up, dt)
         if out.fault:

@@ -415,6 +415,14 @@ class PlantNode(Node):
             t_ns, applied.baseline_stamp_ns or 0, source))
         return thrust
 
+    def _wait_delivered(self, timeout_s: float = 2.0) -> None:
+        """Before exiting, wait (bounded) until every reader has the last samples."""
+        for pub in (self.pub_state, self.pub_total, self.pub_applied, self.pub_mass,
+                    self.pub_dist):
+            if not pub.wait_for_all_acked(Duration(seconds=timeout_s)):
+                self.get_logger().warn(f'{pub.topic_name}: not every reader acknowledged '
+                                       f'the last samples within {timeout_s:g} s')
+
     def _step(self) -> None:
         """Integrate from sample k to k+1 and publish sample k+1 (or finish)."""
         t_ns = self._sample_ns(self.k)
@@ -428,6 +436,7 @@ class PlantNode(Node):
                         f'{time.monotonic() - self.start_wait.started_at:.3f} s of wall time; '
                         f'answers late (not in within one period) at {late} of {steps} steps '
                         f'({100.0 * late / steps:.2f} %)')
+                    self._wait_delivered()
                 finish(self, 0)
                 return
         thrust = self._applied_thrust_ned(t_ns)

@@ -40,9 +40,33 @@ TOPIC_QOS = {
 }
 
 
+PUBLISHER_HISTORY = 1000
+"""
+Writer history (samples) of every volatile publisher of the loop.
+
+A reliable KEEP_LAST writer keeps only ``depth`` samples for a reader that has
+not acknowledged them yet: with depth 10, a recorder that stalls for 10
+samples (an fsync, a garbage collection; at 1 kHz in lockstep that is a few
+milliseconds) loses messages.  The writer's depth does not take part in QoS
+matching and does not slow the writer, so publishers keep 1000 while the
+controllers' subscriptions keep their small queues.  Latched (transient-local)
+topics keep depth 1: a late joiner gets only the latest value.
+"""
+
+
+def publisher_qos(qos: QoSProfile) -> QoSProfile:
+    """Return ``qos`` with a PUBLISHER_HISTORY-deep history unless it is latched."""
+    if qos.durability == DurabilityPolicy.TRANSIENT_LOCAL or qos.depth >= PUBLISHER_HISTORY:
+        return qos
+    return QoSProfile(history=qos.history, depth=PUBLISHER_HISTORY,
+                      reliability=qos.reliability, durability=qos.durability)
+
+
 def quiet_publisher(node, msg_type, topic: str, qos: QoSProfile):
     """
     Create a publisher without rclpy's default QoS event handlers.
+
+    Its history is deepened by ``publisher_qos`` (a slow reader loses nothing).
 
     rclpy gives every publisher and subscription incompatible-QoS/type event
     handlers, and each is a waitable the single-threaded executor re-adds to
@@ -51,7 +75,7 @@ def quiet_publisher(node, msg_type, topic: str, qos: QoSProfile):
     The baseline's two inputs (state, altitude_setpoint), where users connect
     their own nodes, keep them, so a mismatched QoS there is still reported.
     """
-    return node.create_publisher(msg_type, topic, qos,
+    return node.create_publisher(msg_type, topic, publisher_qos(qos),
                                  event_callbacks=PublisherEventCallbacks(
                                      use_default_callbacks=False))
 

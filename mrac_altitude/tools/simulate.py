@@ -17,7 +17,10 @@ import sys
 from typing import List, Optional
 
 from ..core.analysis import analyse_flight
+from ..core.augmenter import DEFAULT_GAMMA
+from ..core.design import make_design
 from ..core.frames import simulation_to_enu
+from ..core.margins import robust_report
 from ..core.scenario import load_scenario, ScenarioError
 from ..core.simulation import LoopConfig, simulate
 from ..io.csvlog import write_csv
@@ -40,6 +43,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help=f'RK4 substeps per sample (1..{MAX_SUBSTEPS})')
     p.add_argument('--force', action='store_true',
                    help='overwrite existing --csv / --plot files')
+    p.add_argument('--design-report', action='store_true',
+                   help="print the design report (matrices, the robust law's bounds and the "
+                        "delay margins at the scenario's rate) before the run")
     return p
 
 
@@ -79,6 +85,10 @@ def main(args: Optional[List[str]] = None) -> int:
                       f'one run holds at most {MAX_SAMPLES} (shorten duration or lower rate_hz)')
     if ns.adaptation is not None:
         scenario = dataclasses.replace(scenario, adaptation=ns.adaptation == 'on')
+    if ns.design_report:
+        design = make_design()
+        print(design.report())
+        print(robust_report(design, scenario.rate_hz, scenario.gamma or DEFAULT_GAMMA))
     try:
         result = simulate(scenario, loop=LoopConfig(substeps=ns.substeps))
     except MemoryError:
