@@ -288,7 +288,7 @@ def test_disk_full_closes_the_bag_with_what_fits(tmp_path, storage):
     assert sum(f.stat().st_size for f in bag.iterdir()) < 2 * 400_000
 
 
-def test_unwritable_output_and_unknown_storage_are_one_line_errors(tmp_path):
+def test_unwritable_output_unknown_storage_and_bad_topics_are_one_line_errors(tmp_path):
     blocker = tmp_path / 'file'
     blocker.write_text('not a folder')
     domain = new_domain()
@@ -296,7 +296,11 @@ def test_unwritable_output_and_unknown_storage_are_one_line_errors(tmp_path):
             (['-p', f'output:={blocker / "bag"}'], 1, 'cannot create'),
             (['-p', 'output:=/proc/mrac_no_such/bag'], 1, 'cannot create'),
             (['-p', f'output:={tmp_path / "x"}', '-p', 'storage:=rosbag1'], 2,
-             "storage 'rosbag1' is not one of mcap, sqlite3")):
+             "storage 'rosbag1' is not one of mcap, sqlite3"),
+            (['-p', f'output:={tmp_path / "x"}', '-p', 'topics:=[]'], 2,
+             'topics: names no topic'),
+            (['-p', f'output:={tmp_path / "x"}', '-p', 'topics:=5'], 2,
+             "bad parameter: Trying to set parameter 'topics'")):
         p = subprocess.run([sys.executable, '-m', 'mrac_altitude.recorder_node', '--ros-args',
                             *args], env=ros_env(domain), capture_output=True, text=True,
                            timeout=60, start_new_session=True)

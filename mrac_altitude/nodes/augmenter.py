@@ -120,7 +120,8 @@ class AugmenterNode(Node):
         # One message per per-sample publisher, filled in place (no construction per sample).
         self._msg_adaptive, self._msg_estimate = WrenchStamped(), WrenchStamped()
         self._msg_ref = Odometry()
-        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.add_on_set_parameters_callback(self._validate_parameters)
+        self.add_post_set_parameters_callback(self._apply_parameters)
 
         self.pub_adaptive = qos.quiet_publisher(self, WrenchStamped, topics.THRUST_ADAPTIVE,
                                                 qos.LOOP_QOS)
@@ -463,13 +464,14 @@ class AugmenterNode(Node):
             self.health.reject(self.get_logger(), 'weights_file', str(exc))
 
     # --- parameters -------------------------------------------------------------
-    def _on_set_parameters(self, params) -> SetParametersResult:
+    def _validate_parameters(self, params) -> SetParametersResult:
+        """On-set callback: check a change (public core checks), apply nothing."""
         changes = {p.name: p.value for p in params}
         values = current_values(self, DESIGN_PARAMETERS)
         values.update({k: v for k, v in changes.items() if k in DESIGN_PARAMETERS})
         try:
-            design = (design_from(values, self.intake.rate_hz or MAX_SAMPLE_RATE_HZ)
-                      if set(changes) & set(DESIGN_PARAMETERS) else None)
+            if set(changes) & set(DESIGN_PARAMETERS):
+                design_from(values, self.intake.rate_hz or MAX_SAMPLE_RATE_HZ)
             if 'gamma' in changes:
                 check_gamma(changes['gamma'])
             if 'on_disable' in changes and changes['on_disable'] not in ON_DISABLE_MODES:
@@ -477,7 +479,15 @@ class AugmenterNode(Node):
                                  f'{changes["on_disable"]!r}')
         except (DesignError, ValueError) as exc:
             return SetParametersResult(successful=False, reason=str(exc))
-        if design is not None:
+        return SetParametersResult(successful=True, reason='')
+
+    def _apply_parameters(self, params) -> None:
+        """Post-set callback: apply a change the on-set callback accepted."""
+        changes = {p.name: p.value for p in params}
+        design = None
+        if set(changes) & set(DESIGN_PARAMETERS):
+            design = design_from(current_values(self, DESIGN_PARAMETERS),
+                                 self.intake.rate_hz or MAX_SAMPLE_RATE_HZ)
             self.augmenter.set_design(design)
             self.get_logger().info('design changed\n' + design.report())
         if 'gamma' in changes:
@@ -485,9 +495,7 @@ class AugmenterNode(Node):
         if 'on_disable' in changes:
             self.augmenter.on_disable = changes['on_disable']
         if set(changes) & set(INTAKE_PARAMETERS):
-            self.intake.limits = intake_limits(
-                {**current_values(self, INTAKE_PARAMETERS),
-                 **{k: v for k, v in changes.items() if k in INTAKE_PARAMETERS}})
+            self.intake.limits = intake_limits(current_values(self, INTAKE_PARAMETERS))
         if 'adaptation_enabled' in changes:
             self._set_user_enabled(bool(changes['adaptation_enabled']))
         if design is not None or 'gamma' in changes:
@@ -495,7 +503,6 @@ class AugmenterNode(Node):
         if self.guard is not None and (design is not None or {
                 'delay_margin', 'guard_resume_after', 'gamma'} & set(changes)):
             self.pending_guard_change = True
-        return SetParametersResult(successful=True, reason='')
 
     def _check_running_rate(self) -> None:
         """Once the sample rate is known (or changes), check the design against it."""

@@ -28,6 +28,7 @@ from typing import Dict, List, Optional
 
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
 from rclpy.clock import Clock, ClockType
+from rclpy.exceptions import ParameterException
 from rclpy.node import Node
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy)
 from rosbags.interfaces import (Qos, QosDurability, QosHistory, QosLiveliness,
@@ -98,25 +99,13 @@ class RecorderNode(Node):
     def __init__(self, **kwargs) -> None:
         """Declare the parameters, open the bag and subscribe to the known topics."""
         super().__init__('recorder', **kwargs)
-        # ParameterDescriptor directly rather than ros.params.declare, which imports
-        # the design (scipy): seconds of start-up a recorder must not spend.
-        output = self.declare_parameter('output', '', ParameterDescriptor(
-            description='bag folder to create (default: rosbag2_<date-time> in the current '
-                        'directory); an existing path is refused', read_only=True)).value
-        storage = self.declare_parameter('storage', 'mcap', ParameterDescriptor(
-            description="storage format: 'mcap' or 'sqlite3'", read_only=True,
-            additional_constraints="'mcap' or 'sqlite3'")).value
-        topics = self.declare_parameter('topics', list(TOPIC_TYPES), ParameterDescriptor(
-            description='topics to record, resolved in the node namespace; types of '
-                        'topics outside the interface come from the graph',
-            read_only=True)).value
-        flush = ParameterDescriptor(
-            description='sync the bag (MCAP chunk closed and fsync-ed, SQLite3 commit) and '
-                        'refresh metadata.yaml this often (s, wall time): the most a crash '
-                        'loses', read_only=True,
-            floating_point_range=[FloatingPointRange(from_value=0.05, to_value=1.0, step=0.0)])
-        self.flush_period = self.declare_parameter('flush_period', FLUSH_PERIOD_S,
-                                                   flush).value
+        try:
+            output, storage, topics = self._declare_parameters()
+        except ParameterException as exc:
+            raise RecorderError(f'bad parameter: {exc}', EXIT_BAD_INPUT) from exc
+        if not topics:
+            raise RecorderError('topics: names no topic; give at least one (default: every '
+                                'topic of the interface)', EXIT_BAD_INPUT)
         if storage not in STORAGES:
             raise RecorderError(f"storage '{storage}' is not one of {', '.join(STORAGES)}",
                                 EXIT_BAD_INPUT)
@@ -160,6 +149,32 @@ class RecorderNode(Node):
         except BaseException:
             self.close()        # e.g. a signal during start-up: still a valid (empty) bag
             raise
+
+    def _declare_parameters(self) -> tuple:
+        """
+        Declare every parameter; returns (output, storage, topics).
+
+        ParameterDescriptor directly rather than ros.params.declare, which imports
+        the design (scipy): seconds of start-up a recorder must not spend.
+        """
+        output = self.declare_parameter('output', '', ParameterDescriptor(
+            description='bag folder to create (default: rosbag2_<date-time> in the current '
+                        'directory); an existing path is refused', read_only=True)).value
+        storage = self.declare_parameter('storage', 'mcap', ParameterDescriptor(
+            description="storage format: 'mcap' or 'sqlite3'", read_only=True,
+            additional_constraints="'mcap' or 'sqlite3'")).value
+        topics = self.declare_parameter('topics', list(TOPIC_TYPES), ParameterDescriptor(
+            description='topics to record, resolved in the node namespace; types of '
+                        'topics outside the interface come from the graph',
+            read_only=True)).value
+        flush = ParameterDescriptor(
+            description='sync the bag (MCAP chunk closed and fsync-ed, SQLite3 commit) and '
+                        'refresh metadata.yaml this often (s, wall time): the most a crash '
+                        'loses', read_only=True,
+            floating_point_range=[FloatingPointRange(from_value=0.05, to_value=1.0, step=0.0)])
+        self.flush_period = self.declare_parameter('flush_period', FLUSH_PERIOD_S,
+                                                   flush).value
+        return output, storage, topics
 
     def _poll_graph(self) -> None:
         """Subscribe to configured topics: known types at once, others once discovered."""
