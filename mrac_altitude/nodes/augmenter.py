@@ -37,7 +37,7 @@ from std_msgs.msg import Bool, Float64MultiArray
 
 from .main import EXIT_BAD_INPUT, NodeStartError, run
 from ..core.augmenter import DEFAULT_GAMMA, MracObaAugmenter, ON_DISABLE_MODES
-from ..core.design import check_gamma, check_rate, DesignError, MAX_SAMPLE_RATE_HZ
+from ..core.design import check_gamma, DesignError, MAX_SAMPLE_RATE_HZ
 from ..core.frames import (force_up_to_ned, ned_to_force_up, state_enu_to_ned,
                            state_ned_to_enu)
 from ..core.intake import check_stamp, SampleKind, StateIntake
@@ -49,9 +49,9 @@ from ..io import margin_cache
 from ..io.weights import load_weights, save_weights, WeightsFileError
 from ..ros import messages as msgs, qos, topics
 from ..ros.health import Health
-from ..ros.params import (current_values, declare, declare_design, declare_intake,
-                          design_from, DESIGN_PARAMETERS, intake_limits, INTAKE_PARAMETERS,
-                          ParameterError)
+from ..ros.params import (check_running_rate, current_values, declare, declare_design,
+                          declare_intake, design_from, DESIGN_PARAMETERS, intake_limits,
+                          INTAKE_PARAMETERS, ParameterError)
 
 PENDING_LIMIT = 50
 
@@ -504,19 +504,6 @@ class AugmenterNode(Node):
                 'delay_margin', 'guard_resume_after', 'gamma'} & set(changes)):
             self.pending_guard_change = True
 
-    def _check_running_rate(self) -> None:
-        """Once the sample rate is known (or changes), check the design against it."""
-        rate = self.intake.rate_hz
-        if rate is None or (self.checked_rate_hz and abs(rate / self.checked_rate_hz - 1) < 0.01):
-            return
-        self.checked_rate_hz = rate
-        try:
-            check_rate(self.augmenter.design, rate)
-            self.health.warn('design_rate', False)
-        except DesignError as exc:
-            self.health.warn('design_rate', True, str(exc))
-            self.get_logger().error(f'design unsuitable for the running rate: {exc}')
-
     def _set_user_enabled(self, enabled: bool) -> None:
         """Take the user's (or a fault's) adaptation_enabled: fades; true clears a fault."""
         if enabled != self.user_enabled:
@@ -668,7 +655,8 @@ class AugmenterNode(Node):
         self.health.put('adaptation_enabled', self.user_enabled)
         self._report_guard()
         self.health.report_publishers(self, topics.STATE)
-        self._check_running_rate()
+        self.checked_rate_hz = check_running_rate(self, self.augmenter.design, self.intake.rate_hz,
+                                                  self.checked_rate_hz)
         self.pub_diag.publish(self.health.array(now))
 
     def _report_guard(self) -> None:

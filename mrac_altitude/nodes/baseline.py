@@ -16,14 +16,14 @@ from rclpy.node import Node
 
 from .main import EXIT_BAD_INPUT, NodeStartError, run
 from ..core.baseline import BaselineController
-from ..core.design import check_rate, DesignError, MAX_SAMPLE_RATE_HZ
+from ..core.design import DesignError, MAX_SAMPLE_RATE_HZ
 from ..core.frames import altitude_to_ned_z, ned_to_force_up, state_enu_to_ned
 from ..core.intake import SampleKind, SetpointIntake, StateIntake
 from ..ros import messages as msgs, qos, topics
 from ..ros.health import Health
-from ..ros.params import (current_values, declare, declare_design, declare_intake,
-                          design_from, DESIGN_PARAMETERS, intake_limits, INTAKE_PARAMETERS,
-                          ParameterError)
+from ..ros.params import (check_running_rate, current_values, declare, declare_design,
+                          declare_intake, design_from, DESIGN_PARAMETERS, intake_limits,
+                          INTAKE_PARAMETERS, ParameterError)
 
 
 class BaselineNode(Node):
@@ -154,19 +154,6 @@ class BaselineNode(Node):
         self.pub_thrust.publish(msgs.make_force(sample.t_ns, thrust_up, topics.BODY_FRAME,
                                                 out=self._msg_thrust))
 
-    def _check_running_rate(self) -> None:
-        """Once the sample rate is known (or changes), check the design against it."""
-        rate = self.intake.rate_hz
-        if rate is None or (self.checked_rate_hz and abs(rate / self.checked_rate_hz - 1) < 0.01):
-            return
-        self.checked_rate_hz = rate
-        try:
-            check_rate(self.controller.design, rate)
-            self.health.warn('design_rate', False)
-        except DesignError as exc:
-            self.health.warn('design_rate', True, str(exc))
-            self.get_logger().error(f'design unsuitable for the running rate: {exc}')
-
     def _report(self) -> None:
         now = self.get_clock().now().nanoseconds
         self.health.report_samples(self.get_parameter('diagnostics_period').value,
@@ -174,7 +161,8 @@ class BaselineNode(Node):
                                    'no state received within state_timeout')
         self.health.put('setpoint_m', self.setpoint)
         self.health.report_publishers(self, topics.STATE)
-        self._check_running_rate()
+        self.checked_rate_hz = check_running_rate(self, self.controller.design,
+                                                  self.intake.rate_hz, self.checked_rate_hz)
         if self.last_answer is not None:
             self.health.put('thrust_baseline_n', round(self.last_answer[1], 4))
         self.pub_diag.publish(self.health.array(now))

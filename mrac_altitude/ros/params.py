@@ -172,3 +172,22 @@ def current_values(node: Node, names: Sequence[str]) -> dict:
 def default_scenario_path() -> str:
     """Return the shipped thesis scenario."""
     return share_file('config', 'scenarios', 'thesis.yaml')
+
+
+def check_running_rate(node: Node, design: Design, rate_hz: Optional[float],
+                       checked_hz: Optional[float]) -> Optional[float]:
+    """
+    Check ``design`` against the node's measured sample rate once it is known or changes.
+
+    A design unsuitable for the rate raises the node's ``design_rate`` warning
+    (``node.health``) and logs why; returns the rate now checked (Hz).
+    """
+    if rate_hz is None or (checked_hz and abs(rate_hz / checked_hz - 1.0) < 0.01):
+        return checked_hz
+    try:
+        check_rate(design, rate_hz)
+        node.health.warn('design_rate', False)
+    except DesignError as exc:
+        node.health.warn('design_rate', True, str(exc))
+        node.get_logger().error(f'design unsuitable for the running rate: {exc}')
+    return rate_hz
