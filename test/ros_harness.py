@@ -13,7 +13,10 @@ import sys
 import time
 from typing import Callable, Dict, List, Optional
 
+from mrac_altitude.ros.middleware import use_package_dds_profile
+
 ROOT = Path(__file__).resolve().parents[1]
+use_package_dds_profile()       # this process's probes use the nodes' DDS profile too
 PARAMS = str(ROOT / 'config' / 'mrac_altitude.yaml')
 DOMAIN_RANGE = (1, 101)
 """Domain ids ROS 2 documents as safe on Linux are 0-101; 0 is left to the user's own graph."""

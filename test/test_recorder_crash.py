@@ -149,16 +149,18 @@ def fly(tmp_path: Path, storage: str, recorders: int, kill_at=(), scenario: str 
     return bags, watch, kills, end_rx
 
 
-def assert_holds_everything_until(bag: Path, watch: Watch, cutoff: float) -> dict:
+def assert_holds_everything_until(bag: Path, watch: Watch, cutoff: float,
+                                  kill_rx: float = None) -> dict:
     """Every message the Watch received up to ``cutoff`` (monotonic) is in the bag."""
     got = bag_values(bag)
+    lags = '' if kill_rx is None else '; lost before the kill: ' + lag_text(got, watch, kill_rx)
     for topic in {**STAMPED, **UNSTAMPED}:
         expected = [value(topic, m) for rx, m in watch.got[topic] if rx <= cutoff]
         kept = got.get(topic, [])
         if topic in STAMPED:
             missing = sorted(set(expected) - set(kept))
             assert not missing, (f'{bag.name} {topic}: {len(missing)} of {len(expected)} '
-                                 f'messages missing, first at {missing[0]}')
+                                 f'messages missing, first at {missing[0]}{lags}')
         else:
             # no stamp: the subscriber's sequence must appear in the bag's, in order (the
             # subscriber itself may miss a message the bag holds, so not as a prefix)
@@ -166,6 +168,16 @@ def assert_holds_everything_until(bag: Path, watch: Watch, cutoff: float) -> dic
             assert all(any(v == w for w in rest) for v in expected), f'{bag.name} {topic}'
             assert len(kept) >= len(expected), f'{bag.name} {topic}'
     return got
+
+
+def lag_text(got: dict, watch: Watch, kill_rx: float) -> str:
+    """Per stamped topic: how long before the kill the Watch got the bag's last message (s)."""
+    parts = []
+    for topic in STAMPED:
+        kept = set(got.get(topic, []))
+        rx = [r for r, m in watch.got[topic] if value(topic, m) in kept]
+        parts.append(f'{topic} {kill_rx - max(rx):.2f} s' if rx else f'{topic} none')
+    return ', '.join(parts)
 
 
 def _cut(cols: dict, n: int) -> dict:
@@ -203,7 +215,8 @@ def test_sigkill_at_five_moments_loses_at_most_the_last_second(tmp_path, storage
         kill_rx, kill_stamp = kills[k]
         assert recovery_reason(bag), f'{bag.name}: a killed recording must need recovery'
         report = recover_bag(bag)
-        got = assert_holds_everything_until(report.output, watch, kill_rx - LOSS_BOUND_S)
+        got = assert_holds_everything_until(report.output, watch, kill_rx - LOSS_BOUND_S,
+                                            kill_rx)
         assert got['state'][0] == first
         kept_s = (max(got['state']) - first) / NS_PER_S
         lines.append(f'{storage} kill at {(kill_stamp - first) / NS_PER_S:.2f} s: kept '

@@ -33,6 +33,7 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.task import Future
 
+from ..ros.middleware import use_package_dds_profile
 
 EXIT_COULD_NOT_START = 1
 """Exit code of a node that could not start (unwritable output, missing resource)."""
@@ -171,6 +172,7 @@ def run(make_node: MakeNodes, args: Optional[List[str]] = None,
     # chains here instead of raising KeyboardInterrupt inside a callback.
     signal.signal(signal.SIGINT, _sigint_only_shuts_down)
     logger = rclpy.logging.get_logger(name)
+    use_package_dds_profile()
     try:
         rclpy.init(args=args)
     except RCLError as exc:         # e.g. a malformed -p or remapping rule

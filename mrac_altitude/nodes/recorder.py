@@ -10,9 +10,13 @@ respected).  Topics that appear later are subscribed when the 0.5 s graph
 poll finds them.  SIGINT / SIGTERM close the bag with every message received.
 
 Crash safety (``io.bag_writer.DurableWriter``): every ``flush_period`` of wall
-time (0.5 s by default, at most 1 s) the bag is synced (MCAP chunk closed and
+time (0.25 s by default, at most 1 s) the bag is synced (MCAP chunk closed and
 fsync-ed, SQLite3 transaction committed) and metadata.yaml refreshed, so a
-SIGKILL or a power cut loses at most the last ``flush_period`` of messages;
+SIGKILL or a power cut loses at most the last ``flush_period`` of messages
+received (plus what DDS still queues for a recorder that lags: the default
+leaves 0.75 s of the 1 s guarantee for that); the bag's connections are
+created once every topic has a publisher, before the flight, not at each
+topic's first message;
 ``recover`` rebuilds a readable bag from what is left.  A storage that fills up
 (ENOSPC, a file-size limit) ends the recording: the bag is closed with what was
 durable, the error logged, exit code 1.
@@ -41,7 +45,7 @@ from std_msgs.msg import Bool
 from .main import EXIT_BAD_INPUT, EXIT_COULD_NOT_START, NodeStartError, run
 from ..core.units import NS_PER_S
 from ..io.bag_writer import BagWriteError, DurableWriter
-from ..ros.qos import LATCHED_QOS, LOOP_QOS, TOPIC_QOS
+from ..ros.qos import LATCHED_QOS, TOPIC_QOS
 from ..ros.topics import RECORDER_READY, TOPIC_TYPES
 
 STORAGES = {'mcap': StoragePlugin.MCAP, 'sqlite3': StoragePlugin.SQLITE3}
@@ -49,7 +53,7 @@ GRAPH_POLL_S = 0.5
 RECORD_DEPTH = 1000
 """Subscription queue depth: rides out stalls (first-message set-up, disk) without loss."""
 BAG_VERSION = 9
-FLUSH_PERIOD_S = 0.5
+FLUSH_PERIOD_S = 0.25
 """Default wall time between syncs of the bag: the most a crash can lose."""
 
 
@@ -129,6 +133,7 @@ class RecorderNode(Node):
         self._connections: Dict[str, object] = {}
         self._skipped: set = set()
         self.counts: Counter = Counter()
+        self.drained: Counter = Counter()
         self.error: Optional[str] = None
         self.sync_seconds: List[float] = []
         try:
@@ -184,6 +189,12 @@ class RecorderNode(Node):
             return
         graph = None
         for topic in pending:
+            # subscribe once a publisher is on the graph, with the QoS it offers: the loop's
+            # publishers keep their last samples for a late joiner (transient local), so a
+            # match that completes after the flight's first sample still records it
+            offered = [i.qos_profile for i in self.get_publishers_info_by_topic(topic)]
+            if not offered:
+                continue
             msgtype, qos = self._wanted[topic]
             if msgtype is None:
                 if graph is None:       # only for types not known from the interface
@@ -192,9 +203,8 @@ class RecorderNode(Node):
                 if not types:
                     continue
                 msgtype = types[0]
-                qos = adapted_qos([i.qos_profile
-                                   for i in self.get_publishers_info_by_topic(topic)])
                 self._wanted[topic] = (msgtype, qos)
+            qos = adapted_qos(offered)
             try:
                 cls = message_class(msgtype)
             except (ImportError, AttributeError, ValueError) as exc:
@@ -202,7 +212,6 @@ class RecorderNode(Node):
                                         'not recorded')
                 self._skipped.add(topic)
                 continue
-            qos = qos or LOOP_QOS
             deep = QoSProfile(history=HistoryPolicy.KEEP_LAST,
                               depth=max(RECORD_DEPTH, qos.depth),
                               reliability=qos.reliability, durability=qos.durability)
@@ -216,6 +225,10 @@ class RecorderNode(Node):
                 self._wanted):
             return
         if all(sub.get_publisher_count() >= 1 for sub in self._subs.values()):
+            # the bag's connections now, before the flight, not at each topic's first message:
+            # that costs milliseconds per topic, a backlog a crash early in a flight would lose
+            for topic in list(self._subs):
+                self._ensure_connection(topic)
             self._ready = True
             self._pub_ready.publish(Bool(data=True))
             self.get_logger().info(f'all {len(self._subs)} topics have a publisher')
@@ -234,6 +247,22 @@ class RecorderNode(Node):
                                            rihs01=self._typestore.hash_rihs01(msgtype),
                                            offered_qos_profiles=offered)
 
+    def _ensure_connection(self, topic: str):
+        """Return the topic's bag connection, added if new; None if its type is unrecordable."""
+        conn = self._connections.get(topic)
+        if conn is not None or topic in self._skipped:
+            return conn
+        try:
+            conn = self._connections[topic] = self._connection(topic)
+        except BagWriteError as exc:
+            self._stop_on_storage_error(exc)
+        except Exception as exc:  # noqa: B902 - one bad type must not stop recording
+            self.get_logger().error(f'{topic}: cannot record {self._wanted[topic][0]}: '
+                                    f'{exc}')
+            self.destroy_subscription(self._subs.pop(topic))
+            self._skipped.add(topic)
+        return conn
+
     def _register(self, msgtype: str) -> None:
         """Add a type outside the Jazzy typestore from its installed .msg file."""
         from ament_index_python.packages import get_package_share_directory
@@ -242,22 +271,30 @@ class RecorderNode(Node):
         self._typestore.register(get_types_from_msg(text, msgtype))
 
     def _on_message(self, topic: str, data: bytes) -> None:
-        """Write one serialized message, stamped with the node clock now."""
-        if self._writer is None:
-            return
-        stamp = self.get_clock().now().nanoseconds
-        conn = self._connections.get(topic)
-        if conn is None:
-            try:
-                conn = self._connections[topic] = self._connection(topic)
-            except BagWriteError as exc:
-                self._stop_on_storage_error(exc)
-            except Exception as exc:  # noqa: B902 - one bad type must not stop recording
-                self.get_logger().error(f'{topic}: cannot record {self._wanted[topic][0]}: '
-                                        f'{exc}')
-                self.destroy_subscription(self._subs[topic])
-                self._skipped.add(topic)
+        """
+        Write one serialized message, then every message already queued on the topic.
+
+        Each one is stamped with the node clock at its write.  Draining the
+        reader here rather than waiting for one executor event per message keeps
+        a topic from carrying a backlog (which a crash would lose) when events
+        arrive fewer than messages; ``drained`` counts the messages taken so.
+        """
+        while data is not None and self._writer is not None:
+            self._write(topic, data)
+            sub = self._subs.get(topic)
+            if sub is None:
                 return
+            with sub.handle:
+                taken = sub.handle.take_message(sub.msg_type, sub.raw)
+            data = None if taken is None else taken[0]
+            self.drained[topic] += taken is not None
+
+    def _write(self, topic: str, data: bytes) -> None:
+        """Write one serialized message, stamped with the node clock now; sync when due."""
+        stamp = self.get_clock().now().nanoseconds
+        conn = self._connections.get(topic) or self._ensure_connection(topic)
+        if conn is None:
+            return
         try:
             self._writer.write(conn, stamp, data)
         except BagWriteError as exc:
@@ -307,6 +344,9 @@ class RecorderNode(Node):
         if fsyncs:
             timing += (f'; background fsync + metadata: mean '
                        f'{1e3 * sum(fsyncs) / len(fsyncs):.1f} ms, max {1e3 * max(fsyncs):.1f} ms')
+        if self.drained:
+            timing += (f'; {sum(self.drained.values())} taken from the readers beyond the '
+                       "executor's events")
         self.get_logger().info(f'closed {self.path}: {sum(kept.values())} messages '
                                f'({per_topic}){lost}{timing}')
 

@@ -42,24 +42,31 @@ TOPIC_QOS = {
 
 PUBLISHER_HISTORY = 1000
 """
-Writer history (samples) of every volatile publisher of the loop.
+Writer history (samples) of every stream publisher of the loop.
 
 A reliable KEEP_LAST writer keeps only ``depth`` samples for a reader that has
 not acknowledged them yet: with depth 10, a recorder that stalls for 10
 samples (an fsync, a garbage collection; at 1 kHz in lockstep that is a few
 milliseconds) loses messages.  The writer's depth does not take part in QoS
 matching and does not slow the writer, so publishers keep 1000 while the
-controllers' subscriptions keep their small queues.  Latched (transient-local)
-topics keep depth 1: a late joiner gets only the latest value.
+controllers' subscriptions keep their small queues.
+
+These writers are also transient local: a reader that asks for it (the
+recorder does, when every publisher of a topic offers it) gets those last
+samples when its match completes late, as it may on a loaded machine after
+the flight has started.  Volatile readers (the controllers) match them as
+before and get no history.  Latched topics keep depth 1: a late joiner gets
+only the latest value.
 """
 
 
 def publisher_qos(qos: QoSProfile) -> QoSProfile:
-    """Return ``qos`` with a PUBLISHER_HISTORY-deep history unless it is latched."""
-    if qos.durability == DurabilityPolicy.TRANSIENT_LOCAL or qos.depth >= PUBLISHER_HISTORY:
+    """Return ``qos`` made PUBLISHER_HISTORY deep and transient local, unless latched."""
+    if qos.durability == DurabilityPolicy.TRANSIENT_LOCAL:
         return qos
-    return QoSProfile(history=qos.history, depth=PUBLISHER_HISTORY,
-                      reliability=qos.reliability, durability=qos.durability)
+    return QoSProfile(history=qos.history, depth=max(PUBLISHER_HISTORY, qos.depth),
+                      reliability=qos.reliability,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
 def quiet_publisher(node, msg_type, topic: str, qos: QoSProfile):

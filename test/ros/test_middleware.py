@@ -1,0 +1,38 @@
+"""The package's Fast DDS profile: chosen only when the user chose none, and valid."""
+
+from pathlib import Path
+import xml.etree.ElementTree as ET
+
+from mrac_altitude.ros.middleware import PROFILE, use_package_dds_profile
+from mrac_altitude.ros.paths import share_file
+
+NS = {'p': 'http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles'}
+
+
+def test_the_profile_is_set_when_the_user_set_none():
+    env = {}
+    path = use_package_dds_profile(env)
+    assert path and Path(path).is_file() and path.endswith('fastdds_loop.xml')
+    assert env == {'FASTRTPS_DEFAULT_PROFILES_FILE': path}
+    env = {'RMW_IMPLEMENTATION': 'rmw_fastrtps_cpp'}
+    assert use_package_dds_profile(env) == path
+
+
+def test_a_users_profile_or_another_middleware_is_left_alone():
+    for env in ({'FASTRTPS_DEFAULT_PROFILES_FILE': '/mine.xml'},
+                {'FASTDDS_DEFAULT_PROFILES_FILE': ''},
+                {'RMW_IMPLEMENTATION': 'rmw_cyclonedds_cpp'}):
+        before = dict(env)
+        assert use_package_dds_profile(env) is None
+        assert env == before
+
+
+def test_the_profile_is_a_default_writer_profile_with_a_50_ms_heartbeat():
+    root = ET.parse(share_file(*PROFILE)).getroot()
+    writers = root.findall('p:publisher', NS)
+    assert len(writers) == 1 and writers[0].get('is_default_profile') == 'true'
+    period = writers[0].find('p:times/p:heartbeatPeriod', NS)
+    seconds = int(period.find('p:sec', NS).text) + 1e-9 * int(period.find('p:nanosec', NS).text)
+    assert seconds == 0.05
+    # nothing that would override the QoS the code sets
+    assert root.find('.//p:qos', NS) is None and root.find('.//p:topic', NS) is None
