@@ -18,6 +18,8 @@ from mrac_altitude.ros.middleware import use_package_dds_profile
 ROOT = Path(__file__).resolve().parents[1]
 use_package_dds_profile()       # this process's probes use the nodes' DDS profile too
 PARAMS = str(ROOT / 'config' / 'mrac_altitude.yaml')
+RETRY_S = 5.0
+"""A service request unanswered this long (s) is sent again (see Probe.call)."""
 DOMAIN_RANGE = (1, 101)
 """Domain ids ROS 2 documents as safe on Linux are 0-101; 0 is left to the user's own graph."""
 
@@ -140,6 +142,7 @@ class Probe:
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self.received: Dict[str, list] = {}
+        self._clients: Dict[str, object] = {}
 
     def record(self, msg_type, topic: str, qos) -> list:
         """Keep every message of ``topic``; returns the live list."""
@@ -163,27 +166,43 @@ class Probe:
         """Spin for a while."""
         self.spin_until(lambda: False, seconds)
 
+    def call(self, srv_type, service: str, request, timeout: float = 10.0):
+        """
+        Call a service and return its response, within ``timeout`` (s) in all.
+
+        One client per service, kept (discovery is matched once).  A request whose
+        response has not come in ``RETRY_S`` is sent again: on a loaded machine the
+        server's reply writer may not have matched this client's reader yet when it
+        answers (a volatile reply is then lost); the calls used here are idempotent.
+        """
+        client = self._clients.get(service)
+        if client is None:
+            client = self._clients[service] = self.node.create_client(srv_type, service)
+        deadline = time.monotonic() + timeout
+        assert self.spin_until(client.service_is_ready, timeout), f'{service}: no server'
+        while True:
+            future = client.call_async(request)
+            left = deadline - time.monotonic()
+            if self.spin_until(future.done, min(RETRY_S, max(left, 0.0))):
+                return future.result()
+            client.remove_pending_request(future)
+            assert time.monotonic() < deadline, f'{service}: no response in {timeout:g} s'
+
     def set_parameters(self, node: str, values: dict, timeout: float = 10.0):
         """Call <node>/set_parameters exactly as `ros2 param set` does; list of results."""
         from rcl_interfaces.srv import SetParameters
         from rclpy.parameter import Parameter
-        client = self.node.create_client(SetParameters, f'{node}/set_parameters')
-        assert self.spin_until(client.service_is_ready, timeout), f'{node} has no service'
         req = SetParameters.Request(parameters=[Parameter(k, value=v).to_parameter_msg()
                                                 for k, v in values.items()])
-        future = client.call_async(req)
-        assert self.spin_until(future.done, timeout), 'set_parameters timed out'
-        return future.result().results
+        return self.call(SetParameters, f'{node}/set_parameters', req, timeout).results
 
     def get_parameters(self, node: str, names: List[str], timeout: float = 10.0) -> list:
         """Call <node>/get_parameters; list of python values."""
         from rcl_interfaces.srv import GetParameters
         from rclpy.parameter import parameter_value_to_python
-        client = self.node.create_client(GetParameters, f'{node}/get_parameters')
-        assert self.spin_until(client.service_is_ready, timeout), f'{node} has no service'
-        future = client.call_async(GetParameters.Request(names=names))
-        assert self.spin_until(future.done, timeout), 'get_parameters timed out'
-        return [parameter_value_to_python(v) for v in future.result().values]
+        response = self.call(GetParameters, f'{node}/get_parameters',
+                             GetParameters.Request(names=names), timeout)
+        return [parameter_value_to_python(v) for v in response.values]
 
     def close(self) -> None:
         """Destroy the node and the context."""
