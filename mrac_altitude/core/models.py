@@ -29,16 +29,17 @@ the nominal vehicle needs u_a = 0 and the augmenter only removes the mismatch.
 """
 
 from dataclasses import dataclass, field
-from typing import Any, Mapping, Optional
+from typing import Any, Callable, Mapping, Optional, Tuple, Union
 
 import numpy as np
 
 from .baseline import BaselineController
 from .cascade import CascadeController, CascadeGains
 from .design import Design, GRAVITY, make_design
+from .frames import altitude_to_ned_z, force_up_to_ned
 from .land_detector import LandDetector, LandDetectorParams
 from .options import OptionError, options_to_dict, parse_options
-from .plant import VerticalPlant
+from .plant import DEFAULT_THRUST_LIMITS, VerticalPlant
 from .state_filter import accelerometer_noise, StateFilter, StateFilterParams
 from .vehicle import NonlinearVehicle, VehicleParams
 
@@ -119,6 +120,46 @@ def make_plant(options: ModelOptions, mass, disturbance_ned, x0_ned=(0.0, 0.0),
         return NonlinearVehicle(mass, disturbance_ned, options.vehicle, substeps=substeps)
     return VerticalPlant(mass, disturbance_ned, x0_ned=x0_ned, substeps=substeps,
                          thrust_min_up=thrust_min_up, thrust_max_up=thrust_max_up)
+
+
+def make_scenario_plant(options: ModelOptions, mass: Callable[[float], float],
+                        disturbance_up: Callable[[float], float],
+                        initial_altitude: float = 0.0, substeps: int = 4,
+                        thrust_limits: Optional[Tuple[float, float]] = None
+                        ) -> Union[VerticalPlant, NonlinearVehicle]:
+    """
+    Build the plant a scenario flies, as the simulator and the plant node build it.
+
+    ``mass(t)`` (kg) and ``disturbance_up(t)`` (N, up: ENU, converted here) are
+    the scenario's profiles; ``initial_altitude`` (m, up) and ``thrust_limits``
+    ([min, max] total thrust, N, up; None: ``DEFAULT_THRUST_LIMITS``) are the
+    linear model's.  The nonlinear vehicle starts landed at altitude 0 (any
+    other ``initial_altitude`` is a ValueError, not ignored) and its rotors
+    bound its thrust (``vehicle``), so ``thrust_limits`` do not apply to it.
+    """
+    if options.model == 'nonlinear' and initial_altitude != 0.0:
+        raise ValueError(f'initial_altitude: {initial_altitude:g} m cannot be flown with '
+                         'model: nonlinear, whose vehicle starts landed at altitude 0')
+    thrust_min_up, thrust_max_up = thrust_limits or DEFAULT_THRUST_LIMITS
+    return make_plant(options, mass, lambda t: force_up_to_ned(disturbance_up(t)),
+                      x0_ned=(altitude_to_ned_z(initial_altitude), 0.0), substeps=substeps,
+                      thrust_min_up=thrust_min_up, thrust_max_up=thrust_max_up)
+
+
+def plant_step(plant: Union[VerticalPlant, NonlinearVehicle], thrust_baseline_ned: float,
+               thrust_adaptive_ned: float, dt: float) -> float:
+    """
+    Fly one sample interval: what the simulator and the plant node do per sample.
+
+    The answers applied over the interval, u_b + u_a (N, NED), go through the
+    plant's thrust limits (the nonlinear vehicle's: its rotors' range) and are
+    held for dt (s) while the plant integrates (RK4 with substeps; the
+    nonlinear vehicle with rotor lag, ground effect, drag and ground contact).
+    Returns that total thrust (N, NED); ``plant.x`` is the state at the end.
+    """
+    thrust = plant.applied_thrust(thrust_baseline_ned, thrust_adaptive_ned)
+    plant.step(thrust, dt)
+    return thrust
 
 
 def baseline_limits(options: ModelOptions, limits: Optional[tuple]) -> tuple:

@@ -21,9 +21,9 @@ from .answers import AnswerRule, DEFAULT_ANSWER_LIMIT, DEFAULT_COMMAND_TIMEOUT
 from .augmenter import DEFAULT_GAMMA, MracObaAugmenter
 from .design import Design, true_matched_uncertainty
 from .frames import altitude_to_ned_z, force_up_to_ned
-from .models import (baseline_limits, make_baseline, make_land_detector, make_plant,
-                     SensorChain)
-from .plant import DEFAULT_THRUST_LIMITS, SensorNoise
+from .models import (baseline_limits, make_baseline, make_land_detector,
+                     make_scenario_plant, plant_step, SensorChain)
+from .plant import SensorNoise
 from .scenario import Scenario
 from .units import NS_PER_S, ns_to_seconds
 
@@ -153,11 +153,9 @@ def simulate(scenario: Scenario, design: Optional[Design] = None,
     n = scenario.num_samples
     baseline = make_baseline(models, design, *baseline_limits(models,
                                                               loop.baseline_thrust_limits))
-    thrust_min_up, thrust_max_up = scenario.thrust_limits or DEFAULT_THRUST_LIMITS
-    plant = make_plant(models, scenario.mass, lambda t: force_up_to_ned(scenario.disturbance(t)),
-                       x0_ned=(altitude_to_ned_z(loop.initial_altitude), 0.0),
-                       substeps=loop.substeps, thrust_min_up=thrust_min_up,
-                       thrust_max_up=thrust_max_up)
+    plant = make_scenario_plant(models, scenario.mass, scenario.disturbance,
+                                initial_altitude=loop.initial_altitude, substeps=loop.substeps,
+                                thrust_limits=scenario.thrust_limits)
     sensors = SensorChain(models, dt, n)
     detector = make_land_detector(models, design)
     input_offset = models.augmenter_input_offset(design)
@@ -199,7 +197,9 @@ def simulate(scenario: Scenario, design: Optional[Design] = None,
         rule.offer_baseline(t_ns, u_b)
         rule.offer_adaptive(t_ns, out.thrust_adaptive)
         applied = rule.select(t_ns)
-        u = plant.applied_thrust(applied.thrust_baseline, applied.thrust_adaptive)
+        # The plant's sample interval (the plant node's too); after the last sample the
+        # state it reaches is not recorded.
+        u = plant_step(plant, applied.thrust_baseline, applied.thrust_adaptive, dt)
         thrust_applied = u
         rec['t'][k] = t
         rec_x[k] = x
@@ -215,8 +215,6 @@ def simulate(scenario: Scenario, design: Optional[Design] = None,
         rec['matched_uncertainty'][k] = out.matched_uncertainty
         rec['answer_lag'][k] = (np.nan if applied.baseline_stamp_ns is None
                                 else ns_to_seconds(t_ns - applied.baseline_stamp_ns))
-        if k + 1 < n:
-            plant.step(u, dt)
     rec['mass'] = np.asarray(scenario.mass(rec['t']), dtype=float)
     rec['disturbance'] = force_up_to_ned(np.asarray(scenario.disturbance(rec['t']), float))
     true_w = true_matched_uncertainty(design, rec['mass'], rec['disturbance'], rec_x,

@@ -2,8 +2,11 @@
 
 import dataclasses
 
+from mrac_altitude.core.models import make_scenario_plant, plant_step
+from mrac_altitude.core.plant import VerticalPlant
 from mrac_altitude.core.scenario import parse_scenario, ScenarioError
-from mrac_altitude.core.simulation import simulate as simulate_scenario
+from mrac_altitude.core.simulation import LoopConfig, simulate as simulate_scenario
+from mrac_altitude.core.vehicle import NonlinearVehicle
 import numpy as np
 import pytest
 
@@ -97,3 +100,45 @@ def test_linear_default_is_unchanged_by_the_new_keys():
 def test_bad_model_keys_name_the_key(change, key):
     with pytest.raises(ScenarioError, match=key):
         parse_scenario(dict(THESIS, **change))
+
+
+NONLINEAR_FLIGHT = {'duration': 4.0, 'rate_hz': 250.0, 'model': 'nonlinear',
+                    'land_detector': False,
+                    'setpoint': [[0.0, 1.0], [2.5, 1.0], [2.5, 1.5]],
+                    'mass': [[0.0, 1.51], [1.0, 1.51], [2.0, 1.90]],
+                    'disturbance': [[0.0, 0.0], [3.0, 0.0], [3.0, -20.0]]}
+"""Take-off from the ground, a mass ramp, a setpoint step and a push (the ROS test's)."""
+
+
+def test_plant_step_flies_the_nonlinear_vehicle_exactly_as_simulate():
+    # The plant node builds its plant with make_scenario_plant and flies each sample with
+    # plant_step: fed the answers simulate applied, it must retrace simulate bit for bit.
+    sc = parse_scenario(NONLINEAR_FLIGHT)
+    run = simulate_scenario(sc)
+    plant = make_scenario_plant(sc.models, sc.mass, sc.disturbance)
+    assert isinstance(plant, NonlinearVehicle)
+    for k in range(len(run.t)):
+        assert np.array_equal(plant.x, run.x[k]), k
+        # No faults: the pair applied over [t_k, t_k+1] is sample k's answers.
+        u = plant_step(plant, run.thrust_baseline[k], run.thrust_adaptive[k], sc.sample_time)
+        assert u == run.thrust_applied[k], k
+    # The nonlinear vehicle: landed at 0 at the start, thrust bounded by the rotors.
+    assert np.array_equal(run.x[0], [0.0, 0.0])
+    assert -run.thrust_applied.min() == sc.models.vehicle.thrust_max_up
+    assert -run.thrust_applied.max() >= sc.models.vehicle.thrust_min_up
+    # The linear point mass fed the same thrusts flies elsewhere (rotor lag, drag, ground).
+    linear = VerticalPlant(sc.mass, lambda t: -sc.disturbance(t), substeps=4)
+    for k in range(len(run.t) - 1):
+        linear.step(run.thrust_applied[k], sc.sample_time)
+    assert abs(linear.x[0] - run.x[-1, 0]) > 0.01
+
+
+def test_the_nonlinear_vehicle_refuses_another_initial_altitude():
+    sc = parse_scenario(NONLINEAR_FLIGHT)
+    with pytest.raises(ValueError, match='initial_altitude: 0.5 m .*starts landed'):
+        simulate_scenario(sc, loop=LoopConfig(initial_altitude=0.5))
+    linear = parse_scenario(dict(NONLINEAR_FLIGHT, model='linear'))
+    plant = make_scenario_plant(linear.models, linear.mass, linear.disturbance,
+                                initial_altitude=0.5, thrust_limits=(1.0, 30.0))
+    assert isinstance(plant, VerticalPlant) and np.array_equal(plant.x, [-0.5, 0.0])
+    assert plant_step(plant, -100.0, 0.0, 0.004) == -30.0
