@@ -11,9 +11,10 @@ from pathlib import Path
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import WrenchStamped
 from mrac_altitude.core.frames import ned_to_force_up, ned_z_to_altitude
-from mrac_altitude.core.scenario import load_scenario
+from mrac_altitude.core.scenario import load_scenario, parse_scenario
 from mrac_altitude.core.simulation import simulate
 from mrac_altitude.core.units import NS_PER_S, ns_to_seconds
+from mrac_altitude.nodes.plant import scenario_key_notes
 from mrac_altitude.ros import messages as msgs, qos, topics
 from nav_msgs.msg import Odometry
 import numpy as np
@@ -37,6 +38,17 @@ setpoint: [[0.0, 1.0], [2.0, 1.0], [2.0, 1.5]]
 mass: [[0.0, 1.51], [1.0, 1.51], [2.0, 1.90]]
 disturbance: [[0.0, 0.0], [3.0, 0.0], [3.0, -50.0]]
 """
+
+NONLINEAR_SCENARIO = """\
+duration: 3.0
+rate_hz: 250.0
+model: nonlinear
+land_detector: false
+setpoint: [[0.0, 1.0], [2.0, 1.0], [2.0, 1.5]]
+mass: [[0.0, 1.51], [1.0, 1.51], [2.0, 1.90]]
+disturbance: [[0.0, 0.0], [2.5, 0.0], [2.5, -20.0]]
+"""
+"""Take-off from the ground into the rotors' limit, a mass ramp, a setpoint step, a push."""
 
 FAULTS = """\
 thrust_limits: [0.0, 70.0]
@@ -180,6 +192,84 @@ def test_lockstep_reproduces_the_offline_simulator(loop, layout, executor):
     assert 'Exception in' not in procs.log('plant')     # a clean end, not a failed callback
 
 
+def test_lockstep_flies_the_nonlinear_vehicle_as_the_offline_simulator(loop):
+    # model: nonlinear over DDS: the plant node flies core.vehicle (rotor lag, k omega^2
+    # within the rotors' limits, ground contact and effect, drag) with the simulator's
+    # plant_step; the baseline gets the rotors' range for its anti-windup, as offline.
+    procs, probe, tmp = loop
+    scenario = write(tmp, 'nl.yaml', NONLINEAR_SCENARIO)
+    vehicle = load_scenario(scenario).models.vehicle
+    states = probe.record(Odometry, topics.STATE, qos.LOOP_QOS)
+    totals = probe.record(WrenchStamped, topics.THRUST_TOTAL, qos.LOOP_QOS)
+    procs.start('plant_node', '-p', f'scenario:={scenario}', '-p', 'lockstep:=true',
+                '-p', 'wait_subscribers:=3', '-p', 'exit_at_end:=true',
+                '-p', 'start_delay:=1.0', name='plant')
+    procs.start('baseline_node', '-p', 'use_sim_time:=true',
+                '-p', 'thrust_limits_enabled:=true',
+                '-p', f'thrust_min:={vehicle.thrust_min_up!r}',
+                '-p', f'thrust_max:={vehicle.thrust_max_up!r}')
+    procs.start('augmenter_node', '-p', 'use_sim_time:=true')
+    offline = simulate(load_scenario(scenario))
+    assert probe.spin_until(lambda: procs.procs[0].poll() is not None, 60.0), \
+        procs.log('plant')
+    probe.spin_for(0.5)
+    assert procs.procs[0].returncode == 0, procs.log('plant')
+    log = procs.log('plant')
+    assert 'model nonlinear' in log and 'thrust_limits_enabled:=true' in log, log
+    by_stamp = {msgs.stamp_to_ns(m.header.stamp): m for m in states}
+    stamps = sorted(by_stamp)
+    assert len(stamps) == len(offline.t), f'{len(stamps)} samples, offline {len(offline.t)}'
+    assert np.isclose(ns_to_seconds(stamps[1] - stamps[0]), 0.004)
+    # Landed at altitude 0, at rest, in ENU; then the offline flight sample for sample.
+    first = by_stamp[stamps[0]]
+    assert first.pose.pose.position.z == 0.0 and first.twist.twist.linear.z == 0.0
+    altitude = np.array([by_stamp[t].pose.pose.position.z for t in stamps])
+    speed = np.array([by_stamp[t].twist.twist.linear.z for t in stamps])
+    assert np.max(np.abs(altitude - ned_z_to_altitude(offline.x[:, 0]))) < 1e-6
+    assert np.max(np.abs(speed + offline.x[:, 1])) < 1e-6
+    assert altitude.max() > 1.2                                  # it flew
+    total = {msgs.stamp_to_ns(m.header.stamp): m.wrench.force.z for m in totals}
+    assert sorted(total) == stamps[:-1]
+    np.testing.assert_allclose([total[t] for t in stamps[:-1]],
+                               -offline.thrust_applied[:-1], atol=1e-6)
+    assert max(total.values()) == vehicle.thrust_max_up         # the rotors' limit
+
+
+def test_real_time_plant_flies_the_nonlinear_vehicle(loop):
+    # The same scenario in real time: landed at 0, takes off, the rotors' limit holds,
+    # the plant reports its model and rotor speed (how close it flies to offline depends
+    # on the machine's latency; Gamma 3e2 I as in the other real-time tests).
+    procs, probe, tmp = loop
+    scenario = write(tmp, 'nl_rt.yaml', NONLINEAR_SCENARIO)
+    vehicle = load_scenario(scenario).models.vehicle
+    states = probe.record(Odometry, topics.STATE, qos.LOOP_QOS)
+    totals = probe.record(WrenchStamped, topics.THRUST_TOTAL, qos.LOOP_QOS)
+    diagnostics = probe.record(DiagnosticArray, topics.DIAGNOSTICS, qos.DIAGNOSTICS_QOS)
+    procs.start('plant_node', '-p', f'scenario:={scenario}', '-p', 'wait_subscribers:=3',
+                '-p', 'exit_at_end:=true', '-p', 'start_delay:=1.0',
+                '-p', 'diagnostics_period:=0.2', name='plant')
+    procs.start('baseline_node', '-p', 'thrust_limits_enabled:=true',
+                '-p', f'thrust_min:={vehicle.thrust_min_up!r}',
+                '-p', f'thrust_max:={vehicle.thrust_max_up!r}')
+    procs.start('augmenter_node', '-p', 'gamma:=[300.0, 300.0, 300.0, 300.0, 300.0]')
+    assert probe.spin_until(lambda: procs.procs[0].poll() is not None, 60.0), \
+        procs.log('plant')
+    probe.spin_for(0.5)
+    assert procs.procs[0].returncode == 0, procs.log('plant')
+    assert states, procs.log('plant')
+    first = min(states, key=lambda m: msgs.stamp_to_ns(m.header.stamp))
+    assert first.pose.pose.position.z == 0.0 and first.twist.twist.linear.z == 0.0
+    altitude = [m.pose.pose.position.z for m in states]
+    assert all(math.isfinite(a) and a >= 0.0 for a in altitude)
+    assert max(altitude) > 0.8, max(altitude)
+    assert max(m.wrench.force.z for m in totals) <= vehicle.thrust_max_up
+    reports = [{kv.key: kv.value for kv in st.values} for d in diagnostics
+               for st in d.status if st.name.endswith('plant')]
+    assert reports and all(r['model'] == 'nonlinear' for r in reports)
+    rotor = [float(r['rotor_speed_rad_s']) for r in reports]
+    assert min(rotor) >= vehicle.rotor_speed_min and max(rotor) > 300.0, rotor
+
+
 def test_lockstep_with_faults_and_a_rogue_answer_reproduces_the_offline_simulator(loop):
     # Delay, drops, noise and a thrust limit from the scenario act exactly as offline;
     # a rogue's future-stamped answers are counted and ignored, and never stall lockstep.
@@ -253,13 +343,44 @@ def test_real_time_plant_applies_the_scenario_faults(loop):
         for d in diagnostics for st in d.status for kv in st.values), 10.0)
 
 
-def test_plant_refuses_a_bad_scenario_key_with_exit_2(loop):
+@pytest.mark.parametrize('extra, params, named', [
+    ('faults: {adaptive_drop: 1.5}\n', (), 'faults.adaptive_drop'),
+    # Keys no node flies over ROS (offline only) refuse the scenario, naming them.
+    ('model: nonlinear\n', (), 'land_detector (the augmenter node runs no land detector'),
+    ('baseline: cascade\n', (), 'baseline: cascade'),
+    # The nonlinear vehicle starts landed: another initial altitude is not ignored.
+    ('model: nonlinear\nland_detector: false\n', ('-p', 'initial_altitude:=0.5'),
+     'initial_altitude: 0.5 m cannot be flown with model: nonlinear'),
+])
+def test_plant_refuses_a_bad_scenario_key_with_exit_2(loop, extra, params, named):
     procs, probe, tmp = loop
-    bad = write(tmp, 'bad.yaml', LOCKSTEP_SCENARIO + 'faults: {adaptive_drop: 1.5}\n')
-    procs.start('plant_node', '-p', f'scenario:={bad}', name='plant')
+    bad = write(tmp, 'bad.yaml', LOCKSTEP_SCENARIO + extra)
+    procs.start('plant_node', '-p', f'scenario:={bad}', *params, name='plant')
     assert probe.spin_until(lambda: procs.procs[0].poll() is not None, 30.0)
-    assert procs.procs[0].returncode == 2
-    assert 'faults.adaptive_drop' in procs.log('plant')
+    assert procs.procs[0].returncode == 2, procs.log('plant')
+    assert named in procs.log('plant')
+
+
+@pytest.mark.parametrize('keys, refused, noted', [
+    ({}, [], []),
+    ({'state_filter': {}}, ['state_filter'], []),
+    ({'state_filter': False, 'land_detector': False}, [], []),
+    ({'reference_model': 'nominal'}, ['reference_model: nominal'], []),
+    ({'land_detector': True}, ['land_detector'], []),
+    ({'baseline': 'cascade'}, ['baseline: cascade', 'reference_model: nominal'], []),
+    ({'adaptation': False, 'gamma': [1.0, 2.0, 3.0, 4.0, 5.0]}, [],
+     ['adaptation_enabled:=false', 'gamma:=[1.0, 2.0, 3.0, 4.0, 5.0]']),
+    ({'model': 'nonlinear', 'land_detector': False, 'thrust_limits': [0.0, 50.0]}, [],
+     ['thrust_limits_enabled:=true thrust_min:=0.6 thrust_max:=79.35',
+      'thrust_limits [0.0, 50.0] not applied']),
+])
+def test_scenario_keys_the_plant_does_not_fly_are_refused_or_logged(keys, refused, noted):
+    # No ROS here: which keys refuse the scenario (no node flies them) and which are noted.
+    refusals, notes = scenario_key_notes(parse_scenario(dict(
+        {'duration': 1.0, 'rate_hz': 250.0, 'setpoint': [[0.0, 1.0]], 'mass': [[0.0, 1.51]],
+         'disturbance': [[0.0, 0.0]]}, **keys)))
+    assert [r.split(' (')[0] for r in refusals] == refused
+    assert len(notes) == len(noted) and all(n in note for n, note in zip(noted, notes))
 
 
 def test_namespaced_loop_runs_beside_the_default_one(loop):

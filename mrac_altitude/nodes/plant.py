@@ -1,7 +1,10 @@
 """
 Vertical plant simulator node: thrust/baseline + thrust/adaptive -> state.
 
-Thin shell around core.plant.VerticalPlant, a core.scenario.Scenario and
+Thin shell around the scenario's plant (``core.models.make_scenario_plant``:
+the linear point mass of core.plant, or with ``model: nonlinear`` the vehicle
+of core.vehicle), stepped per sample by ``core.models.plant_step`` as the
+offline simulator steps it, a core.scenario.Scenario and
 core.answers.AnswerRule, which decides which answers are applied over each
 interval (pairing, hold, ``command_timeout``, and the scenario's faults); the
 node only clocks it in one of two timing modes:
@@ -17,11 +20,17 @@ Per interval [t_k, t_k+1] it publishes, before the state of t_k+1,
 ``thrust/total`` (the total thrust applied, after the limits) and
 ``plant/applied_answer`` (which state sample the applied answers answered),
 both stamped t_k.
+
+Scenario keys that belong to other nodes are not silently dropped
+(``scenario_key_notes``): those another node's parameters fly are logged with
+the parameters to set, and those no node flies over ROS (the cascade, the
+state filter, the land detector, the nominal reference model: offline only)
+refuse the scenario with exit code 2, naming the key.
 """
 
 import math
 import time
-from typing import List, Optional
+from typing import List, Optional, Tuple
 
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PointStamped, WrenchStamped
@@ -37,9 +46,9 @@ from std_msgs.msg import Bool, Float64
 from .main import EXIT_BAD_INPUT, finish, NodeStartError, run
 from ..core.answers import (AnswerRule, DEFAULT_ANSWER_LIMIT, DEFAULT_COMMAND_TIMEOUT,
                             Verdict)
-from ..core.frames import (altitude_to_ned_z, force_up_to_ned, ned_to_force_up,
-                           state_ned_to_enu)
-from ..core.plant import DEFAULT_THRUST_LIMITS, SensorNoise, VerticalPlant
+from ..core.frames import force_up_to_ned, ned_to_force_up, state_ned_to_enu
+from ..core.models import make_scenario_plant, ModelOptions, plant_step
+from ..core.plant import DEFAULT_THRUST_LIMITS, SensorNoise
 from ..core.scenario import Faults, load_scenario, MAX_THRUST_N, Profile, Scenario, \
     ScenarioError
 from ..core.units import NS_PER_S, seconds_to_ns
@@ -61,6 +70,51 @@ WAIT_LOG_PERIOD_S = 3.0
 """A wait that can last forever says what it waits for this often (s, wall time)."""
 MATCH_TIMEOUT_S = 10.0
 """Longest wait (s) for a subscriber on the graph to match a publisher (e.g. incompatible QoS)."""
+
+
+def scenario_key_notes(scenario: Scenario) -> Tuple[List[str], List[str]]:
+    """
+    Say what the ROS loop makes of the scenario keys the plant node does not fly.
+
+    Returns (refusals, notes).  A refusal names a setting no node flies over ROS
+    (only the offline simulator does), so a flight would not be the scenario; a
+    note names a key the plant does not apply and says which node's parameters
+    fly it, or (``model: nonlinear``) what the plant's own thrust limits give way to.
+    """
+    models = scenario.models
+    refusals = []
+    if models.baseline != 'thesis':
+        refusals.append(f'baseline: {models.baseline} (the baseline node flies the thesis '
+                        'baseline only)')
+    if models.reference_model != 'thesis':
+        refusals.append(f'reference_model: {models.reference_model} (the augmenter node '
+                        "has the thesis's reference model only; default with the cascade)")
+    if models.state_filter is not None:
+        refusals.append('state_filter (no node filters the state: the controllers see the '
+                        "plant's state)")
+    if models.land_detector is not None:
+        refusals.append('land_detector (the augmenter node runs no land detector; on by '
+                        'default with model: nonlinear: set land_detector: false)')
+    notes = []
+    if not scenario.adaptation:
+        notes.append('adaptation: false is flown by the augmenter node: start it with '
+                     'adaptation_enabled:=false')
+    if scenario.gamma is not None:
+        notes.append(f'gamma is flown by the augmenter node: start it with '
+                     f'gamma:={list(scenario.gamma)!r}')
+    if models.model == 'nonlinear':
+        vehicle = models.vehicle
+        limits = f'{vehicle.thrust_min_up:g}..{vehicle.thrust_max_up:g} N'
+        notes.append(f'model: nonlinear: the rotors bound the thrust to {limits} (vehicle); '
+                     'offline the baseline knows that range for its anti-windup: start the '
+                     'baseline node with thrust_limits_enabled:=true '
+                     f'thrust_min:={vehicle.thrust_min_up!r} '
+                     f'thrust_max:={vehicle.thrust_max_up!r}')
+        if scenario.thrust_limits is not None:
+            notes.append(f'thrust_limits {list(scenario.thrust_limits)!r} not applied with '
+                         f'model: nonlinear (nor offline): the rotors bound the thrust to '
+                         f'{limits}')
+    return refusals, notes
 
 
 class StartWait:
@@ -142,7 +196,7 @@ class StartWait:
 
 
 class PlantNode(Node):
-    """The vertical dynamics z' = w, w' = g + (u1 + d)/m driven by a scenario."""
+    """The vertical dynamics (z' = w, w' = g + (u1 + d)/m, or the nonlinear vehicle)."""
 
     def __init__(self, **kwargs) -> None:
         """Declare parameters, load the scenario, start the loop."""
@@ -161,7 +215,8 @@ class PlantNode(Node):
                 float_range=(1.0, 5000.0))
         declare(self, 'mass', 1.51, 'Vehicle mass (kg) when no scenario is given',
                 read_only=True, float_range=(0.01, 1000.0))
-        declare(self, 'initial_altitude', 0.0, 'Altitude (m, up) at t = 0', read_only=True,
+        declare(self, 'initial_altitude', 0.0, 'Altitude (m, up) at t = 0; model: nonlinear '
+                'starts landed at 0 and refuses another value', read_only=True,
                 float_range=(-1.0e4, 1.0e4))
         declare(self, 'substeps', 4, 'RK4 substeps per sample', read_only=True,
                 int_range=(1, 1000))
@@ -173,10 +228,12 @@ class PlantNode(Node):
         declare(self, 'noise_seed', 0, "Seed of the sensor noise; a scenario's noise.seed "
                 'takes precedence', read_only=True, int_range=(0, 2 ** 31 - 1))
         declare(self, 'thrust_min', DEFAULT_THRUST_LIMITS[0], 'Lowest total thrust the '
-                "vehicle makes (N, up); a scenario's thrust_limits take precedence",
+                "vehicle makes (N, up); a scenario's thrust_limits take precedence; "
+                "model: nonlinear: the rotors' range instead",
                 read_only=True, float_range=(0.0, MAX_THRUST_N))
         declare(self, 'thrust_max', DEFAULT_THRUST_LIMITS[1], 'Highest total thrust the '
-                "vehicle makes (N, up); a scenario's thrust_limits take precedence",
+                "vehicle makes (N, up); a scenario's thrust_limits take precedence; "
+                "model: nonlinear: the rotors' range instead",
                 read_only=True, float_range=(0.0, MAX_THRUST_N))
         declare(self, 'thrust_answer_limit', DEFAULT_ANSWER_LIMIT, 'Thrust answers with '
                 '|force| beyond this (N) are rejected and counted, like NaN',
@@ -224,6 +281,15 @@ class PlantNode(Node):
                                    '/clock itself (only the other nodes use sim time)')
             self.set_parameters([Parameter('use_sim_time', value=False)])
         self.scenario = self._load(p('scenario').value)
+        model = self.scenario.models if self.scenario else ModelOptions()
+        if self.scenario is not None:
+            refusals, notes = scenario_key_notes(self.scenario)
+            if refusals:
+                raise NodeStartError(
+                    f'plant: scenario {p("scenario").value}: no node flies over ROS (only '
+                    'the offline simulator): ' + '; '.join(refusals), code=EXIT_BAD_INPUT)
+            for note in notes:
+                self.get_logger().warn(f'scenario {note}')
         self.rate_hz = self.scenario.rate_hz if self.scenario else p('rate_hz').value
         self.period_ns = int(round(NS_PER_S / self.rate_hz))
         self.dt = self.period_ns / NS_PER_S
@@ -236,10 +302,17 @@ class PlantNode(Node):
             if limits[0] >= limits[1]:
                 raise NodeStartError('plant: thrust_min must be below thrust_max, got '
                                      f'{limits[0]:g} >= {limits[1]:g}', code=EXIT_BAD_INPUT)
-        self.plant = VerticalPlant(mass, lambda t: force_up_to_ned(disturbance(t)),
-                                   x0_ned=(altitude_to_ned_z(p('initial_altitude').value), 0.0),
-                                   substeps=p('substeps').value,
-                                   thrust_min_up=limits[0], thrust_max_up=limits[1])
+            if model.model == 'nonlinear' and limits != DEFAULT_THRUST_LIMITS:
+                self.get_logger().warn('thrust_min/thrust_max not applied with model: '
+                                       'nonlinear: the rotors bound the thrust (vehicle)')
+        try:
+            self.plant = make_scenario_plant(model, mass, disturbance,
+                                             initial_altitude=p('initial_altitude').value,
+                                             substeps=p('substeps').value,
+                                             thrust_limits=limits)
+        except ValueError as exc:
+            raise NodeStartError(f'plant: {exc}', code=EXIT_BAD_INPUT) from None
+        self.model = model.model
         self.disturbance_up = disturbance
         noise = self.scenario.noise if self.scenario else None
         if noise is not None:
@@ -309,7 +382,8 @@ class PlantNode(Node):
             self.create_timer(self.dt, self._tick)
         self.get_logger().info(
             f"plant ready: {'lockstep' if self.lockstep else 'real time'} at "
-            f'{self.rate_hz:g} Hz, scenario {p("scenario").value or "(none)"}')
+            f'{self.rate_hz:g} Hz, model {self.model}, '
+            f'scenario {p("scenario").value or "(none)"}')
 
     # --- set-up ---------------------------------------------------------------------
     def _load(self, path: str) -> Optional[Scenario]:
@@ -397,8 +471,12 @@ class PlantNode(Node):
             self.pub_dist.publish(msgs.make_force(t_ns, self.disturbance_up(t),
                                                   topics.WORLD_FRAME, out=self._msg_dist))
 
-    def _applied_thrust_ned(self, t_ns: int) -> float:
-        """Thrust (N, NED) over [t_k, t_k+1] as the answer rule selects it; report it."""
+    def _fly_interval(self, t_ns: int) -> float:
+        """
+        Fly [t_k, t_k+1] with the answers the rule selects (core.models.plant_step).
+
+        Reports the thrust applied (N, NED, returned) and the answers' sample.
+        """
         applied = self.answers.select(t_ns)
         if applied.baseline_stamp_ns is not None and applied.baseline_stamp_ns < t_ns:
             self.health.count('late_answers')
@@ -406,7 +484,8 @@ class PlantNode(Node):
                          'thrust/baseline stale (held)')
         self.health.warn('thrust_adaptive', applied.adaptive_stale and self.answers.adaptive_seen,
                          'thrust/adaptive stale (counted as 0)')
-        thrust = self.plant.applied_thrust(applied.thrust_baseline, applied.thrust_adaptive)
+        thrust = plant_step(self.plant, applied.thrust_baseline, applied.thrust_adaptive,
+                            self.dt)
         self.pub_total.publish(msgs.make_force(t_ns, ned_to_force_up(thrust), topics.BODY_FRAME,
                                                out=self._msg_total))
         source = ('pair' if applied.paired else
@@ -439,8 +518,7 @@ class PlantNode(Node):
                     self._wait_delivered()
                 finish(self, 0)
                 return
-        thrust = self._applied_thrust_ned(t_ns)
-        self.plant.step(thrust, self.dt)
+        self._fly_interval(t_ns)
         if not all(math.isfinite(v) for v in self.plant.x):
             self.get_logger().fatal('plant state diverged; stopping')
             finish(self, 3)
@@ -520,6 +598,9 @@ class PlantNode(Node):
                                  'running slower than real time')
         self.rate_mark = (max(self.k, 0), wall)
         self.health.put('mode', 'lockstep' if self.lockstep else 'real time')
+        self.health.put('model', self.model)
+        if self.model == 'nonlinear':
+            self.health.put('rotor_speed_rad_s', round(self.plant.rotor_speed, 3))
         for key, n in self.answers.counts.items():
             self.health.put(f'answers_{key}', n)
         for topic in (topics.THRUST_BASELINE, topics.THRUST_ADAPTIVE):
