@@ -23,6 +23,11 @@ from ros_harness import new_domain, PARAMS, Probe, Processes, ros_env
     ('baseline_node', 'gains:=[1.0]', 'gains must have 3 values'),
     ('baseline_node', 'poles:=[-100000.0, -200000.0, -300000.0]', 'too fast'),
     ('baseline_node', 'state_timeout:=abc', "parameter 'state_timeout'"),
+    ('baseline_node', 'controller:=pid', 'controller must be one of thesis, cascade'),
+    ('baseline_node', 'cascade.speed_max_up:=0.0', 'cascade.speed_max_up: must be > 0'),
+    ('augmenter_node', 'reference_model:=nominal', 'k1 must be [0.0, 0.0]'),
+    ('augmenter_node', 'land_detector.land_thrust_share:=2.0',
+     'land_thrust_share must not exceed takeoff_thrust_share'),
     ('plant_node', 'rate_hz:=0.0', "parameter 'rate_hz'"),
     ('plant_node', 'scenario:=NOT_UTF8', 'not UTF-8'),
 ])
@@ -73,6 +78,14 @@ def test_live_values_that_would_wreck_the_loop_are_refused(nodes):
     for value in ([float('nan')] * 2, [-1.0] * 100000):
         assert 'observer_poles' in refused(probe, '/augmenter', {'observer_poles': value})
         assert 'gains' in refused(probe, '/baseline', {'gains': value})
+    # The cascade's gains and the land detector's thresholds are checked while unused,
+    # by the core's option rules; the choice of controller and reference model is fixed.
+    assert 'cascade.speed_max_down: must be > 0' in refused(
+        probe, '/baseline', {'cascade.speed_max_down': 0.0})
+    refused(probe, '/baseline', {'controller': 'cascade'})
+    refused(probe, '/augmenter', {'reference_model': 'nominal'})
+    assert 'must not exceed' in refused(probe, '/augmenter',
+                                        {'land_detector.takeoff_thrust_share': 0.1})
     # Unknown rate: poles no supported rate can take are refused at once.
     assert 'too fast for 10000 Hz' in refused(
         probe, '/baseline', {'poles': [-1.0e5, -2.0e5, -3.0e5]})
@@ -94,3 +107,7 @@ def test_live_values_that_would_wreck_the_loop_are_refused(nodes):
     assert all(r.successful for r in probe.set_parameters(
         '/baseline', {'poles': [-4.0, -8.0, -16.0]}, WAIT))
     assert probe.get_parameters('/baseline', ['poles'], WAIT) == [[-4.0, -8.0, -16.0]]
+    assert probe.get_parameters('/baseline', ['controller', 'cascade.speed_max_down'],
+                                WAIT) == ['thesis', 1.5]
+    assert all(r.successful for r in probe.set_parameters(
+        '/baseline', {'cascade.speed_p': 5.0}, WAIT))

@@ -28,12 +28,12 @@ from typing import Dict, List, Optional, Sequence
 
 import numpy as np
 
-from .adaptive_law import RobustConfig
 from .answers import DEFAULT_ANSWER_LIMIT
 from .augmenter import DEFAULT_GAMMA, discretise_observer, MracObaAugmenter
 from .cascade import cascade_step, CascadeGains
 from .design import GRAVITY
 from .land_detector import land_detector_step, LandDetectorParams
+from .models import augmenter_robust
 from .plant import DEFAULT_THRUST_LIMITS
 from .scenario import Scenario
 from .state_filter import filter_step, kalman_gain
@@ -193,11 +193,8 @@ def _simulate(runs: List[BatchRun], substeps: int, record: bool,
     for m in models:
         if m.reference_model not in designs:
             d = m.design()
-            shift = m.augmenter_input_offset(d)
-            lo, hi = RobustConfig().thrust_limits
-            robust = RobustConfig(thrust_limits=(lo - shift, hi - shift))
             # The augmenter simulate builds: its limits and projection bound.
-            aug = MracObaAugmenter(d, robust=robust)
+            aug = MracObaAugmenter(d, robust=augmenter_robust(m.augmenter_input_offset(d)))
             designs[m.reference_model] = (d, discretise_observer(d, dt), aug)
     des = [designs[m.reference_model] for m in models]
     aug_lo = np.array([d[2]._limits_ned[0] for d in des])

@@ -10,7 +10,8 @@ v1.14), vertical axis only, in ENU inside (altitude h and speed v up)::
     T      = m_nom (g + a_sp)        hover-thrust feedforward m_nom g (MPC_THR_HOVER)
     u_b    = clip(T, thrust_min, thrust_max)
 
-with I advanced after the output as I += Ki e_v dt, as PX4 does.  Anti-windup
+with I advanced after the output as I += Ki e_v dt, as PX4 does (not on the first
+sample, which no interval precedes).  Anti-windup
 as in PX4: no integration while the thrust is at a limit and the error would
 push it further, and |I| <= g.  The derivative acts on the measured speed
 (its difference over the sample).
@@ -59,17 +60,22 @@ def cascade_step(integral, last_speed, altitude, speed, altitude_sp, dt: float,
     One sample of the cascade in ENU: returns (thrust_up, new_integral).
 
     ``integral`` is I (m/s^2), ``last_speed`` the previous sample's speed (m/s,
-    unused where ``first`` is true: no derivative on the first sample).
+    unused where ``first`` is true).  No interval precedes the first sample, so
+    there dt is ignored, as the thesis baseline ignores it: no derivative and no
+    integration (a node knows no sample time before its second sample).  dt = 0
+    (a gap the caller does not integrate) gives no derivative and no integration.
     """
+    step = np.where(first, 0.0, dt)
     speed_sp = np.clip(gains.altitude_p * (altitude_sp - altitude),
                        -gains.speed_max_down, gains.speed_max_up)
     error = speed_sp - speed
-    speed_rate = np.where(first, 0.0, (speed - last_speed) / dt)
+    moving = step > 0.0
+    speed_rate = np.where(moving, (speed - last_speed) / np.where(moving, step, 1.0), 0.0)
     accel_sp = gains.speed_p * error + integral - gains.speed_d * speed_rate
     raw = hover_mass * (GRAVITY + accel_sp)
     thrust = np.clip(raw, thrust_min_up, thrust_max_up)
     windup = ((raw <= thrust_min_up) & (error <= 0.0)) | ((raw >= thrust_max_up) & (error >= 0.0))
-    new_integral = np.clip(integral + np.where(windup, 0.0, gains.speed_i * error * dt),
+    new_integral = np.clip(integral + np.where(windup, 0.0, gains.speed_i * error * step),
                            -gains.integral_limit, gains.integral_limit)
     return thrust, new_integral
 
@@ -88,6 +94,16 @@ class CascadeController:
         self.integral = 0.0
         self.last_speed = 0.0
         self.initialised = False
+
+    @property
+    def state(self) -> Tuple[float, float, bool]:
+        """(integral I in m/s^2, last speed in m/s up, initialised): what a rebuild keeps."""
+        return (self.integral, self.last_speed, self.initialised)
+
+    @state.setter
+    def state(self, value: Tuple[float, float, bool]) -> None:
+        self.integral, self.last_speed, self.initialised = (float(value[0]), float(value[1]),
+                                                            bool(value[2]))
 
     def reset(self, x_ned: np.ndarray) -> None:
         """Restart: zero integral (hover feedforward only) and no derivative history."""

@@ -28,11 +28,13 @@ weights keep the thesis's regressor, W = [m - m_nom, 0, 0, 1 - m/m_nom, d], so
 the nominal vehicle needs u_a = 0 and the augmenter only removes the mismatch.
 """
 
+import dataclasses
 from dataclasses import dataclass, field
 from typing import Any, Mapping, Optional
 
 import numpy as np
 
+from .adaptive_law import RobustConfig
 from .baseline import BaselineController
 from .cascade import CascadeController, CascadeGains
 from .design import Design, GRAVITY, make_design
@@ -67,7 +69,7 @@ class ModelOptions:
 
     def augmenter_input_offset(self, design: Design) -> float:
         """Add this to u_b (NED) before the augmenter: m_nom g for the nominal model, else 0."""
-        return design.nominal_mass * GRAVITY if self.reference_model == 'nominal' else 0.0
+        return reference_input_offset(self.reference_model, design)
 
     def to_dict(self) -> dict:
         """Scenario keys that reproduce these options (YAML-ready)."""
@@ -79,6 +81,31 @@ class ModelOptions:
         if self.state_filter is not None:
             out['state_filter'] = options_to_dict(self.state_filter)
         return out
+
+
+def reference_input_offset(reference_model: str, design: Design) -> float:
+    """
+    Offset (N, NED) added to u_b and to the applied thrust before the augmenter.
+
+    m_nom g for ``reference_model: nominal`` (the augmenter sees the baseline
+    thrust relative to the nominal hover thrust), 0 for ``thesis``; ValueError
+    for another name.
+    """
+    if reference_model not in REFERENCE_MODELS:
+        raise ValueError(f'reference_model must be one of {", ".join(REFERENCE_MODELS)}, '
+                         f'got {reference_model!r}')
+    return design.nominal_mass * GRAVITY if reference_model == 'nominal' else 0.0
+
+
+def augmenter_robust(input_offset: float, robust: RobustConfig = RobustConfig()) -> RobustConfig:
+    """
+    ``robust`` with its thrust limits moved into the augmenter's input frame.
+
+    The augmenter sees u_b + offset (NED), so limits on the total thrust (N, up)
+    move by the same amount: [lo, hi] up becomes [lo - offset, hi - offset].
+    """
+    lo, hi = robust.thrust_limits
+    return dataclasses.replace(robust, thrust_limits=(lo - input_offset, hi - input_offset))
 
 
 def parse_model_options(data: Mapping[str, Any]) -> ModelOptions:

@@ -16,13 +16,12 @@ from typing import Optional, Sequence, Tuple
 
 import numpy as np
 
-from .adaptive_law import RobustConfig
 from .answers import AnswerRule, DEFAULT_ANSWER_LIMIT, DEFAULT_COMMAND_TIMEOUT
 from .augmenter import DEFAULT_GAMMA, MracObaAugmenter
 from .design import Design, true_matched_uncertainty
 from .frames import altitude_to_ned_z, force_up_to_ned
-from .models import (baseline_limits, make_baseline, make_land_detector, make_plant,
-                     SensorChain)
+from .models import (augmenter_robust, baseline_limits, make_baseline, make_land_detector,
+                     make_plant, SensorChain)
 from .plant import DEFAULT_THRUST_LIMITS, SensorNoise
 from .scenario import Scenario
 from .units import NS_PER_S, ns_to_seconds
@@ -112,10 +111,8 @@ def _augmenter(scenario: Scenario, design: Design,
         # With the nominal reference model the augmenter sees u_b + m_nom g (core.models):
         # its thrust limits (RobustConfig's default [0, inf]) move by the same amount.
         shift = scenario.models.augmenter_input_offset(design)
-        lo, hi = RobustConfig().thrust_limits
         return MracObaAugmenter(design, gamma=scenario.gamma or DEFAULT_GAMMA,
-                                enabled=scenario.adaptation,
-                                robust=RobustConfig(thrust_limits=(lo - shift, hi - shift)))
+                                enabled=scenario.adaptation, robust=augmenter_robust(shift))
     if scenario.gamma is not None:
         raise ValueError("simulate: the scenario sets 'gamma' but a ready-made augmenter was "
                          'given; build the augmenter with that gamma, or drop the key')

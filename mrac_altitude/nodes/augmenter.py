@@ -8,6 +8,12 @@ same stamp has arrived; the sample time comes from the stamps.  The parameter
 (``ros2 param set /augmenter adaptation_enabled false``), fading u_a over
 ``transition_time``.
 
+``reference_model: nominal`` (with ``k1: [0.0, 0.0]``) is the scenario key of
+the same name: the augmenter is fed u_b + m_nom g, for a baseline that carries
+its own hover feedforward (the cascade).  ``land_detector.enabled`` runs the
+scenario's land detector (core.land_detector) on the applied thrust and the
+measured speed, as the simulator does: while landed the weights are frozen.
+
 Guard (rules in core.supervisor): the age of each state sample when processed
 and the lag of the answers the plant applied (from ``thrust/total``) are
 measured and reported; answers later than the delay margin fade u_a out and
@@ -41,7 +47,10 @@ from ..core.design import check_gamma, DesignError, MAX_SAMPLE_RATE_HZ
 from ..core.frames import (force_up_to_ned, ned_to_force_up, state_enu_to_ned,
                            state_ned_to_enu)
 from ..core.intake import check_stamp, SampleKind, StateIntake
+from ..core.land_detector import LandDetectorParams
 from ..core.margins import robust_report
+from ..core.models import (augmenter_robust, make_land_detector, ModelOptions,
+                           reference_input_offset, REFERENCE_MODELS)
 from ..core.supervisor import (applied_lag, delay_margin_of, finite_weights, GuardConfig,
                                NEVER_APPLIED, PeriodStats, TimingGuard)
 from ..core.units import ns_to_seconds
@@ -50,10 +59,12 @@ from ..io.weights import load_weights, save_weights, WeightsFileError
 from ..ros import messages as msgs, qos, topics
 from ..ros.health import Health
 from ..ros.params import (check_running_rate, current_values, declare, declare_design,
-                          declare_intake, design_from, DESIGN_PARAMETERS, intake_limits,
-                          INTAKE_PARAMETERS, ParameterError)
+                          declare_intake, declare_options, design_from, DESIGN_PARAMETERS,
+                          intake_limits, INTAKE_PARAMETERS, option_names, options_from,
+                          ParameterError)
 
 PENDING_LIMIT = 50
+LAND_PARAMETERS = tuple(option_names('land_detector', LandDetectorParams))
 
 
 class AugmenterNode(Node):
@@ -81,6 +92,17 @@ class AugmenterNode(Node):
                 'Initial weights What(0), order g, z, w, u_b, 1', read_only=True,
                 constraints='5 values')
         declare_design(self, with_observer=True, with_baseline=False)
+        declare(self, 'reference_model', 'thesis',
+                "Reference model: 'thesis' (Ar = A - Bo K1) or 'nominal' (the nominal "
+                'vehicle, k1 must be [0.0, 0.0]; the augmenter is fed u_b + m_nom g, for a '
+                'baseline with its own hover feedforward such as the cascade)',
+                read_only=True, constraints="'thesis' or 'nominal'")
+        declare(self, 'land_detector.enabled', False,
+                'Freeze the weights while the land detector says landed (thrust below '
+                'land_thrust_share of hover, no vertical motion); starts landed. Off as '
+                "the simulator's default for the linear model (on for model: nonlinear)",
+                read_only=True)
+        declare_options(self, 'land_detector', LandDetectorParams, 'Land detector')
         declare(self, 'state_timeout', 0.1,
                 'A gap between samples longer than this (s) restarts the observer at the '
                 'measured state (weights kept) and is reported as stale',
@@ -101,10 +123,19 @@ class AugmenterNode(Node):
         # In real time u_a engages once timing has been seen good (lockstep is exact).
         prove_timing = not p('use_sim_time').value
         try:
+            self._check_reference(current_values(self, DESIGN_PARAMETERS))
             design_from(current_values(self, DESIGN_PARAMETERS), MAX_SAMPLE_RATE_HZ)
             check_gamma(p('gamma').value)
             self.augmenter = self._make_core(enabled=p('adaptation_enabled').value
                                              and warm is None and not prove_timing)
+            self.detector = None
+            self.landed = False
+            land = self._land_params()          # checked also while the detector is off
+            if p('land_detector.enabled').value:
+                self.detector = make_land_detector(ModelOptions(land_detector=land),
+                                                   self.augmenter.design)
+                self.landed = self.detector.landed
+                self.augmenter.set_frozen(self.landed)
         except (DesignError, ValueError) as exc:
             raise NodeStartError(f'bad parameter: {exc}', EXIT_BAD_INPUT) from exc
         self._warm_up()
@@ -183,12 +214,34 @@ class AugmenterNode(Node):
                 read_only=True, float_range=(0.0, 60.0))
 
     def _make_core(self, enabled: bool) -> MracObaAugmenter:
-        """Build the core augmenter from the parameters."""
+        """Build the core augmenter from the parameters (limits as simulate sets them)."""
         p = self.get_parameter
-        return MracObaAugmenter(design_from(current_values(self, DESIGN_PARAMETERS)),
-                                gamma=p('gamma').value, on_disable=p('on_disable').value,
+        design = design_from(current_values(self, DESIGN_PARAMETERS))
+        return MracObaAugmenter(design, gamma=p('gamma').value, on_disable=p('on_disable').value,
                                 enabled=enabled, initial_weights=p('initial_weights').value,
-                                transition_time=p('transition_time').value)
+                                transition_time=p('transition_time').value,
+                                robust=augmenter_robust(self._input_offset(design)))
+
+    def _input_offset(self, design) -> float:
+        """Offset (N, NED) of the augmenter's thrust inputs: m_nom g for 'nominal', else 0."""
+        return reference_input_offset(self.get_parameter('reference_model').value, design)
+
+    def _check_reference(self, values: dict) -> None:
+        """Cross-parameter rule: the nominal reference model is the vehicle itself (K1 = 0)."""
+        model = self.get_parameter('reference_model').value
+        if model not in REFERENCE_MODELS:
+            raise ValueError(f"reference_model must be one of {', '.join(REFERENCE_MODELS)}, "
+                             f'got {model!r}')
+        k1 = [float(v) for v in values.get('k1', [])]
+        if model == 'nominal' and k1 != [0.0, 0.0]:
+            raise ValueError("reference_model 'nominal' is the nominal vehicle (K1 = 0): k1 "
+                             f'must be [0.0, 0.0], got {k1}')
+
+    def _land_params(self, changes: Optional[dict] = None) -> LandDetectorParams:
+        """Return the land detector's thresholds from the parameters (and pending changes)."""
+        values = current_values(self, LAND_PARAMETERS)
+        values.update({k: v for k, v in (changes or {}).items() if k in LAND_PARAMETERS})
+        return options_from(values, 'land_detector', LandDetectorParams)
 
     def _warm_up(self) -> None:
         """Run the core once on a throwaway copy so the first real sample is not late."""
@@ -333,7 +386,7 @@ class AugmenterNode(Node):
         """Give the core the effective switch: the user's, the guard's, faults, warm start."""
         engaged = (not self.start_disengaged if self.guard is None else self.guard.engaged)
         want = self.user_enabled and engaged and not self.fault and not self.warming
-        self.augmenter.set_frozen(not engaged)
+        self.augmenter.set_frozen(not engaged or self.landed)
         if want != self.augmenter.enabled:
             self.augmenter.set_enabled(want)
 
@@ -471,7 +524,10 @@ class AugmenterNode(Node):
         values.update({k: v for k, v in changes.items() if k in DESIGN_PARAMETERS})
         try:
             if set(changes) & set(DESIGN_PARAMETERS):
+                self._check_reference(values)
                 design_from(values, self.intake.rate_hz or MAX_SAMPLE_RATE_HZ)
+            if set(changes) & set(LAND_PARAMETERS):
+                self._land_params(changes)
             if 'gamma' in changes:
                 check_gamma(changes['gamma'])
             if 'on_disable' in changes and changes['on_disable'] not in ON_DISABLE_MODES:
@@ -488,8 +544,16 @@ class AugmenterNode(Node):
         if set(changes) & set(DESIGN_PARAMETERS):
             design = design_from(current_values(self, DESIGN_PARAMETERS),
                                  self.intake.rate_hz or MAX_SAMPLE_RATE_HZ)
+            # The input offset (nominal: m_nom g) moves the limits with nominal_mass.
+            self.augmenter.robust = augmenter_robust(self._input_offset(design))
             self.augmenter.set_design(design)
             self.get_logger().info('design changed\n' + design.report())
+        if self.detector is not None and (design is not None
+                                          or set(changes) & set(LAND_PARAMETERS)):
+            detector = make_land_detector(ModelOptions(land_detector=self._land_params()),
+                                          self.augmenter.design)
+            detector.landed, detector.low_time = self.detector.landed, self.detector.low_time
+            self.detector = detector
         if 'gamma' in changes:
             self.augmenter.set_gamma(changes['gamma'])
         if 'on_disable' in changes:
@@ -631,9 +695,23 @@ class AugmenterNode(Node):
         applied = self.applied_ned.pop(last, None) if last is not None else None
         for t in [t for t in self.applied_ned if last is not None and t < last]:
             del self.applied_ned[t]
-        return self.augmenter.step(state_enu_to_ned(altitude, speed),
-                                   force_up_to_ned(thrust_baseline_up), dt,
-                                   thrust_applied_ned=applied)
+        u_b = force_up_to_ned(thrust_baseline_up)
+        if self.detector is not None:
+            # As simulate: the detector sees the thrust applied over the last interval
+            # (this sample's u_b when none is reported) and the measured speed.
+            landed = self.detector.update(thrust_baseline_up if applied is None
+                                          else ned_to_force_up(applied), speed, dt)
+            if landed != self.landed:
+                self.landed = landed
+                self.health.count('land_detector_changes')
+                self.get_logger().info(f'land detector: {"landed" if landed else "in air"} at '
+                                       f'{ns_to_seconds(t_ns):.3f} s (weights '
+                                       f'{"frozen" if landed else "adapting"})')
+                self._apply_enabled()
+        offset = self._input_offset(self.augmenter.design)
+        return self.augmenter.step(state_enu_to_ned(altitude, speed), u_b + offset, dt,
+                                   thrust_applied_ned=None if applied is None
+                                   else applied + offset)
 
     def _republish(self) -> None:
         if self.last_answer is None:
@@ -653,6 +731,8 @@ class AugmenterNode(Node):
         self.health.warn('baseline', len(self.pending_state) > 5,
                          'state arriving without thrust/baseline')
         self.health.put('adaptation_enabled', self.user_enabled)
+        self.health.put('land_detector', 'off' if self.detector is None else
+                        'landed' if self.landed else 'in air')
         self._report_guard()
         self.health.report_publishers(self, topics.STATE)
         self.checked_rate_hz = check_running_rate(self, self.augmenter.design, self.intake.rate_hz,

@@ -1,7 +1,11 @@
 """
 Baseline altitude controller node: state -> thrust/baseline (u_b, N up).
 
-Thin shell around core.baseline.BaselineController.  The sample time comes
+Thin shell around the scenario's baseline, built by core.models.make_baseline
+as the offline simulator builds it: ``controller: thesis`` (default) is the
+thesis's integral state feedback (core.baseline.BaselineController),
+``controller: cascade`` the PX4-style cascade (core.cascade.CascadeController,
+gains ``cascade.*``, the scenario's ``cascade`` keys).  The sample time comes
 from the state stamps, so one parameter set serves any plant rate.
 """
 
@@ -15,19 +19,23 @@ from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 
 from .main import EXIT_BAD_INPUT, NodeStartError, run
-from ..core.baseline import BaselineController
+from ..core.cascade import CascadeGains
 from ..core.design import DesignError, MAX_SAMPLE_RATE_HZ
 from ..core.frames import altitude_to_ned_z, ned_to_force_up, state_enu_to_ned
 from ..core.intake import SampleKind, SetpointIntake, StateIntake
+from ..core.models import BASELINES, make_baseline, ModelOptions
 from ..ros import messages as msgs, qos, topics
 from ..ros.health import Health
 from ..ros.params import (check_running_rate, current_values, declare, declare_design,
-                          declare_intake, design_from, DESIGN_PARAMETERS, intake_limits,
-                          INTAKE_PARAMETERS, ParameterError)
+                          declare_intake, declare_options, design_from, DESIGN_PARAMETERS,
+                          intake_limits, INTAKE_PARAMETERS, option_names, options_from,
+                          ParameterError)
+
+CASCADE_PARAMETERS = tuple(option_names('cascade', CascadeGains))
 
 
 class BaselineNode(Node):
-    """Integral state-feedback altitude controller (thesis 4.2-4.8)."""
+    """Altitude controller: the thesis's integral state feedback (4.2-4.8) or the cascade."""
 
     def __init__(self, **kwargs) -> None:
         """Declare parameters, build the controller, wire the topics."""
@@ -58,10 +66,16 @@ class BaselineNode(Node):
                                  qos.SETPOINT_QOS)
         self.create_subscription(Odometry, topics.STATE, self._on_state, qos.LOOP_QOS)
         self.create_timer(self.get_parameter('diagnostics_period').value, self._report)
-        self.get_logger().info(f'baseline ready: Kt = {self.controller.gains.round(3).tolist()}')
+        self.get_logger().info(f'baseline ready: {self._describe()}')
 
     # --- parameters -----------------------------------------------------------
     def _declare_parameters(self) -> None:
+        declare(self, 'controller', 'thesis',
+                "Which baseline: 'thesis' (integral state feedback on the design) or "
+                "'cascade' (PX4-style altitude P -> vertical-speed PID with hover-thrust "
+                'feedforward, gains cascade.*)', read_only=True,
+                constraints="'thesis' or 'cascade'")
+        declare_options(self, 'cascade', CascadeGains, 'Cascade')
         declare_design(self, with_observer=False, with_baseline=True)
         declare(self, 'setpoint', 1.0,
                 'Altitude setpoint (m, up) used until a message arrives on altitude_setpoint',
@@ -81,16 +95,31 @@ class BaselineNode(Node):
                 read_only=True, float_range=(0.05, 60.0))
 
     def _param_names(self) -> List[str]:
-        return list(DESIGN_PARAMETERS) + ['thrust_limits_enabled', 'thrust_min', 'thrust_max']
+        return (list(DESIGN_PARAMETERS) + ['controller'] + list(CASCADE_PARAMETERS)
+                + ['thrust_limits_enabled', 'thrust_min', 'thrust_max'])
 
     @staticmethod
-    def _make_controller(values: dict, rate_hz: Optional[float] = None) -> BaselineController:
+    def _make_controller(values: dict, rate_hz: Optional[float] = None):
+        """Build (and so validate) the baseline as core.models.make_baseline builds it."""
         design = design_from(values, rate_hz)
+        if values['controller'] not in BASELINES:
+            raise ValueError(f"controller must be one of {', '.join(BASELINES)}, got "
+                             f"{values['controller']!r}")
+        # Checked whichever controller runs, as the design's unused values are.
+        gains = options_from(values, 'cascade', CascadeGains)
+        limits = (None, None)
         if values['thrust_limits_enabled']:
             if values['thrust_min'] >= values['thrust_max']:
                 raise ValueError('thrust_min must be below thrust_max')
-            return BaselineController(design, values['thrust_min'], values['thrust_max'])
-        return BaselineController(design)
+            limits = (values['thrust_min'], values['thrust_max'])
+        return make_baseline(ModelOptions(baseline=values['controller'], cascade=gains),
+                             design, *limits)
+
+    def _describe(self) -> str:
+        """Return the running controller and its gains, in words (log line)."""
+        if self.get_parameter('controller').value == 'cascade':
+            return f'cascade {self.controller.gains}'
+        return f'thesis, Kt = {self.controller.gains.round(3).tolist()}'
 
     def _validate_parameters(self, params) -> SetParametersResult:
         """On-set: check the new values together with the others; change nothing."""
@@ -110,6 +139,7 @@ class BaselineNode(Node):
         """Post-set: apply accepted values (the integral is kept: no bump)."""
         names = {p.name for p in params}
         if names & set(self._param_names()):
+            # controller is read-only: the new one is of the same kind and takes the state.
             controller = self._make_controller(current_values(self, self._param_names()))
             controller.state = self.controller.state
             self.controller = controller
@@ -160,6 +190,7 @@ class BaselineNode(Node):
                                    self.get_parameter('state_timeout').value,
                                    'no state received within state_timeout')
         self.health.put('setpoint_m', self.setpoint)
+        self.health.put('controller', self.get_parameter('controller').value)
         self.health.report_publishers(self, topics.STATE)
         self.checked_rate_hz = check_running_rate(self, self.controller.design,
                                                   self.intake.rate_hz, self.checked_rate_hz)

@@ -10,7 +10,8 @@ wrong type, out of range, or failing a design check) raises ParameterError,
 which the nodes turn into one line and exit code 2.
 """
 
-from typing import Optional, Sequence
+import dataclasses
+from typing import List, Optional, Sequence, Type, TypeVar
 
 import numpy as np
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
@@ -23,7 +24,12 @@ from ..core.design import (check_poles, check_rate, check_values, Design, Design
                            THESIS_LYAPUNOV_Q, THESIS_NOMINAL_MASS, THESIS_OBSERVER_GAIN,
                            THESIS_OBSERVER_POLES)
 from ..core.intake import ALTITUDE_LIMIT, IntakeLimits, VERTICAL_SPEED_LIMIT
+from ..core.options import parse_options
 from ..core.units import seconds_to_ns
+
+T = TypeVar('T')
+OPTION_UPPER_LIMIT = 1.0e6
+"""Upper end of a parameter's range where its option field states no maximum."""
 
 
 class ParameterError(ValueError):
@@ -167,6 +173,47 @@ def intake_limits(values: dict) -> IntakeLimits:
 def current_values(node: Node, names: Sequence[str]) -> dict:
     """Return the node's current values of the named (declared) parameters."""
     return {n: node.get_parameter(n).value for n in names if node.has_parameter(n)}
+
+
+def option_names(group: str, cls: Type) -> List[str]:
+    """Parameter names of an option group: ``<group>.<field>`` (the scenario's keys)."""
+    return [f'{group}.{f.name}' for f in dataclasses.fields(cls)]
+
+
+def declare_options(node: Node, group: str, cls: Type, title: str,
+                    read_only: bool = False) -> None:
+    """
+    Declare every field of an option dataclass (core.options) as ``<group>.<field>``.
+
+    Default, unit, meaning and range come from the field, so a node's
+    parameters are the scenario key ``group`` with the same names and defaults.
+    An exclusive minimum is checked by ``options_from`` (the descriptor's range
+    is inclusive).
+    """
+    for f, name in zip(dataclasses.fields(cls), option_names(group, cls)):
+        meta = f.metadata
+        lo = -OPTION_UPPER_LIMIT if meta['minimum'] is None else meta['minimum']
+        hi = OPTION_UPPER_LIMIT if meta['maximum'] is None else meta['maximum']
+        unit = '' if meta['unit'] == '-' else f', {meta["unit"]}'
+        above = f', > {lo:g}' if meta['exclusive_minimum'] else ''
+        if meta['integer']:
+            declare(node, name, int(f.default), f'{title}: {meta["doc"]}{unit}{above}',
+                    read_only=read_only, int_range=(lo, hi))
+        else:
+            declare(node, name, float(f.default), f'{title}: {meta["doc"]}{unit}{above}',
+                    read_only=read_only, float_range=(lo, hi))
+
+
+def options_from(values: dict, group: str, cls: Type[T]) -> T:
+    """
+    Build (and so validate) an option dataclass from ``<group>.<field>`` values.
+
+    Raises core.options.OptionError (a ValueError) naming ``group.field``, as a
+    scenario's key would be named.
+    """
+    prefix = f'{group}.'
+    return parse_options(group, {k[len(prefix):]: v for k, v in values.items()
+                                 if k.startswith(prefix)}, cls)
 
 
 def default_scenario_path() -> str:

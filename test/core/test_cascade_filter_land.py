@@ -39,6 +39,22 @@ def test_cascade_hover_feedforward_and_gains():
     assert u == pytest.approx(-1.51 * (GRAVITY + 12.0))
 
 
+def test_cascade_first_sample_and_a_zero_dt_neither_integrate_nor_differentiate():
+    # A node knows no sample time at its first sample (dt 0) and passes 0 over a gap:
+    # the first sample's answer and state do not depend on dt, and dt = 0 is no error.
+    answers = []
+    for dt in (0.0, DT, 1.0):
+        ctl = CascadeController(make_design())
+        answers.append((ctl.step(np.array([0.0, 0.0]), -1.0, dt), ctl.integral))
+    assert answers[0] == answers[1] == answers[2] == (pytest.approx(-1.51 * (GRAVITY + 4.0)),
+                                                      0.0)
+    ctl.step(np.array([0.0, -0.1]), -1.0, DT)
+    integral = ctl.integral
+    assert integral > 0.0
+    u = ctl.step(np.array([0.0, -0.5]), -1.0, 0.0)         # a gap: nothing integrated
+    assert ctl.integral == integral and np.isfinite(u)
+
+
 def test_cascade_integral_removes_an_unknown_mass_and_push():
     z, u, ctl = fly_cascade(1.9, -10.0, seconds=30.0)
     assert z[-1] == pytest.approx(-1.0, abs=1e-3)
