@@ -26,6 +26,7 @@
 
 /**/baseline:
   ros__parameters:
+    controller: thesis       # 'thesis' or 'cascade' (gains cascade.*, see README)
     nominal_mass: 1.51
     k1: [60.4, 21.14]
     baseline_design: poles   # 'poles' or 'gains'
@@ -46,6 +47,7 @@
     gamma: [10000.0, 10000.0, 10000.0, 10000.0, 10000.0]
     initial_weights: [0.0, 0.0, 0.0, 0.0, 0.0]
     nominal_mass: 1.51
+    reference_model: thesis  # 'nominal' (with k1: [0.0, 0.0]) on the cascade
     k1: [60.4, 21.14]
     observer_design: gain    # 'gain' (observer_gain) or 'poles' (observer_poles)
     observer_gain: [40.0, -40.0, 1.0, 146.0]

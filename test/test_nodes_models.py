@@ -78,21 +78,26 @@ def test_lockstep_cascade_with_mrac_reproduces_simulate_and_cancels_mass_and_pus
     states = probe.record(Odometry, topics.STATE, qos.LOOP_QOS)
     baseline = probe.record(WrenchStamped, topics.THRUST_BASELINE, qos.LOOP_QOS)
     adaptive = probe.record(WrenchStamped, topics.THRUST_ADAPTIVE, qos.LOOP_QOS)
-    procs.start('plant_node', '-p', f'scenario:={scenario}', '-p', 'lockstep:=true',
-                '-p', 'initial_altitude:=1.0', '-p', 'wait_subscribers:=3',
-                '-p', 'exit_at_end:=true', '-p', 'start_delay:=1.0', name='plant')
     procs.start('baseline_node', '-p', 'use_sim_time:=true', '-p', 'controller:=cascade')
     procs.start('augmenter_node', '-p', 'use_sim_time:=true', '-p', 'reference_model:=nominal',
                 '-p', 'k1:=[0.0, 0.0]')
+    # The probe must hear every answer from the first sample on: it sees both
+    # controllers before the plant starts, and the plant waits a second more.
+    assert probe.spin_until(lambda: all(
+        probe.node.count_publishers(topic) >= 1
+        for topic in (topics.THRUST_BASELINE, topics.THRUST_ADAPTIVE)), 60.0)
+    procs.start('plant_node', '-p', f'scenario:={scenario}', '-p', 'lockstep:=true',
+                '-p', 'initial_altitude:=1.0', '-p', 'wait_subscribers:=3',
+                '-p', 'exit_at_end:=true', '-p', 'start_delay:=1.0', name='plant')
     sc = load_scenario(scenario)
     assert sc.models.baseline == 'cascade' and sc.models.reference_model == 'nominal'
     start = LoopConfig(initial_altitude=1.0)
     offline = simulate(sc, loop=start)
     alone = simulate(dataclasses.replace(sc, adaptation=False), loop=start)
-    assert probe.spin_until(lambda: procs.procs[0].poll() is not None, 90.0), \
-        procs.log('plant')
+    plant = procs.procs[-1]
+    assert probe.spin_until(lambda: plant.poll() is not None, 90.0), procs.log('plant')
     probe.spin_for(0.5)
-    assert procs.procs[0].returncode == 0, procs.log('plant')
+    assert plant.returncode == 0, procs.log('plant')
     assert 'cascade' in procs.log('baseline_node')
 
     def by_stamp(store, value):
@@ -164,7 +169,8 @@ class LockstepDriver:
 
         def ready() -> bool:
             return (all(p.get_subscription_count() >= 1 for p in pubs)
-                    and self.probe.node.count_publishers(topics.THRUST_ADAPTIVE) >= 1)
+                    and all(self.probe.node.count_publishers(topic) >= 1
+                            for topic in (topics.THRUST_ADAPTIVE, topics.WEIGHTS)))
 
         ok = self.probe.spin_until(ready, 60.0)
         self.pub_clock.publish(Clock(clock=msgs.ns_to_stamp(self.T0_NS)))

@@ -698,7 +698,9 @@ class AugmenterNode(Node):
         u_b = force_up_to_ned(thrust_baseline_up)
         if self.detector is not None:
             # As simulate: the detector sees the thrust applied over the last interval
-            # (this sample's u_b when none is reported) and the measured speed.
+            # (this sample's u_b when none is reported) and the measured speed.  dt is
+            # 0 at the first sample (simulate: the sample time), which only delays a
+            # landing verdict by one sample; the vehicle starts landed.
             landed = self.detector.update(thrust_baseline_up if applied is None
                                           else ned_to_force_up(applied), speed, dt)
             if landed != self.landed:
