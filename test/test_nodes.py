@@ -345,9 +345,8 @@ def test_real_time_plant_applies_the_scenario_faults(loop):
 
 @pytest.mark.parametrize('extra, params, named', [
     ('faults: {adaptive_drop: 1.5}\n', (), 'faults.adaptive_drop'),
-    # Keys no node flies over ROS (offline only) refuse the scenario, naming them.
-    ('model: nonlinear\n', (), 'land_detector (the augmenter node runs no land detector'),
-    ('baseline: cascade\n', (), 'baseline: cascade'),
+    # A key no node flies over ROS (offline only) refuses the scenario, naming it.
+    ('state_filter: {}\n', (), 'state_filter (no node filters the state'),
     # The nonlinear vehicle starts landed: another initial altitude is not ignored.
     ('model: nonlinear\nland_detector: false\n', ('-p', 'initial_altitude:=0.5'),
      'initial_altitude: 0.5 m cannot be flown with model: nonlinear'),
@@ -365,11 +364,12 @@ def test_plant_refuses_a_bad_scenario_key_with_exit_2(loop, extra, params, named
     ({}, [], []),
     ({'state_filter': {}}, ['state_filter'], []),
     ({'state_filter': False, 'land_detector': False}, [], []),
-    ({'reference_model': 'nominal'}, ['reference_model: nominal'], []),
-    ({'land_detector': True}, ['land_detector'], []),
-    ({'baseline': 'cascade'}, ['baseline: cascade', 'reference_model: nominal'], []),
+    ({'reference_model': 'nominal'}, [], ['reference_model:=nominal']),
+    ({'land_detector': True}, [], ['land_detector.enabled:=true']),
+    ({'baseline': 'cascade'}, [], ['controller:=cascade', 'reference_model:=nominal']),
     ({'adaptation': False, 'gamma': [1.0, 2.0, 3.0, 4.0, 5.0]}, [],
      ['adaptation_enabled:=false', 'gamma:=[1.0, 2.0, 3.0, 4.0, 5.0]']),
+    ({'model': 'nonlinear'}, [], ['land_detector.enabled:=true', 'thrust_min:=0.6']),
     ({'model': 'nonlinear', 'land_detector': False, 'thrust_limits': [0.0, 50.0]}, [],
      ['thrust_limits_enabled:=true thrust_min:=0.6 thrust_max:=79.35',
       'thrust_limits [0.0, 50.0] not applied']),

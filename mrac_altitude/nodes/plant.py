@@ -77,25 +77,29 @@ def scenario_key_notes(scenario: Scenario) -> Tuple[List[str], List[str]]:
     Say what the ROS loop makes of the scenario keys the plant node does not fly.
 
     Returns (refusals, notes).  A refusal names a setting no node flies over ROS
-    (only the offline simulator does), so a flight would not be the scenario; a
-    note names a key the plant does not apply and says which node's parameters
-    fly it, or (``model: nonlinear``) what the plant's own thrust limits give way to.
+    (only the offline simulator does: the state filter), so a flight would not be
+    the scenario; a note names a key the plant does not apply and says which
+    node's parameters fly it (the cascade baseline, the nominal reference model,
+    the land detector, adaptation, gamma), or (``model: nonlinear``) what the
+    plant's own thrust limits give way to.
     """
     models = scenario.models
     refusals = []
+    notes = []
     if models.baseline != 'thesis':
-        refusals.append(f'baseline: {models.baseline} (the baseline node flies the thesis '
-                        'baseline only)')
+        notes.append(f'baseline: {models.baseline} is flown by the baseline node: start it with '
+                     f'controller:={models.baseline} and the cascade.* gains of the scenario')
     if models.reference_model != 'thesis':
-        refusals.append(f'reference_model: {models.reference_model} (the augmenter node '
-                        "has the thesis's reference model only; default with the cascade)")
+        notes.append(f'reference_model: {models.reference_model} is flown by the augmenter '
+                     f'node: start it with reference_model:={models.reference_model} '
+                     "k1:='[0.0, 0.0]'")
     if models.state_filter is not None:
         refusals.append('state_filter (no node filters the state: the controllers see the '
                         "plant's state)")
     if models.land_detector is not None:
-        refusals.append('land_detector (the augmenter node runs no land detector; on by '
-                        'default with model: nonlinear: set land_detector: false)')
-    notes = []
+        notes.append('land_detector is flown by the augmenter node: start it with '
+                     'land_detector.enabled:=true and the land_detector.* thresholds of the '
+                     'scenario')
     if not scenario.adaptation:
         notes.append('adaptation: false is flown by the augmenter node: start it with '
                      'adaptation_enabled:=false')
