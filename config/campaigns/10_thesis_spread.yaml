@@ -3,7 +3,7 @@
 # mass 1.2 to 2.2 kg before and after the change, disturbance steps of 0 to 60 N
 # (down) at 8 to 14 s, sensor noise up to 4x the figures used in the README
 # (5 mm altitude, 0.02 m/s vertical speed), and both baselines (the thesis's and
-# the PX4-style cascade).  Answer delays run in 11_delays.yaml (the scalar path).
+# the PX4-style cascade).  Answer delays run in 11_delays.yaml.
 #   campaign config/campaigns/10_thesis_spread.yaml --out campaign_out
 base:
   duration: 20.0

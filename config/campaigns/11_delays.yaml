@@ -1,7 +1,6 @@
 # Answer delays (the `faults` keys) on the thesis scenario: u_a and u_b late by up
-# to 12 ms, with the spreads of 10_thesis_spread.yaml.  Faults run in the scalar
-# simulator (core.batch does not model the answer rule's delays), so this one is
-# small: 100 draws.
+# to 12 ms, with the spreads of 10_thesis_spread.yaml.  100 draws (from when faults
+# ran in the scalar simulator; core.batch runs them now).
 base:
   duration: 20.0
   rate_hz: 250.0

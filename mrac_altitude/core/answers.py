@@ -43,13 +43,17 @@ stalls lockstep, and the rule above decides what is applied.
 
 Stamps are integer nanoseconds; forces are passed through unchanged (the
 simulator offers NED, and so does the plant node after ``core.frames``).
+
+Points 2 to 4 are computed on arrays by ``plausible`` and ``choose_answers``
+(one row per run): ``AnswerRule`` calls them with one row, the batch
+simulator (``core.batch``) with one row per run, so the rule exists once.
 """
 
 from collections import Counter, deque
 from dataclasses import dataclass
 from enum import Enum
 import math
-from typing import Deque, Dict, Optional, Set
+from typing import Deque, Dict, Optional, Set, Tuple
 
 import numpy as np
 
@@ -109,6 +113,41 @@ class AppliedAnswer:
     def paired(self) -> bool:
         """Return True when u_b and u_a answer the same state sample."""
         return self.adaptive_stamp_ns is not None
+
+
+def plausible(thrust, answer_limit):
+    """Return True (per element) for a finite answer within +-``answer_limit`` (N)."""
+    return np.isfinite(thrust) & (np.abs(thrust) <= answer_limit)
+
+
+_NEVER = np.iinfo(np.int64).max
+
+
+def _youngest(age_ns: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    """Index along the last axis of the smallest age where mask holds, -1 where none."""
+    index = np.argmin(np.where(mask, age_ns, _NEVER), axis=-1)
+    return np.where(mask.any(axis=-1), index, -1)
+
+
+def choose_answers(age_ns: np.ndarray, first: np.ndarray, baseline_kept: np.ndarray,
+                   adaptive_kept: np.ndarray, baseline_delay_ns, adaptive_delay_ns,
+                   timeout_ns) -> Tuple[np.ndarray, np.ndarray]:
+    """
+    Pick the answers in effect at t (rules 2 to 4 of the module doc), on arrays.
+
+    Candidates (answered samples, in any order) lie along the last axis, runs
+    along the leading ones: ``age_ns`` is t minus the sample's stamp (integer
+    ns), ``first`` marks the first published sample, ``baseline_kept`` /
+    ``adaptive_kept`` a plausible answer that was kept (not dropped).  The
+    delays and the timeout (integer ns) are scalars or broadcast per run.
+    Returns (newest_baseline, pair), per run the candidate index of the
+    youngest sample whose u_b is in effect, and of the youngest one within
+    the timeout whose u_b and u_a both are; -1 where there is none.
+    """
+    baseline = baseline_kept & (age_ns >= 0) & (first | (age_ns >= baseline_delay_ns))
+    pair = (baseline & adaptive_kept & (age_ns <= timeout_ns)
+            & (first | (age_ns >= adaptive_delay_ns)))
+    return _youngest(age_ns, baseline), _youngest(age_ns, pair)
 
 
 class AnswerRule:
@@ -208,7 +247,7 @@ class AnswerRule:
             return Verdict.REPEAT
         received.add(stamp_ns)
         self._adaptive_seen = self._adaptive_seen or which == 'adaptive'
-        if not math.isfinite(thrust) or abs(thrust) > self.answer_limit:
+        if not plausible(thrust, self.answer_limit):
             return Verdict.IMPLAUSIBLE
         if which == 'adaptive' and self._lost[stamp_ns]:
             return Verdict.DROPPED
@@ -225,25 +264,29 @@ class AnswerRule:
         """Return True once any u_a answer to a published stamp was received."""
         return self._adaptive_seen
 
-    def _in_effect(self, which: str, stamp_ns: int, t_ns: int) -> bool:
-        return stamp_ns == self._first or stamp_ns + self._delay_ns[which] <= t_ns
-
     def select(self, t_ns: int) -> AppliedAnswer:
         """Return the answers to apply over the interval that starts at ``t_ns`` (module doc)."""
         t_ns = int(t_ns)
         baseline, adaptive = self._values['baseline'], self._values['adaptive']
+        # Candidates: every sample within the timeout (a pair) and every one newer than
+        # the held u_b (a newer u_b to hold); older ones cannot change the choice.
+        held = self._held[0] if self._held is not None else None
+        candidates = []
+        for s in reversed(self._stamps):
+            if held is not None and s <= held and t_ns - s > self._timeout_ns:
+                break
+            candidates.append(s)
         newest_b: Optional[int] = None
         pair: Optional[int] = None
-        for s in reversed(self._stamps):
-            if s > t_ns or s not in baseline or not self._in_effect('baseline', s, t_ns):
-                continue
-            if newest_b is None:
-                newest_b = s
-            if t_ns - s > self._timeout_ns:
-                break                       # older pairs are stale anyway
-            if s in adaptive and self._in_effect('adaptive', s, t_ns):
-                pair = s
-                break
+        if candidates:
+            age = t_ns - np.array(candidates, dtype=np.int64)
+            i_b, i_pair = choose_answers(
+                age, age == t_ns - self._first,
+                np.array([s in baseline for s in candidates]),
+                np.array([s in adaptive for s in candidates]),
+                self._delay_ns['baseline'], self._delay_ns['adaptive'], self._timeout_ns)
+            newest_b = candidates[i_b] if i_b >= 0 else None
+            pair = candidates[i_pair] if i_pair >= 0 else None
         if newest_b is not None and (self._held is None or newest_b > self._held[0]):
             self._held = (newest_b, baseline[newest_b])
         if pair is not None:

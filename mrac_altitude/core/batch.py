@@ -4,17 +4,21 @@ Vectorised batch simulator: N runs, each with its own scenario, in one pass.
 One numpy pass over time serves all N runs.
 
 Every run follows exactly the per-sample order of ``core.simulation.simulate``
-(measure, state filter, baseline, land detector, augmenter, thrust limits,
-plant) and agrees with it to 1e-9 m (test/core/test_batch.py checks random
-draws).  The vehicle, cascade, state filter and land detector are the very
-functions of their core modules, called with arrays; the thesis baseline, the
-MRAC-OBA step and the linear plant are written out here on arrays (their
-scalar classes hold per-run state in Python floats) and the equality test
-guards them.
+(measure, state filter, baseline, land detector, augmenter, answer rule,
+thrust limits, plant) and agrees with it to 1e-9 m (test/core/test_batch.py
+checks random draws).  The vehicle, cascade, state filter, land detector and
+the answer rule's choice (``core.answers.choose_answers``: pairing, hold,
+timeout, delays; drops drawn from the run's ``faults.seed`` as the scalar
+rule draws them) are the very functions of their core modules, called with
+arrays; the thesis baseline, the MRAC-OBA step and the linear plant are
+written out here on arrays (their scalar classes hold per-run state in
+Python floats) and the equality test guards them.
 
 Runs in one batch share duration, rate_hz and substeps; anything else (mass,
 disturbance and setpoint profiles, Gamma, adaptation, model, baseline,
-vehicle, filter, detector, noise) is per run.  Profiles are evaluated per time
+vehicle, filter, detector, noise, answer faults) is per run.  The loop
+settings are ``LoopConfig``'s defaults (the nodes' defaults, as ``simulate``
+without a ``loop``), e.g. ``command_timeout`` 0.05 s.  Profiles are evaluated per time
 chunk: one formula for every run whose breakpoints do not fall inside the
 chunk, the run's own Profile for the few that do.
 
@@ -29,14 +33,16 @@ from typing import Dict, List, Optional, Sequence
 import numpy as np
 
 from .adaptive_law import RobustConfig
-from .answers import DEFAULT_ANSWER_LIMIT
+from .answers import choose_answers, DEFAULT_ANSWER_LIMIT, DEFAULT_COMMAND_TIMEOUT, plausible
 from .augmenter import DEFAULT_GAMMA, discretise_observer, MracObaAugmenter
 from .cascade import cascade_step, CascadeGains
 from .design import GRAVITY
 from .land_detector import land_detector_step, LandDetectorParams
 from .plant import DEFAULT_THRUST_LIMITS
 from .scenario import Scenario
+from .simulation import sample_period_ns
 from .state_filter import filter_step, kalman_gain
+from .units import seconds_to_ns
 from .vehicle import rotor_speed_command, vehicle_substep, VehicleParams
 
 METRICS = ('peak_deviation', 'rms_error', 'rms_reference', 'peak_after_step', 'final_error',
@@ -59,9 +65,13 @@ class BatchRun:
 
 
 def batch_supported(scenario: Scenario) -> str:
-    """Return why the batch cannot run a scenario ('' when it can): answer faults."""
-    if scenario.faults.active:
-        return 'faults (answer delays and drops) run in the scalar simulator only'
+    """
+    Return why the batch cannot run a scenario ('' when it can).
+
+    Every valid scenario runs, answer faults included; callers (core.campaign)
+    keep the check so that a future scenario key the batch does not model
+    falls back to ``simulate`` instead of giving wrong metrics.
+    """
     return ''
 
 
@@ -140,7 +150,11 @@ class _Profiles:
         t_lo = np.where(ramp, self.times[rows, lo], 0.0)
         span = np.where(ramp, self.times[rows, hi] - self.times[rows, lo], 1.0)
         span = np.where(span > 0.0, span, 1.0)
-        out = v_lo[:, None] + ((times[None, :] - t_lo[:, None]) / span[:, None]) * dv[:, None]
+        if dv.any():
+            out = v_lo[:, None] + ((times[None, :] - t_lo[:, None]) / span[:, None]) * dv[:, None]
+        else:
+            # No run ramps in this chunk: the formula gives v_lo + 0.0, i.e. v_lo.
+            out = np.repeat(v_lo[:, None] + 0.0, len(times), axis=1)
         for i in np.nonzero(idx0 != idx1)[0]:
             out[i] = self.profiles[i](times)
         return out
@@ -271,6 +285,29 @@ def _simulate(runs: List[BatchRun], substeps: int, record: bool,
     step_time = np.array([(lambda s: s[0] if s.size else np.inf)(
         r.scenario.disturbance.step_times()) for r in runs])
 
+    # The answer rule (core.answers): each run's delays, its drop generator, and the
+    # answers of the last `window` samples, enough for the longest delay and the timeout.
+    period_ns = sample_period_ns(sc0.rate_hz)
+    timeout_ns = seconds_to_ns(DEFAULT_COMMAND_TIMEOUT)
+    faults = [r.scenario.faults for r in runs]
+    delay_b_ns = np.array([seconds_to_ns(f.baseline_delay) for f in faults], dtype=np.int64)
+    delay_a_ns = np.array([seconds_to_ns(f.adaptive_delay) for f in faults], dtype=np.int64)
+    delays = (delay_b_ns[:, None], delay_a_ns[:, None])
+    any_delay = bool(delay_b_ns.any() or delay_a_ns.any())
+    window = int(max(timeout_ns // period_ns, -(-delay_b_ns.max() // period_ns),
+                     -(-delay_a_ns.max() // period_ns))) + 1
+    slot_k = np.full(window, -1, dtype=np.int64)      # sample index held in each slot
+    kept_b = np.zeros((N, window), dtype=bool)
+    kept_a = np.zeros((N, window), dtype=bool)
+    value_b = np.zeros((N, window))
+    value_a = np.zeros((N, window))
+    held_k = np.full(N, -1, dtype=np.int64)           # sample of the held u_b (-1: none)
+    held_b = np.zeros(N)
+    drop_rngs = [(i, f.adaptive_drop, np.random.default_rng(f.seed))
+                 for i, f in enumerate(faults) if f.adaptive_drop]
+    lost = np.zeros((chunk_samples, N), dtype=bool)
+    rows = np.arange(N)
+
     # --- state ------------------------------------------------------------------------
     z = np.zeros(N)
     w = np.zeros(N)
@@ -327,6 +364,8 @@ def _simulate(runs: List[BatchRun], substeps: int, record: bool,
                 meas_noise[:len(ks), i, :] = std * rng.standard_normal((len(ks), 2))
             for i, scale, rng in accel_rngs:
                 accel_noise[:len(ks), i] = scale * rng.standard_normal(len(ks))
+            for i, drop, rng in drop_rngs:
+                lost[:len(ks), i] = rng.random(len(ks)) < drop
         j = k - chunk_start
         t = k * dt
 
@@ -443,13 +482,34 @@ def _simulate(runs: List[BatchRun], substeps: int, record: bool,
         last_ub = ub_in
         last_matched = matched
 
+        # The answer rule: keep this sample's plausible answers (u_a unless dropped), then
+        # pick the pair in effect or hold u_b.  Without delays, with both answers kept,
+        # that is this sample's pair: the rule's result without the search.
+        ok_b = plausible(u_b, DEFAULT_ANSWER_LIMIT)
+        ok_a = plausible(u_a, DEFAULT_ANSWER_LIMIT) & ~lost[j]
+        slot = k % window
+        slot_k[slot] = k
+        kept_b[:, slot] = ok_b
+        kept_a[:, slot] = ok_a
+        value_b[:, slot] = u_b
+        value_a[:, slot] = u_a
+        if not any_delay and ok_b.all() and ok_a.all():
+            held_k[:] = k
+            held_b = u_b
+            applied_b, applied_a = u_b, u_a
+        else:
+            age = (k - slot_k) * period_ns
+            i_b, i_pair = choose_answers(age, slot_k == 0, kept_b, kept_a, *delays, timeout_ns)
+            newest = np.where(i_b >= 0, slot_k[i_b], -1)
+            newer = newest > held_k
+            held_b = np.where(newer, value_b[rows, i_b], held_b)
+            held_k = np.where(newer, newest, held_k)
+            paired = i_pair >= 0
+            applied_b = np.where(paired, value_b[rows, i_pair], held_b)
+            applied_a = np.where(paired, value_a[rows, i_pair], 0.0)
+
         # Thrust limits and plant.
-        # The answer rule without faults applies both answers of this sample, unless one
-        # is beyond its plausibility limit (only diverging runs get there: flagged).
-        implausible = (~(np.abs(u_b) <= DEFAULT_ANSWER_LIMIT)
-                       | ~(np.abs(u_a) <= DEFAULT_ANSWER_LIMIT))
-        diverged |= implausible
-        u = np.clip(u_b + u_a, -plant_hi, -plant_lo)
+        u = np.clip(applied_b + applied_a, -plant_hi, -plant_lo)
         last_thrust_up = -u
         last_u = u
 

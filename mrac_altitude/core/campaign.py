@@ -265,8 +265,9 @@ def run_task(draws: Sequence[Tuple[int, int, dict]], metrics_start: float) -> Li
     """
     Run draws [(id, seed, scenario mapping)], each with adaptation on and off.
 
-    Scenarios the batch simulator supports go through it in one pass; the
-    others (answer faults) through ``simulate``.  Returns one row per run:
+    Scenarios the batch simulator supports (all, answer faults included) go
+    through it in one pass; any that ``batch_supported`` refuses goes through
+    ``simulate``.  Returns one row per run:
     id, seed, adaptation (1/0) and the metrics of ``core.batch``.
     """
     rows: List[dict] = []

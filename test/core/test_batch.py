@@ -2,16 +2,17 @@
 
 import dataclasses
 
-from mrac_altitude.core.batch import BatchRun, scalar_metrics, simulate_batch
+from mrac_altitude.core.batch import batch_supported, BatchRun, scalar_metrics, simulate_batch
 from mrac_altitude.core.scenario import parse_scenario
 from mrac_altitude.core.simulation import simulate
 import numpy as np
 import pytest
 
 
-def random_runs(count: int, seed: int, duration: float = 4.0) -> list:
-    """Draws over mass, disturbance, setpoint, Gamma, model, baseline, filter, noise."""
+def random_runs(count: int, seed: int, duration: float = 4.0, faults: bool = True) -> list:
+    """Draws over mass, disturbance, setpoint, Gamma, model, baseline, filter, noise, faults."""
     rng = np.random.default_rng(seed)
+    fault_rng = np.random.default_rng([seed, 1])    # faults=False leaves the rest as is
     runs = []
     for i in range(count):
         m0, m1 = rng.uniform(1.2, 2.2, size=2)
@@ -29,17 +30,32 @@ def random_runs(count: int, seed: int, duration: float = 4.0) -> list:
             data['vehicle'] = {'rotor_time_constant': float(rng.uniform(0.01, 0.05))}
         if i % 6 == 5:
             data['land_detector'] = {'trigger_time': 0.2}
-        if i % 4 == 0:
+        if i % 4 == 0 or i % 5 == 3:
             data['noise'] = {'altitude_std': float(rng.uniform(0.0, 0.01)),
                              'vertical_speed_std': float(rng.uniform(0.0, 0.05)), 'seed': i}
         if i % 5 == 2:
             data['thrust_limits'] = [0.0, float(rng.uniform(40.0, 80.0))]
+        if faults and i % 4 != 3:
+            # Delays within and beyond the 50 ms command_timeout, drops up to 1.0.
+            longest = [0.012, 0.012, 0.08][i % 3]
+            data['faults'] = {'adaptive_delay': float(fault_rng.uniform(0.0, longest)),
+                              'baseline_delay': float(fault_rng.uniform(0.0, longest)),
+                              'adaptive_drop': float(fault_rng.choice([0.0, 0.1, 0.5, 1.0])),
+                              'seed': 100 + i}
         runs.append(BatchRun(parse_scenario(data), adaptation=bool(i % 7)))
     return runs
 
 
 def test_twenty_random_draws_equal_the_scalar_simulator():
     runs = random_runs(20, seed=11)
+    kinds = [r.scenario.faults for r in runs]
+    assert sum(f.adaptive_drop > 0.0 for f in kinds) >= 4
+    assert sum(f.adaptive_delay > 0.05 or f.baseline_delay > 0.05 for f in kinds) >= 2
+    assert sum(r.scenario.noise is not None for r in runs) >= 4
+    assert any(r.scenario.noise is not None and r.scenario.faults.active
+               and r.scenario.models.model == 'nonlinear' for r in runs)
+    assert sum(r.scenario.models.model == 'nonlinear' for r in runs) == 10
+    assert not any(batch_supported(r.scenario) for r in runs)
     batch = simulate_batch(runs, record=True)
     for i, run in enumerate(runs):
         scalar = simulate(dataclasses.replace(run.scenario, adaptation=run.adaptation))
@@ -70,3 +86,25 @@ def test_a_diverging_run_is_flagged_and_does_not_spoil_the_others():
     assert both['diverged'][1] == 1.0
     for name in alone:
         assert both[name][0] == pytest.approx(alone[name][0], rel=1e-12, nan_ok=True)
+
+
+def test_faults_change_the_batch_runs_as_they_change_simulate():
+    # The same draws without faults fly differently: the faults are not ignored.
+    with_faults = random_runs(8, seed=5, duration=2.0)
+    without = random_runs(8, seed=5, duration=2.0, faults=False)
+    a = simulate_batch(with_faults, record=True).x
+    b = simulate_batch(without, record=True).x
+    for i, run in enumerate(with_faults):
+        if run.scenario.faults.active:
+            assert np.max(np.abs(a[:, i] - b[:, i])) > 1e-6, f'run {i}'
+        else:
+            assert np.array_equal(a[:, i], b[:, i]), f'run {i}'
+
+
+def test_a_run_alone_equals_the_run_in_a_batch():
+    # Each run draws its drops from its own seed, whatever the batch around it.
+    runs = random_runs(6, seed=9, duration=2.0)
+    batch = simulate_batch(runs, record=True).x
+    for i in (0, 4):
+        alone = simulate_batch([runs[i]], record=True).x
+        assert np.array_equal(alone[:, 0], batch[:, i]), f'run {i}'
