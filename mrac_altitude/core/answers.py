@@ -264,9 +264,8 @@ class AnswerRule:
         """Return True once any u_a answer to a published stamp was received."""
         return self._adaptive_seen
 
-    def select(self, t_ns: int) -> AppliedAnswer:
-        """Return the answers to apply over the interval that starts at ``t_ns`` (module doc)."""
-        t_ns = int(t_ns)
+    def _search(self, t_ns: int) -> Tuple[Optional[int], Optional[int]]:
+        """Return the stamps (newest u_b in effect, pair) at ``t_ns`` by ``choose_answers``."""
         baseline, adaptive = self._values['baseline'], self._values['adaptive']
         # Candidates: every sample within the timeout (a pair) and every one newer than
         # the held u_b (a newer u_b to hold); older ones cannot change the choice.
@@ -276,17 +275,29 @@ class AnswerRule:
             if held is not None and s <= held and t_ns - s > self._timeout_ns:
                 break
             candidates.append(s)
-        newest_b: Optional[int] = None
-        pair: Optional[int] = None
-        if candidates:
-            age = t_ns - np.array(candidates, dtype=np.int64)
-            i_b, i_pair = choose_answers(
-                age, age == t_ns - self._first,
-                np.array([s in baseline for s in candidates]),
-                np.array([s in adaptive for s in candidates]),
-                self._delay_ns['baseline'], self._delay_ns['adaptive'], self._timeout_ns)
-            newest_b = candidates[i_b] if i_b >= 0 else None
-            pair = candidates[i_pair] if i_pair >= 0 else None
+        if not candidates:
+            return None, None
+        age = t_ns - np.array(candidates, dtype=np.int64)
+        i_b, i_pair = choose_answers(
+            age, age == t_ns - self._first, np.array([s in baseline for s in candidates]),
+            np.array([s in adaptive for s in candidates]), self._delay_ns['baseline'],
+            self._delay_ns['adaptive'], self._timeout_ns)
+        return (candidates[i_b] if i_b >= 0 else None,
+                candidates[i_pair] if i_pair >= 0 else None)
+
+    def select(self, t_ns: int) -> AppliedAnswer:
+        """Return the answers to apply over the interval that starts at ``t_ns`` (module doc)."""
+        t_ns = int(t_ns)
+        baseline, adaptive = self._values['baseline'], self._values['adaptive']
+        newest_b: Optional[int]
+        pair: Optional[int]
+        if (t_ns in baseline and t_ns in adaptive and not self._delay_ns['baseline']
+                and not self._delay_ns['adaptive']):
+            # Without delays a sample answered in full is its own pair and the newest u_b:
+            # choose_answers' result, without building the arrays (the common lockstep case).
+            newest_b = pair = t_ns
+        else:
+            newest_b, pair = self._search(t_ns)
         if newest_b is not None and (self._held is None or newest_b > self._held[0]):
             self._held = (newest_b, baseline[newest_b])
         if pair is not None:

@@ -1,6 +1,6 @@
 """The plant's answer rule: pairing, hold, timeout, delay, drop and stamps it never published."""
 
-from mrac_altitude.core.answers import AnswerRule, HISTORY_MARGIN_NS, Verdict
+from mrac_altitude.core.answers import AnswerRule, choose_answers, HISTORY_MARGIN_NS, Verdict
 from mrac_altitude.core.scenario import Faults
 from mrac_altitude.core.units import NS_PER_S, ns_to_seconds
 import numpy as np
@@ -283,3 +283,35 @@ def test_memory_stays_bounded_over_a_long_run():
     assert len(rule._stamps) <= window
     assert max(len(v) for v in rule._values.values()) <= window
     assert np.isfinite(rule.select(stamp(19999)).thrust_baseline)
+
+
+def test_the_undelayed_shortcut_is_the_array_rule_and_rows_are_independent():
+    # select() skips choose_answers when a sample is answered in full without delays;
+    # the array rule (what the batch simulator calls) must agree at every sample.
+    rng = np.random.default_rng(3)
+    rule = AnswerRule(Faults(adaptive_drop=0.3, seed=4))
+    for k in range(400):
+        rule.publish(stamp(k))
+        if rng.random() < 0.9:
+            rule.offer_baseline(stamp(k), u_b(k) if rng.random() < 0.9 else float('nan'))
+        if rng.random() < 0.9:
+            rule.offer_adaptive(stamp(k), u_a(k))
+        searched = rule._search(stamp(k))
+        applied = rule.select(stamp(k))
+        assert applied.adaptive_stamp_ns == searched[1], k
+    # choose_answers on two rows at once gives each row's own answer.
+    age = np.array([[0, 4, 8, 12], [0, 4, 8, 12]], dtype=np.int64)
+    first = np.array([False, False, False, True])
+    kept_b = np.array([[True, True, True, True], [False, True, True, True]])
+    kept_a = np.array([[False, True, True, True], [True, True, False, True]])
+    newest, pair = choose_answers(age, first, kept_b, kept_a, np.array([[5], [0]]),
+                                  np.array([[0], [0]]), 10)
+    assert newest.tolist() == [2, 1] and pair.tolist() == [2, 1]
+    for row in range(2):
+        one = choose_answers(age[row], first, kept_b[row], kept_a[row], [5, 0][row], 0, 10)
+        assert (int(one[0]), int(one[1])) == (newest[row], pair[row])
+    # No u_a kept: no pair.  Delays beyond every age: only the first sample is in effect,
+    # and it pairs only within the timeout.
+    assert choose_answers(age[0], first, kept_b[0], ~kept_b[0], 0, 0, 12)[1] == -1
+    assert choose_answers(age[0], first, kept_b[0], kept_b[0], 100, 100, 12)[1] == 3
+    assert choose_answers(age[0], first, kept_b[0], kept_b[0], 100, 100, 11)[1] == -1
