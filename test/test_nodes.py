@@ -14,6 +14,7 @@ from mrac_altitude.core.frames import ned_to_force_up, ned_z_to_altitude
 from mrac_altitude.core.scenario import load_scenario, parse_scenario
 from mrac_altitude.core.simulation import simulate
 from mrac_altitude.core.units import NS_PER_S, ns_to_seconds
+from mrac_altitude.core.vehicle import ground_effect_ratio
 from mrac_altitude.nodes.plant import scenario_key_notes
 from mrac_altitude.ros import messages as msgs, qos, topics
 from nav_msgs.msg import Odometry
@@ -208,7 +209,9 @@ def test_lockstep_flies_the_nonlinear_vehicle_as_the_offline_simulator(loop):
                 '-p', 'thrust_limits_enabled:=true',
                 '-p', f'thrust_min:={vehicle.thrust_min_up!r}',
                 '-p', f'thrust_max:={vehicle.thrust_max_up!r}')
-    procs.start('augmenter_node', '-p', 'use_sim_time:=true')
+    procs.start('augmenter_node', '-p', 'use_sim_time:=true',
+                '-p', f'thrust_min:={vehicle.thrust_min_up!r}',
+                '-p', f'thrust_max:={vehicle.thrust_max_up!r}')
     offline = simulate(load_scenario(scenario))
     assert probe.spin_until(lambda: procs.procs[0].poll() is not None, 60.0), \
         procs.log('plant')
@@ -232,7 +235,11 @@ def test_lockstep_flies_the_nonlinear_vehicle_as_the_offline_simulator(loop):
     assert sorted(total) == stamps[:-1]
     np.testing.assert_allclose([total[t] for t in stamps[:-1]],
                                -offline.thrust_applied[:-1], atol=1e-6)
-    assert max(total.values()) == vehicle.thrust_max_up         # the rotors' limit
+    # the augmenter, told the rotors' range, asks at most 1 N beyond it; what the rotors
+    # delivered (thrust/total) lags what they were asked
+    asked = -(offline.thrust_baseline + offline.thrust_adaptive)
+    assert vehicle.thrust_max_up <= asked.max() <= vehicle.thrust_max_up + 1.0 + 1e-9
+    assert max(total.values()) < asked.max() - 1.0
 
 
 def test_real_time_plant_flies_the_nonlinear_vehicle(loop):
@@ -251,7 +258,9 @@ def test_real_time_plant_flies_the_nonlinear_vehicle(loop):
     procs.start('baseline_node', '-p', 'thrust_limits_enabled:=true',
                 '-p', f'thrust_min:={vehicle.thrust_min_up!r}',
                 '-p', f'thrust_max:={vehicle.thrust_max_up!r}')
-    procs.start('augmenter_node', '-p', 'gamma:=[300.0, 300.0, 300.0, 300.0, 300.0]')
+    procs.start('augmenter_node', '-p', 'gamma:=[300.0, 300.0, 300.0, 300.0, 300.0]',
+                '-p', f'thrust_min:={vehicle.thrust_min_up!r}',
+                '-p', f'thrust_max:={vehicle.thrust_max_up!r}')
     assert probe.spin_until(lambda: procs.procs[0].poll() is not None, 60.0), \
         procs.log('plant')
     probe.spin_for(0.5)
@@ -262,7 +271,9 @@ def test_real_time_plant_flies_the_nonlinear_vehicle(loop):
     altitude = [m.pose.pose.position.z for m in states]
     assert all(math.isfinite(a) and a >= 0.0 for a in altitude)
     assert max(altitude) > 0.8, max(altitude)
-    assert max(m.wrench.force.z for m in totals) <= vehicle.thrust_max_up
+    # delivered thrust: within the rotors' range, ground effect included (largest landed)
+    most = vehicle.thrust_max_up * ground_effect_ratio(0.0, vehicle)
+    assert max(m.wrench.force.z for m in totals) <= most
     reports = [{kv.key: kv.value for kv in st.values} for d in diagnostics
                for st in d.status if st.name.endswith('plant')]
     assert reports and all(r['model'] == 'nonlinear' for r in reports)
@@ -370,6 +381,7 @@ def test_plant_refuses_a_bad_scenario_key_with_exit_2(loop, extra, params, named
     ({'adaptation': False, 'gamma': [1.0, 2.0, 3.0, 4.0, 5.0]}, [],
      ['adaptation_enabled:=false', 'gamma:=[1.0, 2.0, 3.0, 4.0, 5.0]']),
     ({'model': 'nonlinear'}, [], ['land_detector.enabled:=true', 'thrust_min:=0.6']),
+    ({'thrust_limits': [0.0, 50.0]}, [], ['thrust_min:=0.0 thrust_max:=50.0']),
     ({'model': 'nonlinear', 'land_detector': False, 'thrust_limits': [0.0, 50.0]}, [],
      ['thrust_limits_enabled:=true thrust_min:=0.6 thrust_max:=79.35',
       'thrust_limits [0.0, 50.0] not applied']),

@@ -17,7 +17,7 @@ from geometry_msgs.msg import WrenchStamped
 from mrac_altitude.core.design import GRAVITY
 from mrac_altitude.core.frames import (altitude_to_ned_z, force_up_to_ned, ned_to_force_up,
                                        ned_z_to_altitude, state_ned_to_enu)
-from mrac_altitude.core.models import baseline_limits, make_baseline, make_plant
+from mrac_altitude.core.models import baseline_limits, make_baseline, make_plant, plant_step
 from mrac_altitude.core.scenario import load_scenario
 from mrac_altitude.core.simulation import LoopConfig, sample_period_ns, simulate
 from mrac_altitude.core.units import NS_PER_S
@@ -162,6 +162,7 @@ class LockstepDriver:
         self.adaptive = probe.record(WrenchStamped, topics.THRUST_ADAPTIVE, qos.LOOP_QOS)
         self.period_ns = sample_period_ns(scenario.rate_hz)
         self.total_up = []
+        self.asked_up = []
 
     def wait_for_augmenter(self) -> bool:
         """Wait until the augmenter hears every input and answers; publish a first clock."""
@@ -197,10 +198,9 @@ class LockstepDriver:
                 lambda: self.adaptive and self.adaptive[-1].header.stamp == stamp, 10.0), \
                 f'no u_a for sample {k}'
             u_a = force_up_to_ned(self.adaptive[-1].wrench.force.z)
-            u = self.plant.applied_thrust(u_b, u_a)
-            self.total_up.append(ned_to_force_up(u))
-            if k + 1 < self.sc.num_samples:
-                self.plant.step(u, dt)
+            self.asked_up.append(ned_to_force_up(self.plant.applied_thrust(u_b, u_a)))
+            # the plant node's own step: the rotors' delivered thrust is thrust/total
+            self.total_up.append(ned_to_force_up(plant_step(self.plant, u_b, u_a, dt)))
 
 
 def test_augmenter_land_detector_freezes_weights_on_the_ground_and_takes_off_smoothly(loop):
@@ -213,11 +213,12 @@ def test_augmenter_land_detector_freezes_weights_on_the_ground_and_takes_off_smo
         sc, models=dataclasses.replace(sc.models, land_detector=None)))
     weights = probe.record(Float64MultiArray, topics.WEIGHTS, qos.TELEMETRY_QOS)
     diagnostics = probe.record(DiagnosticArray, topics.DIAGNOSTICS, qos.DIAGNOSTICS_QOS)
-    # The cascade: on this vehicle the thesis's baseline with MRAC chatters in the air
-    # (simulate too, see the report of this branch); the land detector is the same.
+    # The cascade (the thesis's second experiment: a baseline the augmenter did not design).
+    vehicle = sc.models.vehicle
     procs.start('augmenter_node', '-p', 'use_sim_time:=true', '-p', 'land_detector.enabled:=true',
                 '-p', 'diagnostics_period:=0.5', '-p', 'reference_model:=nominal',
-                '-p', 'k1:=[0.0, 0.0]')
+                '-p', 'k1:=[0.0, 0.0]', '-p', f'thrust_min:={vehicle.thrust_min_up!r}',
+                '-p', f'thrust_max:={vehicle.thrust_max_up!r}')
     driver = LockstepDriver(probe, sc)
     assert driver.wait_for_augmenter(), procs.log('augmenter_node')
     driver.fly()
@@ -240,11 +241,19 @@ def test_augmenter_land_detector_freezes_weights_on_the_ground_and_takes_off_smo
     np.testing.assert_allclose(u_a, ned_to_force_up(offline.thrust_adaptive), atol=1e-6)
     # Take-off: no thrust spike beyond the baseline's own (that of the baseline alone:
     # 16.65 N vs 16.59 N measured); the wound-up weights would add 7 % (17.73 N).
+    # The thrust asked of the rotors (u_b + u_a within their range): what they deliver adds
+    # ground effect, which depends on the path.
     takeoff = t >= GROUND_S
-    total = np.array(driver.total_up)
-    peak_alone = ned_to_force_up(alone.thrust_applied[takeoff]).max()
-    assert total[takeoff].max() <= peak_alone * 1.01
-    assert ned_to_force_up(no_detector.thrust_applied[takeoff]).max() > peak_alone * 1.05
+    asked = np.array(driver.asked_up)
+
+    def asked_peak(run):
+        return ned_to_force_up(np.clip(run.thrust_baseline + run.thrust_adaptive,
+                                       -vehicle.thrust_max_up, -vehicle.thrust_min_up)
+                               )[takeoff].max()
+
+    peak_alone = asked_peak(alone)
+    assert asked[takeoff].max() <= peak_alone * 1.01
+    assert asked_peak(no_detector) > peak_alone * 1.05
     assert np.max(np.abs(u_a[offline.landed])) == 0.0      # u_a from What = 0: nothing
     assert ned_z_to_altitude(driver.plant.x[0]) > 0.1      # it took off (the cascade climbs
     assert not offline.landed[-1]                          # slowly from its wound-down I)

@@ -67,7 +67,7 @@ and returns a non-empty ``fault``.  Then nothing adapts until ``set_enabled``.
 
 from dataclasses import dataclass
 import math
-from typing import Optional, Sequence
+from typing import Optional, Sequence, Tuple
 
 import numpy as np
 
@@ -125,6 +125,18 @@ def check_gamma(gamma: Sequence[float]) -> np.ndarray:
     return g
 
 
+def thrust_limits_ned(robust: RobustConfig) -> Tuple[Tuple[float, float], Tuple[float, float]]:
+    """
+    Return the vehicle's total thrust limits in NED, and the band u_b + u_a is clipped to.
+
+    ``robust.thrust_limits`` is [min, max] (N, up); NED thrust is u = -T, so that
+    is [-max, -min]; the clip band is wider by ``saturation_margin`` (N) each side.
+    """
+    lo_up, hi_up = (float(v) for v in robust.thrust_limits)
+    margin = robust.saturation_margin
+    return (-hi_up, -lo_up), (-hi_up - margin, -lo_up + margin)
+
+
 class MracObaAugmenter:
     """Sampled MRAC-OBA augmenter: observer, update law, u_a, fade, limits, faults (NED)."""
 
@@ -169,11 +181,7 @@ class MracObaAugmenter:
     def _configure(self, design: Design) -> None:
         self._pbo = (design.P @ design.Bo).ravel()
         self.law.configure(design)
-        lo_up, hi_up = (float(v) for v in self.robust.thrust_limits)
-        margin = self.robust.saturation_margin
-        # NED: thrust up T is u = -T, so [min, max] up is [-max, -min] in NED.
-        self._limits_ned = (-hi_up, -lo_up)
-        self._clip_ned = (-hi_up - margin, -lo_up + margin)
+        self._limits_ned, self._clip_ned = thrust_limits_ned(self.robust)
 
     @property
     def weight_bound(self) -> float:

@@ -33,17 +33,18 @@ from typing import Dict, List, Optional, Sequence
 import numpy as np
 
 from .answers import choose_answers, DEFAULT_ANSWER_LIMIT, DEFAULT_COMMAND_TIMEOUT, plausible
-from .augmenter import DEFAULT_GAMMA, discretise_observer, MracObaAugmenter
+from .augmenter import DEFAULT_GAMMA, discretise_observer, MracObaAugmenter, thrust_limits_ned
 from .cascade import cascade_step, CascadeGains
 from .design import GRAVITY
 from .land_detector import land_detector_step, LandDetectorParams
-from .models import augmenter_robust
+from .models import augmenter_robust, scenario_robust
 from .plant import DEFAULT_THRUST_LIMITS
 from .scenario import Scenario
 from .simulation import sample_period_ns
 from .state_filter import filter_step, kalman_gain
 from .units import seconds_to_ns
-from .vehicle import rotor_speed_command, vehicle_substep, VehicleParams
+from .vehicle import (interval_mean, rotor_speed_command, rotor_thrust, vehicle_substep,
+                      VehicleParams)
 
 METRICS = ('peak_deviation', 'rms_error', 'rms_reference', 'peak_after_step', 'final_error',
            'max_thrust', 'diverged', 'fault')
@@ -211,10 +212,13 @@ def _simulate(runs: List[BatchRun], substeps: int, record: bool,
             aug = MracObaAugmenter(d, robust=augmenter_robust(m.augmenter_input_offset(d)))
             designs[m.reference_model] = (d, discretise_observer(d, dt), aug)
     des = [designs[m.reference_model] for m in models]
-    aug_lo = np.array([d[2]._limits_ned[0] for d in des])
-    aug_hi = np.array([d[2]._limits_ned[1] for d in des])
-    clip_lo = np.array([d[2]._clip_ned[0] for d in des])
-    clip_hi = np.array([d[2]._clip_ned[1] for d in des])
+    # per run: the vehicle's thrust limits, as simulate tells its augmenter (core.models)
+    bands = [thrust_limits_ned(scenario_robust(m, d[0], r.scenario.thrust_limits))
+             for m, d, r in zip(models, des, runs)]
+    aug_lo = np.array([b[0][0] for b in bands])
+    aug_hi = np.array([b[0][1] for b in bands])
+    clip_lo = np.array([b[1][0] for b in bands])
+    clip_hi = np.array([b[1][1] for b in bands])
     ua_limit = np.array([d[2].robust.adaptive_thrust_limit for d in des])
     w_max = np.array([d[2].weight_bound for d in des])
     proj_eps = np.array([d[2].robust.projection_epsilon for d in des])
@@ -507,8 +511,6 @@ def _simulate(runs: List[BatchRun], substeps: int, record: bool,
 
         # Thrust limits and plant.
         u = np.clip(applied_b + applied_a, -plant_hi, -plant_lo)
-        last_thrust_up = -u
-        last_u = u
 
         # Metrics and recording at this sample (true state).
         dev = np.abs(z - z_sp)
@@ -520,14 +522,11 @@ def _simulate(runs: List[BatchRun], substeps: int, record: bool,
             count += 1
         after = t >= step_time - 1e-12
         peak_step = np.where(after, np.fmax(peak_step, dev), peak_step)
-        max_thrust = np.maximum(max_thrust, -u)
         diverged |= ~np.isfinite(z) | (np.abs(z) > DIVERGED_ALTITUDE)
         if record:
             trace[k, :, 0] = z
             trace[k, :, 1] = w
         final_dev = dev
-        if k + 1 == n:
-            break
 
         m_st = m_chunk[:, j]
         d_st = d_chunk[:, j]
@@ -542,14 +541,24 @@ def _simulate(runs: List[BatchRun], substeps: int, record: bool,
                 k4z = wl + h * a_mid
                 zl = zl + (h / 6.0) * (wl + 2.0 * k2z + 2.0 * k3z + k4z)
                 wl = wl + (h / 6.0) * (a1 + 2.0 * a_mid + 2.0 * a_mid + a4)
+        delivered = u
         if any_nl:
+            # as core.vehicle.NonlinearVehicle.step; the rotors' mean thrust is what was applied
             omega_cmd = rotor_speed_command(-u, vehicle)
             zn, wn, on = z, w, omega
+            thrusts = [rotor_thrust(on, -zn, vehicle)]
             for i in range(substeps):
                 zn, wn, on = vehicle_substep(
                     zn, wn, on, omega_cmd, h, (m_st[:, i, 0], m_st[:, i, 1], m_st[:, i, 2]),
                     (d_st[:, i, 0], d_st[:, i, 1], d_st[:, i, 2]), vehicle)
+                thrusts.append(rotor_thrust(on, -zn, vehicle))
             omega = np.where(nonlinear, on, omega)
+            delivered = np.where(nonlinear, -interval_mean(thrusts), u)
+        last_thrust_up = -delivered
+        last_u = delivered
+        max_thrust = np.maximum(max_thrust, -delivered)
+        if k + 1 == n:
+            break
         if any_lin and any_nl:
             z = np.where(nonlinear, zn, zl)
             w = np.where(nonlinear, wn, wl)

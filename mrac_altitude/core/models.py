@@ -109,6 +109,36 @@ def augmenter_robust(input_offset: float, robust: RobustConfig = RobustConfig())
     return dataclasses.replace(robust, thrust_limits=(lo - input_offset, hi - input_offset))
 
 
+def vehicle_thrust_limits(options: ModelOptions,
+                          thrust_limits: Optional[Tuple[float, float]] = None
+                          ) -> Tuple[float, float]:
+    """
+    [min, max] total thrust (N, up) the vehicle can make: what the plant clips to.
+
+    The nonlinear vehicle's rotor range; else ``thrust_limits`` (a scenario's), or
+    ``DEFAULT_THRUST_LIMITS``.
+    """
+    if options.model == 'nonlinear':
+        return options.vehicle.thrust_min_up, options.vehicle.thrust_max_up
+    lo, hi = thrust_limits or DEFAULT_THRUST_LIMITS
+    return float(lo), float(hi)
+
+
+def scenario_robust(options: ModelOptions, design: Design,
+                    thrust_limits: Optional[Tuple[float, float]] = None) -> RobustConfig:
+    """
+    Return the default robust law told the vehicle's thrust limits (augmenter input frame).
+
+    So that its saturation awareness (no step deeper into saturation, u_b + u_a
+    within the limits plus the margin) acts where the plant clips: the
+    simulator's and the batch's augmenter; the node takes the limits from its
+    ``thrust_min``/``thrust_max`` parameters.
+    """
+    robust = dataclasses.replace(RobustConfig(),
+                                 thrust_limits=vehicle_thrust_limits(options, thrust_limits))
+    return augmenter_robust(options.augmenter_input_offset(design), robust)
+
+
 def parse_model_options(data: Mapping[str, Any]) -> ModelOptions:
     """Read the model keys of a scenario mapping; OptionError names the key."""
     model = data.get('model', 'linear')
@@ -182,10 +212,18 @@ def plant_step(plant: Union[VerticalPlant, NonlinearVehicle], thrust_baseline_ne
     plant's thrust limits (the nonlinear vehicle's: its rotors' range) and are
     held for dt (s) while the plant integrates (RK4 with substeps; the
     nonlinear vehicle with rotor lag, ground effect, drag and ground contact).
-    Returns that total thrust (N, NED); ``plant.x`` is the state at the end.
+    Returns the total thrust (N, NED) applied over the interval: the command
+    within the limits for the point mass; for the nonlinear vehicle the mean
+    thrust its rotors delivered, which lags the command.  That is what the
+    augmenter's observer is fed (``thrust/total``): fed the command instead, it
+    would take the rotors' 30 ms lag for a mismatch and adapt against it (u_a
+    chattering by +-20 N at hover in the thesis scenario).  ``plant.x`` is the
+    state at the end.
     """
     thrust = plant.applied_thrust(thrust_baseline_ned, thrust_adaptive_ned)
     plant.step(thrust, dt)
+    if isinstance(plant, NonlinearVehicle):
+        return -plant.delivered_thrust_up
     return thrust
 
 

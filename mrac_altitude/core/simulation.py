@@ -20,8 +20,8 @@ from .answers import AnswerRule, DEFAULT_ANSWER_LIMIT, DEFAULT_COMMAND_TIMEOUT
 from .augmenter import DEFAULT_GAMMA, MracObaAugmenter
 from .design import Design, true_matched_uncertainty
 from .frames import altitude_to_ned_z, force_up_to_ned
-from .models import (augmenter_robust, baseline_limits, make_baseline, make_land_detector,
-                     make_scenario_plant, plant_step, SensorChain)
+from .models import (baseline_limits, make_baseline, make_land_detector,
+                     make_scenario_plant, plant_step, scenario_robust, SensorChain)
 from .plant import SensorNoise
 from .scenario import Scenario
 from .units import NS_PER_S, ns_to_seconds
@@ -108,11 +108,11 @@ def sample_period_ns(rate_hz: float) -> int:
 def _augmenter(scenario: Scenario, design: Design,
                augmenter: Optional[MracObaAugmenter]) -> MracObaAugmenter:
     if augmenter is None:
-        # With the nominal reference model the augmenter sees u_b + m_nom g (core.models):
-        # its thrust limits (RobustConfig's default [0, inf]) move by the same amount.
-        shift = scenario.models.augmenter_input_offset(design)
+        # Told the vehicle's thrust limits (in its input frame: with the nominal reference
+        # model it sees u_b + m_nom g, core.models).
+        robust = scenario_robust(scenario.models, design, scenario.thrust_limits)
         return MracObaAugmenter(design, gamma=scenario.gamma or DEFAULT_GAMMA,
-                                enabled=scenario.adaptation, robust=augmenter_robust(shift))
+                                enabled=scenario.adaptation, robust=robust)
     if scenario.gamma is not None:
         raise ValueError("simulate: the scenario sets 'gamma' but a ready-made augmenter was "
                          'given; build the augmenter with that gamma, or drop the key')

@@ -33,7 +33,7 @@ c_d = 0.5 rho C_D A = 0.5 * 1.225 * 1.0 * 0.1 m^2 = 0.06 N s^2/m^2.
 """
 
 from dataclasses import dataclass
-from typing import Callable, Optional, Tuple
+from typing import Callable, Optional, Sequence, Tuple
 
 import numpy as np
 
@@ -110,6 +110,22 @@ def vehicle_derivative(z, w, omega, omega_cmd, mass, disturbance_ned, p: Vehicle
     return w, accel, (omega_cmd - omega) / p.rotor_time_constant
 
 
+def interval_mean(values: Sequence):
+    """
+    Mean over an interval of values sampled at its n + 1 evenly spaced points (trapezoid).
+
+    Scalars or arrays (element-wise): the mean thrust the rotors delivered over
+    a sample interval, from their thrust at the substep boundaries.
+    """
+    if len(values) < 2:
+        raise ValueError('interval_mean needs the values at both ends at least')
+    inner = values[1]
+    for v in values[2:-1]:
+        inner = inner + v
+    ends = 0.5 * (values[0] + values[-1])
+    return (ends + inner if len(values) > 2 else ends) / (len(values) - 1)
+
+
 def vehicle_substep(z, w, omega, omega_cmd, h: float, masses: Tuple, disturbances: Tuple,
                     p: VehicleParams):
     """
@@ -153,6 +169,7 @@ class NonlinearVehicle:
         self.disturbance_ned = disturbance_ned
         self.x = np.zeros(2)
         self.rotor_speed = float(self.params.rotor_speed_min)
+        self.delivered_thrust_up = self.thrust_up()
         self.t = float(t0)
         self.substeps = int(substeps)
         self.thrust_min_up = self.params.thrust_min_up
@@ -168,17 +185,25 @@ class NonlinearVehicle:
         return float(rotor_thrust(self.rotor_speed, -self.x[0], self.params))
 
     def step(self, thrust_ned: float, dt: float) -> np.ndarray:
-        """Command a total NED thrust for dt (s); return the new [z, w]."""
+        """
+        Command a total NED thrust for dt (s); return the new [z, w].
+
+        ``delivered_thrust_up`` is then the mean thrust (N, up) the rotors made over
+        the interval: they lag the command (``rotor_time_constant``).
+        """
         omega_cmd = float(rotor_speed_command(-thrust_ned, self.params))
         h = dt / self.substeps
         z, w, omega = float(self.x[0]), float(self.x[1]), self.rotor_speed
+        thrusts = [rotor_thrust(omega, -z, self.params)]
         for i in range(self.substeps):
             ts = self.t + i * h
             stages = (ts, ts + 0.5 * h, ts + h)
             z, w, omega = vehicle_substep(
                 z, w, omega, omega_cmd, h, tuple(self.mass(s) for s in stages),
                 tuple(self.disturbance_ned(s) for s in stages), self.params)
+            thrusts.append(rotor_thrust(omega, -z, self.params))
         self.x = np.array([float(z), float(w)])
         self.rotor_speed = float(omega)
+        self.delivered_thrust_up = float(interval_mean(thrusts))
         self.t += dt
         return self.x

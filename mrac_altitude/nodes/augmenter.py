@@ -25,6 +25,7 @@ fades back in.
 """
 
 from concurrent.futures import ProcessPoolExecutor
+import dataclasses
 import math
 import multiprocessing
 import os
@@ -42,15 +43,17 @@ from sensor_msgs.msg import TimeReference
 from std_msgs.msg import Bool, Float64MultiArray
 
 from .main import EXIT_BAD_INPUT, NodeStartError, run
+from ..core.adaptive_law import RobustConfig
 from ..core.augmenter import DEFAULT_GAMMA, MracObaAugmenter, ON_DISABLE_MODES
 from ..core.design import check_gamma, DesignError, MAX_SAMPLE_RATE_HZ
 from ..core.frames import (force_up_to_ned, ned_to_force_up, state_enu_to_ned,
                            state_ned_to_enu)
-from ..core.intake import check_stamp, SampleKind, StateIntake
+from ..core.intake import check_stamp, SampleKind, StateIntake, THRUST_LIMIT
 from ..core.land_detector import LandDetectorParams
 from ..core.margins import robust_report
 from ..core.models import (augmenter_robust, make_land_detector, ModelOptions,
                            reference_input_offset, REFERENCE_MODELS)
+from ..core.plant import DEFAULT_THRUST_LIMITS
 from ..core.supervisor import (applied_lag, delay_margin_of, finite_weights, GuardConfig,
                                NEVER_APPLIED, PeriodStats, TimingGuard)
 from ..core.units import ns_to_seconds
@@ -103,6 +106,14 @@ class AugmenterNode(Node):
                 "the simulator's default for the linear model (on for model: nonlinear)",
                 read_only=True)
         declare_options(self, 'land_detector', LandDetectorParams, 'Land detector')
+        declare(self, 'thrust_min', DEFAULT_THRUST_LIMITS[0],
+                "Vehicle's lowest total thrust (N, up): the robust law does not adapt deeper "
+                'into it and u_b + u_a stays within saturation_margin of it (model: '
+                "nonlinear: the rotors' range, as the plant logs)", read_only=True,
+                float_range=(0.0, THRUST_LIMIT))
+        declare(self, 'thrust_max', DEFAULT_THRUST_LIMITS[1],
+                "Vehicle's highest total thrust (N, up), as thrust_min; more than thrust_min",
+                read_only=True, float_range=(0.0, THRUST_LIMIT))
         declare(self, 'state_timeout', 0.1,
                 'A gap between samples longer than this (s) restarts the observer at the '
                 'measured state (weights kept) and is reported as stale',
@@ -126,6 +137,9 @@ class AugmenterNode(Node):
             self._check_reference(current_values(self, DESIGN_PARAMETERS))
             design_from(current_values(self, DESIGN_PARAMETERS), MAX_SAMPLE_RATE_HZ)
             check_gamma(p('gamma').value)
+            if not p('thrust_min').value < p('thrust_max').value:
+                raise ValueError(f"thrust_min ({p('thrust_min').value:g} N) must be below "
+                                 f"thrust_max ({p('thrust_max').value:g} N)")
             self.augmenter = self._make_core(enabled=p('adaptation_enabled').value
                                              and warm is None and not prove_timing)
             self.detector = None
@@ -220,7 +234,14 @@ class AugmenterNode(Node):
         return MracObaAugmenter(design, gamma=p('gamma').value, on_disable=p('on_disable').value,
                                 enabled=enabled, initial_weights=p('initial_weights').value,
                                 transition_time=p('transition_time').value,
-                                robust=augmenter_robust(self._input_offset(design)))
+                                robust=self._robust(design))
+
+    def _robust(self, design) -> RobustConfig:
+        """Return the default robust law with the vehicle's thrust limits (input frame)."""
+        p = self.get_parameter
+        robust = dataclasses.replace(RobustConfig(), thrust_limits=(
+            p('thrust_min').value, p('thrust_max').value))
+        return augmenter_robust(self._input_offset(design), robust)
 
     def _input_offset(self, design) -> float:
         """Offset (N, NED) of the augmenter's thrust inputs: m_nom g for 'nominal', else 0."""
@@ -545,7 +566,7 @@ class AugmenterNode(Node):
             design = design_from(current_values(self, DESIGN_PARAMETERS),
                                  self.intake.rate_hz or MAX_SAMPLE_RATE_HZ)
             # The input offset (nominal: m_nom g) moves the limits with nominal_mass.
-            self.augmenter.robust = augmenter_robust(self._input_offset(design))
+            self.augmenter.robust = self._robust(design)
             self.augmenter.set_design(design)
             self.get_logger().info('design changed\n' + design.report())
         if self.detector is not None and (design is not None

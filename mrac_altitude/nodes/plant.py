@@ -113,11 +113,18 @@ def scenario_key_notes(scenario: Scenario) -> Tuple[List[str], List[str]]:
                      'offline the baseline knows that range for its anti-windup: start the '
                      'baseline node with thrust_limits_enabled:=true '
                      f'thrust_min:={vehicle.thrust_min_up!r} '
-                     f'thrust_max:={vehicle.thrust_max_up!r}')
+                     f'thrust_max:={vehicle.thrust_max_up!r}, and the augmenter node with '
+                     f'thrust_min:={vehicle.thrust_min_up!r} '
+                     f'thrust_max:={vehicle.thrust_max_up!r} (its saturation awareness)')
         if scenario.thrust_limits is not None:
             notes.append(f'thrust_limits {list(scenario.thrust_limits)!r} not applied with '
                          f'model: nonlinear (nor offline): the rotors bound the thrust to '
                          f'{limits}')
+    elif scenario.thrust_limits is not None:
+        lo, hi = scenario.thrust_limits
+        notes.append(f'thrust_limits {list(scenario.thrust_limits)!r} are applied here; the '
+                     f'augmenter node knows them from thrust_min:={float(lo)!r} '
+                     f'thrust_max:={float(hi)!r} (its saturation awareness)')
     return refusals, notes
 
 

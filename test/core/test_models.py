@@ -66,9 +66,16 @@ def test_weights_do_not_change_on_the_ground_and_takeoff_is_smooth(baseline):
     assert np.all(on.x[:, 0] <= 0.0)
     takeoff = (on.t >= 5.0) & (on.t < 8.0)
     assert not on.landed[on.t >= 6.0].any()
-    peak_on = -on.thrust_applied[takeoff].min()
-    peak_off = -off.thrust_applied[takeoff].min()
-    assert peak_on <= peak_off * 1.01
+    # The spike the controllers ask for: u_b + u_a within the rotors' range.  (What the
+    # rotors deliver, thrust_applied, adds ground effect, which depends on the path.)
+    vehicle = sc.models.vehicle
+    asked = {k: np.clip(-(r.thrust_baseline + r.thrust_adaptive)[takeoff],
+                        vehicle.thrust_min_up, vehicle.thrust_max_up)
+             for k, r in (('on', on), ('off', off))}
+    assert asked['on'].max() <= asked['off'].max() * 1.01
+    # and no chatter once in the air: the observer is fed what the rotors delivered
+    hover = on.t >= 7.0
+    assert np.std(on.thrust_applied[hover]) <= max(2.0 * np.std(off.thrust_applied[hover]), 0.1)
     assert -on.x[-1, 0] > 0.5                                   # it took off
 
 
@@ -122,10 +129,16 @@ def test_plant_step_flies_the_nonlinear_vehicle_exactly_as_simulate():
         # No faults: the pair applied over [t_k, t_k+1] is sample k's answers.
         u = plant_step(plant, run.thrust_baseline[k], run.thrust_adaptive[k], sc.sample_time)
         assert u == run.thrust_applied[k], k
-    # The nonlinear vehicle: landed at 0 at the start, thrust bounded by the rotors.
+    # The nonlinear vehicle: landed at 0 at the start, thrust bounded by the rotors; the
+    # augmenter is told their range (saturation awareness: u_b + u_a at most 1 N beyond).
+    vehicle = sc.models.vehicle
     assert np.array_equal(run.x[0], [0.0, 0.0])
-    assert -run.thrust_applied.min() == sc.models.vehicle.thrust_max_up
-    assert -run.thrust_applied.max() >= sc.models.vehicle.thrust_min_up
+    asked = -(run.thrust_baseline + run.thrust_adaptive)
+    assert vehicle.thrust_max_up <= asked.max() <= vehicle.thrust_max_up + 1.0 + 1e-9
+    assert asked.min() >= vehicle.thrust_min_up - 1.0 - 1e-9
+    # what the rotors delivered (thrust_applied) lags what they were asked
+    delivered = -run.thrust_applied
+    assert vehicle.thrust_min_up <= delivered.min() and delivered.max() < asked.max() - 1.0
     # The linear point mass fed the same thrusts flies elsewhere (rotor lag, drag, ground).
     linear = VerticalPlant(sc.mass, lambda t: -sc.disturbance(t), substeps=4)
     for k in range(len(run.t) - 1):
