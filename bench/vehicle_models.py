@@ -5,22 +5,18 @@ The two tables of docs/CAMPAIGNS.md on the vehicle models (ROS-free, offline ``s
    filter), on the linear model or the nonlinear vehicle: peak deviations, off / on.
 2. No adaptation on the ground: 5 s landed, then a 1 m take-off (nonlinear vehicle).
 
-    python bench/vehicle_models.py
+    PYTHONPATH=. python bench/vehicle_models.py
 """
 
 import dataclasses
 from pathlib import Path
-import sys
 
+from mrac_altitude.core.scenario import parse_scenario
+from mrac_altitude.core.simulation import simulate
 import numpy as np
 import yaml
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
-
-from mrac_altitude.core.scenario import parse_scenario  # noqa: E402
-from mrac_altitude.core.simulation import simulate  # noqa: E402
-
 THESIS = yaml.safe_load((ROOT / 'config' / 'scenarios' / 'thesis.yaml').read_text())
 SETUPS = {
     'thesis baseline, linear model': {},
