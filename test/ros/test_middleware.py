@@ -27,12 +27,16 @@ def test_a_users_profile_or_another_middleware_is_left_alone():
         assert env == before
 
 
-def test_the_profile_is_a_default_writer_profile_with_a_50_ms_heartbeat():
+def test_the_profile_sets_a_250_ms_heartbeat_and_a_5_s_lease():
     root = ET.parse(share_file(*PROFILE)).getroot()
     writers = root.findall('p:publisher', NS)
     assert len(writers) == 1 and writers[0].get('is_default_profile') == 'true'
     period = writers[0].find('p:times/p:heartbeatPeriod', NS)
     seconds = int(period.find('p:sec', NS).text) + 1e-9 * int(period.find('p:nanosec', NS).text)
-    assert seconds == 0.05
+    assert seconds == 0.25
+    participant = root.find('p:participant', NS)
+    assert participant.get('is_default_profile') == 'true'
+    lease = participant.find('p:rtps/p:builtin/p:discovery_config/p:leaseDuration/p:sec', NS)
+    assert int(lease.text) == 5
     # nothing that would override the QoS the code sets
     assert root.find('.//p:qos', NS) is None and root.find('.//p:topic', NS) is None
