@@ -14,9 +14,6 @@
   (eProsima/Fast-DDS#6485); at 50 ms that hung a lockstep plant after a
   recorder was SIGKILLed.
 
-  Participants: a lease of 5 s (announced every 1 s) instead of 20 s (every 3 s),
-  so a killed node is dropped, and no longer written to, within 5 s.
-
   UDPv4 only (no shared memory) where rmw_fastrtps lets the profile choose the
   transports; with ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST it sets its own
   (loopback UDP and shared memory).
@@ -25,16 +22,6 @@
   <participant profile_name="mrac_altitude_participant" is_default_profile="true">
     <rtps>
       <builtinTransports>UDPv4</builtinTransports>
-      <builtin>
-        <discovery_config>
-          <leaseDuration>
-            <sec>5</sec>
-          </leaseDuration>
-          <leaseAnnouncement>
-            <sec>1</sec>
-          </leaseAnnouncement>
-        </discovery_config>
-      </builtin>
     </rtps>
   </participant>
   <publisher profile_name="mrac_altitude_loop_writer" is_default_profile="true">

@@ -8,8 +8,7 @@ sample of that writer back until then: one topic of a recorder falls seconds
 behind the others, and a recorder killed meanwhile loses them.
 ``config/fastdds_loop.xml`` makes the heartbeat 250 ms (not faster: Fast DDS
 2.14's shared-memory transport can hang a writer that keeps sending to a dead
-process, eProsima/Fast-DDS#6485) and the participant lease 5 s, so a killed
-node is dropped sooner; ROS QoS still comes from the code
+process, eProsima/Fast-DDS#6485); ROS QoS still comes from the code
 (RMW_FASTRTPS_USE_QOS_FROM_XML is not set).
 """
 

@@ -27,7 +27,7 @@ def test_a_users_profile_or_another_middleware_is_left_alone():
         assert env == before
 
 
-def test_the_profile_sets_a_250_ms_heartbeat_and_a_5_s_lease():
+def test_the_profile_sets_a_250_ms_heartbeat_and_udp_only():
     root = ET.parse(share_file(*PROFILE)).getroot()
     writers = root.findall('p:publisher', NS)
     assert len(writers) == 1 and writers[0].get('is_default_profile') == 'true'
@@ -36,7 +36,7 @@ def test_the_profile_sets_a_250_ms_heartbeat_and_a_5_s_lease():
     assert seconds == 0.25
     participant = root.find('p:participant', NS)
     assert participant.get('is_default_profile') == 'true'
-    lease = participant.find('p:rtps/p:builtin/p:discovery_config/p:leaseDuration/p:sec', NS)
-    assert int(lease.text) == 5
+    assert participant.find('p:rtps/p:builtinTransports', NS).text == 'UDPv4'
+    assert participant.find('p:rtps/p:builtin', NS) is None      # Fast DDS's lease times
     # nothing that would override the QoS the code sets
     assert root.find('.//p:qos', NS) is None and root.find('.//p:topic', NS) is None
