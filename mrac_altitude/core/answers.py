@@ -125,6 +125,16 @@ _NEVER = np.iinfo(np.int64).max
 
 def _youngest(age_ns: np.ndarray, mask: np.ndarray) -> np.ndarray:
     """Index along the last axis of the smallest age where mask holds, -1 where none."""
+    age_ns = np.asarray(age_ns)
+    mask = np.asarray(mask)
+    if age_ns.ndim == 1 and mask.ndim > 1:
+        # The candidates' ages shared by all runs (the batch): walk them from the oldest
+        # to the youngest, the first index winning ties, as argmin does; faster than a
+        # row-wise argmin over many runs.
+        out = np.full(mask.shape[:-1], -1, dtype=np.intp)
+        for c in np.argsort(age_ns, kind='stable')[::-1]:
+            out = np.where(mask[..., c], c, out)
+        return out
     index = np.argmin(np.where(mask, age_ns, _NEVER), axis=-1)
     return np.where(mask.any(axis=-1), index, -1)
 

@@ -108,3 +108,14 @@ def test_a_run_alone_equals_the_run_in_a_batch():
     for i in (0, 4):
         alone = simulate_batch([runs[i]], record=True).x
         assert np.array_equal(alone[:, 0], batch[:, i]), f'run {i}'
+
+
+def test_the_fast_products_equal_the_row_by_row_products(monkeypatch):
+    # core.batch rounds its products as numpy's @ (BLAS axpy form where it can); its
+    # fallback for another BLAS, row by row, must give the same runs bit for bit.
+    import mrac_altitude.core.batch as batch
+    runs = random_runs(6, seed=3, duration=1.0)
+    fast = simulate_batch(runs, record=True).x
+    monkeypatch.setattr(batch, '_FAST_PRODUCTS', False)
+    slow = simulate_batch(runs, record=True).x
+    assert np.array_equal(fast, slow)
