@@ -676,8 +676,11 @@ def _simulate(runs: List[BatchRun], substeps: int, record: bool,
                                                                       _bdot(weights, f), matched)
             raw = -matched
         total = ub_in + raw
-        u_a = np.where(total > clip_hi, clip_hi - ub_in, np.where(total < clip_lo,
-                                                                  clip_lo - ub_in, raw))
+        above, below = total > clip_hi, total < clip_lo
+        if above.any() or below.any():
+            u_a = np.where(above, clip_hi - ub_in, np.where(below, clip_lo - ub_in, raw))
+        else:
+            u_a = raw
         u_a = np.clip(u_a, -ua_limit, ua_limit)
         if not enabled.all():
             u_a = np.where(enabled, u_a, 0.0)
