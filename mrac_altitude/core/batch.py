@@ -208,6 +208,17 @@ class _Profiles:
         return np.where(hold_first, self.values[:, 0], self.values[rows, lo]) + 0.0
 
 
+def _vecdot_numpy1(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise dot products over the last axis, for numpy < 2 (no ``np.vecdot``)."""
+    return np.einsum('...i,...i->...', a, b)
+
+
+_vecdot = getattr(np, 'vecdot', _vecdot_numpy1)
+"""numpy >= 2's ``vecdot`` (rows as ``a[i] @ b[i]``); numpy 1.26 (Ubuntu 24.04's
+python3-numpy, what rosdep installs for Jazzy) gets einsum, equal to 1e-15
+relative rather than bit for bit."""
+
+
 def _fma(a, x: np.ndarray, y: np.ndarray) -> np.ndarray:
     """
     Return a * x + y per element rounded once, as BLAS rounds each term of a dot product.
@@ -217,14 +228,14 @@ def _fma(a, x: np.ndarray, y: np.ndarray) -> np.ndarray:
     """
     if isinstance(a, float):
         return _daxpy(x, y, a=a)
-    return np.vecdot(np.stack((y, a), axis=-1), np.stack((np.ones_like(x), x), axis=-1))
+    return _vecdot(np.stack((y, a), axis=-1), np.stack((np.ones_like(x), x), axis=-1))
 
 
 def _dot(c: Sequence, xs: Sequence[np.ndarray]) -> np.ndarray:
     """Return c @ [x0, x1, ...] per run, bit for bit the scalar 1-D ``c @ x`` (ddot)."""
     if not _FAST_PRODUCTS:
-        return np.vecdot(np.stack(np.broadcast_arrays(*c, xs[0])[:-1], axis=-1),
-                         np.stack(xs, axis=-1))
+        return _vecdot(np.stack(np.broadcast_arrays(*c, xs[0])[:-1], axis=-1),
+                       np.stack(xs, axis=-1))
     s = c[0] * xs[0]
     for ci, xi in zip(c[1:], xs[1:]):
         s = _fma(ci, xi, s)
@@ -271,7 +282,7 @@ _fast_products_match()
 
 def _bdot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Row-wise dot products, bit for bit what ``a[i] @ b[i]`` gives for 1-D rows."""
-    return np.vecdot(a, b)
+    return _vecdot(a, b)
 
 
 def _per_run(values: np.ndarray):
