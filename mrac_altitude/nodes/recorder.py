@@ -133,7 +133,6 @@ class RecorderNode(Node):
         self._connections: Dict[str, object] = {}
         self._skipped: set = set()
         self.counts: Counter = Counter()
-        self.drained: Counter = Counter()
         self.error: Optional[str] = None
         self.sync_seconds: List[float] = []
         try:
@@ -271,23 +270,9 @@ class RecorderNode(Node):
         self._typestore.register(get_types_from_msg(text, msgtype))
 
     def _on_message(self, topic: str, data: bytes) -> None:
-        """
-        Write one serialized message, then every message already queued on the topic.
-
-        Each one is stamped with the node clock at its write.  Draining the
-        reader here rather than waiting for one executor event per message keeps
-        a topic from carrying a backlog (which a crash would lose) when events
-        arrive fewer than messages; ``drained`` counts the messages taken so.
-        """
-        while data is not None and self._writer is not None:
+        """Write one serialized message (the subscription callback)."""
+        if self._writer is not None:
             self._write(topic, data)
-            sub = self._subs.get(topic)
-            if sub is None:
-                return
-            with sub.handle:
-                taken = sub.handle.take_message(sub.msg_type, sub.raw)
-            data = None if taken is None else taken[0]
-            self.drained[topic] += taken is not None
 
     def _write(self, topic: str, data: bytes) -> None:
         """Write one serialized message, stamped with the node clock now; sync when due."""
@@ -344,9 +329,6 @@ class RecorderNode(Node):
         if fsyncs:
             timing += (f'; background fsync + metadata: mean '
                        f'{1e3 * sum(fsyncs) / len(fsyncs):.1f} ms, max {1e3 * max(fsyncs):.1f} ms')
-        if self.drained:
-            timing += (f'; {sum(self.drained.values())} taken from the readers beyond the '
-                       "executor's events")
         self.get_logger().info(f'closed {self.path}: {sum(kept.values())} messages '
                                f'({per_topic}){lost}{timing}')
 
