@@ -56,13 +56,22 @@ class Rogue:
                                               qos.SETPOINT_QOS)
         self.stamps = set()
 
+    def matched(self) -> bool:
+        """Whether the loop's subscribers matched every rogue publisher (writer side)."""
+        return (self.state.get_subscription_count() >= 2           # baseline, augmenter
+                and self.baseline.get_subscription_count() >= 2     # plant, augmenter
+                and self.adaptive.get_subscription_count() >= 1     # plant
+                and self.setpoint.get_subscription_count() >= 1)    # baseline
+
     def attack(self, last_state_ns: int) -> None:
         """Publish each attack once, relative to the newest state the probe has seen."""
         future = msgs.make_force(0, 0.0, topics.BODY_FRAME)
         future.header.stamp.sec = FAR_FUTURE
         self.baseline.publish(future)
         self.adaptive.publish(future)
-        ahead = last_state_ns + seconds_to_ns(0.2011)     # off the grid, within max_future
+        # off the grid, within max_future (0.5 s), and far enough ahead that a fast lockstep
+        # flight has not passed it when it arrives (112 samples at 250 Hz)
+        ahead = last_state_ns + seconds_to_ns(0.4511)
         self.stamps.add(ahead)
         self.state.publish(msgs.make_state(ahead, 5.0, 0.0))
         self.setpoint.publish(msgs.make_setpoint(last_state_ns, 1e300))
@@ -123,6 +132,7 @@ def test_lockstep_flight_with_a_rogue_equals_the_offline_run(graph):
     diags = probe.record(DiagnosticArray, topics.DIAGNOSTICS, qos.DIAGNOSTICS_QOS)
     plant = start(procs, str(path), True)
     n = load_scenario(path).num_samples
+    assert probe.spin_until(rogue.matched, 60.0), 'the rogue was never matched'
     assert probe.spin_until(lambda: len(states) > 0.4 * n, 120.0), procs.log('plant_loop')
     rogue.attack(max(msgs.stamp_to_ns(m.header.stamp) for m in states))
     assert probe.spin_until(lambda: plant.poll() is not None, 120.0), procs.log('plant_loop')
@@ -160,6 +170,7 @@ def test_real_time_flight_with_a_rogue_keeps_its_peak_deviation(graph):
     plants = [start(procs, str(path), False, ns) for ns in states]
     n = load_scenario(path).num_samples
     attacked = states['/attacked']
+    assert probe.spin_until(rogue.matched, 60.0), 'the rogue was never matched'
     assert probe.spin_until(lambda: len(attacked) > 0.4 * n, 60.0), procs.log('plant_attacked')
     rogue.attack(max(msgs.stamp_to_ns(m.header.stamp) for m in attacked))
     assert probe.spin_until(lambda: all(p.poll() is not None for p in plants), 60.0)

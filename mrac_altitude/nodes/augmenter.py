@@ -116,7 +116,9 @@ class AugmenterNode(Node):
                 read_only=True, float_range=(0.0, THRUST_LIMIT))
         declare(self, 'state_timeout', 0.1,
                 'A gap between samples longer than this (s) restarts the observer at the '
-                'measured state (weights kept) and is reported as stale',
+                'measured state (weights kept) and is reported as stale; in real time a '
+                'sample older than this when processed also cuts u_a to 0 until the guard '
+                're-engages it',
                 float_range=(0.001, 60.0))
         declare_intake(self)
         declare(self, 'state_frame', topics.WORLD_FRAME,
@@ -650,12 +652,20 @@ class AugmenterNode(Node):
               restart: bool = False) -> None:
         last = self.last_done_ns
         dt = 0.0 if last is None else ns_to_seconds(t_ns - last)
-        gap = last is not None and dt > self.get_parameter('state_timeout').value
-        if gap:
+        timeout = self.get_parameter('state_timeout').value
+        gap = last is not None and dt > timeout
+        # In real time, a sample older than state_timeout when it is processed (a link
+        # that came back and delivers what it held, a stalled process) means the same:
+        # the plant has been flying without u_a for longer than its u_a timeout.
+        age = (None if self.lockstep_inputs
+               else ns_to_seconds(self.get_clock().now().nanoseconds - t_ns))
+        stale = age is not None and age > timeout
+        if gap or stale:
             # The plant flew without u_a meanwhile (its u_a timeout is shorter): u_a
             # restarts from 0 authority and fades in once the guard re-engages.
-            self.health.count('state_gaps')
-            self._interrupt_guard(t_ns, f'no state sample for {dt:.3f} s')
+            self.health.count('state_gaps' if gap else 'stale_samples')
+            self._interrupt_guard(t_ns, f'no state sample for {dt:.3f} s' if gap else
+                                  f'state sample {age:.3f} s old when processed')
             if not self.lockstep_inputs:
                 self.augmenter.cut_authority()
         if restart or gap or dt < 0.0:
