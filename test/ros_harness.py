@@ -209,3 +209,10 @@ class Probe:
         self.executor.shutdown()
         self.node.destroy_node()
         self.context.try_shutdown()
+
+
+def write(tmp_path: Path, name: str, text: str) -> str:
+    """Write ``text`` to tmp_path/name; return the path as a string."""
+    path = tmp_path / name
+    path.write_text(text)
+    return str(path)

@@ -6,7 +6,6 @@ ends every process it started by pid.
 """
 
 import math
-from pathlib import Path
 
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import WrenchStamped
@@ -20,7 +19,7 @@ from mrac_altitude.ros import messages as msgs, qos, topics
 from nav_msgs.msg import Odometry
 import numpy as np
 import pytest
-from ros_harness import new_domain, Probe, Processes
+from ros_harness import write
 from sensor_msgs.msg import TimeReference
 from std_msgs.msg import Bool
 
@@ -58,21 +57,10 @@ faults: {adaptive_delay: 0.004, baseline_delay: 0.004, adaptive_drop: 0.2, seed:
 """
 
 
-@pytest.fixture
-def loop(tmp_path):
-    """Yield processes and a probe on a fresh domain; everything ended afterwards."""
-    domain = new_domain()
-    procs = Processes(domain, tmp_path)
-    probe = Probe(domain)
-    yield procs, probe, tmp_path
-    probe.close()
-    procs.close()
-
-
-def write(tmp_path: Path, name: str, text: str) -> str:
-    path = tmp_path / name
-    path.write_text(text)
-    return str(path)
+def rotor_limits(vehicle) -> list:
+    """Parameters telling a controller node the nonlinear vehicle's thrust range."""
+    return ['-p', f'thrust_min:={vehicle.thrust_min_up!r}',
+            '-p', f'thrust_max:={vehicle.thrust_max_up!r}']
 
 
 def start_loop(procs, scenario: str, *, ns: str = '', extra_plant=(), extra_aug=()):
@@ -205,13 +193,9 @@ def test_lockstep_flies_the_nonlinear_vehicle_as_the_offline_simulator(loop):
     procs.start('plant_node', '-p', f'scenario:={scenario}', '-p', 'lockstep:=true',
                 '-p', 'wait_subscribers:=3', '-p', 'exit_at_end:=true',
                 '-p', 'start_delay:=1.0', name='plant')
-    procs.start('baseline_node', '-p', 'use_sim_time:=true',
-                '-p', 'thrust_limits_enabled:=true',
-                '-p', f'thrust_min:={vehicle.thrust_min_up!r}',
-                '-p', f'thrust_max:={vehicle.thrust_max_up!r}')
-    procs.start('augmenter_node', '-p', 'use_sim_time:=true',
-                '-p', f'thrust_min:={vehicle.thrust_min_up!r}',
-                '-p', f'thrust_max:={vehicle.thrust_max_up!r}')
+    procs.start('baseline_node', '-p', 'use_sim_time:=true', '-p', 'thrust_limits_enabled:=true',
+                *rotor_limits(vehicle))
+    procs.start('augmenter_node', '-p', 'use_sim_time:=true', *rotor_limits(vehicle))
     offline = simulate(load_scenario(scenario))
     assert probe.spin_until(lambda: procs.procs[0].poll() is not None, 60.0), \
         procs.log('plant')
@@ -255,12 +239,9 @@ def test_real_time_plant_flies_the_nonlinear_vehicle(loop):
     procs.start('plant_node', '-p', f'scenario:={scenario}', '-p', 'wait_subscribers:=3',
                 '-p', 'exit_at_end:=true', '-p', 'start_delay:=1.0',
                 '-p', 'diagnostics_period:=0.2', name='plant')
-    procs.start('baseline_node', '-p', 'thrust_limits_enabled:=true',
-                '-p', f'thrust_min:={vehicle.thrust_min_up!r}',
-                '-p', f'thrust_max:={vehicle.thrust_max_up!r}')
+    procs.start('baseline_node', '-p', 'thrust_limits_enabled:=true', *rotor_limits(vehicle))
     procs.start('augmenter_node', '-p', 'gamma:=[300.0, 300.0, 300.0, 300.0, 300.0]',
-                '-p', f'thrust_min:={vehicle.thrust_min_up!r}',
-                '-p', f'thrust_max:={vehicle.thrust_max_up!r}')
+                *rotor_limits(vehicle))
     assert probe.spin_until(lambda: procs.procs[0].poll() is not None, 60.0), \
         procs.log('plant')
     probe.spin_for(0.5)

@@ -10,7 +10,6 @@ domain and ends every process it started by pid.
 """
 
 import dataclasses
-from pathlib import Path
 
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import WrenchStamped
@@ -25,7 +24,7 @@ from mrac_altitude.ros import messages as msgs, qos, topics
 from nav_msgs.msg import Odometry
 import numpy as np
 import pytest
-from ros_harness import new_domain, Probe, Processes
+from ros_harness import Probe, write
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64MultiArray
 
@@ -48,23 +47,6 @@ mass: [[0.0, 1.7]]
 disturbance: [[0.0, 0.0]]
 """
 GROUND_S = 5.0
-
-
-@pytest.fixture
-def loop(tmp_path):
-    """Yield processes and a probe on a fresh domain; everything ended afterwards."""
-    domain = new_domain()
-    procs = Processes(domain, tmp_path)
-    probe = Probe(domain)
-    yield procs, probe, tmp_path
-    probe.close()
-    procs.close()
-
-
-def write(tmp_path: Path, name: str, text: str) -> str:
-    path = tmp_path / name
-    path.write_text(text)
-    return str(path)
 
 
 def deviation(t, altitude, setpoint, t0, t1=np.inf) -> float:

@@ -98,14 +98,16 @@ def reference_input_offset(reference_model: str, design: Design) -> float:
     return design.nominal_mass * GRAVITY if reference_model == 'nominal' else 0.0
 
 
-def augmenter_robust(input_offset: float, robust: RobustConfig = RobustConfig()) -> RobustConfig:
+def augmenter_robust(input_offset: float, robust: RobustConfig = RobustConfig(),
+                     thrust_limits: Optional[Tuple[float, float]] = None) -> RobustConfig:
     """
     ``robust`` with its thrust limits moved into the augmenter's input frame.
 
-    The augmenter sees u_b + offset (NED), so limits on the total thrust (N, up)
-    move by the same amount: [lo, hi] up becomes [lo - offset, hi - offset].
+    ``thrust_limits`` ([min, max] total thrust, N, up), when given, replace
+    ``robust``'s first.  The augmenter sees u_b + offset (NED), so limits on the
+    total thrust move by the same amount: [lo, hi] up becomes [lo - offset, hi - offset].
     """
-    lo, hi = robust.thrust_limits
+    lo, hi = robust.thrust_limits if thrust_limits is None else thrust_limits
     return dataclasses.replace(robust, thrust_limits=(lo - input_offset, hi - input_offset))
 
 
@@ -134,9 +136,8 @@ def scenario_robust(options: ModelOptions, design: Design,
     simulator's and the batch's augmenter; the node takes the limits from its
     ``thrust_min``/``thrust_max`` parameters.
     """
-    robust = dataclasses.replace(RobustConfig(),
-                                 thrust_limits=vehicle_thrust_limits(options, thrust_limits))
-    return augmenter_robust(options.augmenter_input_offset(design), robust)
+    return augmenter_robust(options.augmenter_input_offset(design),
+                            thrust_limits=vehicle_thrust_limits(options, thrust_limits))
 
 
 def parse_model_options(data: Mapping[str, Any]) -> ModelOptions:
@@ -235,7 +236,7 @@ def baseline_limits(options: ModelOptions, limits: Optional[tuple]) -> tuple:
     the nonlinear vehicle's baseline always knows the rotors' range.
     """
     if options.model == 'nonlinear':
-        return options.vehicle.thrust_min_up, options.vehicle.thrust_max_up
+        return vehicle_thrust_limits(options)
     return tuple(limits) if limits is not None else (None, None)
 
 

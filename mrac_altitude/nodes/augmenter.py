@@ -25,7 +25,6 @@ fades back in.
 """
 
 from concurrent.futures import ProcessPoolExecutor
-import dataclasses
 import math
 import multiprocessing
 import os
@@ -241,9 +240,8 @@ class AugmenterNode(Node):
     def _robust(self, design) -> RobustConfig:
         """Return the default robust law with the vehicle's thrust limits (input frame)."""
         p = self.get_parameter
-        robust = dataclasses.replace(RobustConfig(), thrust_limits=(
-            p('thrust_min').value, p('thrust_max').value))
-        return augmenter_robust(self._input_offset(design), robust)
+        return augmenter_robust(self._input_offset(design),
+                                thrust_limits=(p('thrust_min').value, p('thrust_max').value))
 
     def _input_offset(self, design) -> float:
         """Offset (N, NED) of the augmenter's thrust inputs: m_nom g for 'nominal', else 0."""

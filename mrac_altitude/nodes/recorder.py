@@ -45,7 +45,7 @@ from std_msgs.msg import Bool
 from .main import EXIT_BAD_INPUT, EXIT_COULD_NOT_START, NodeStartError, run
 from ..core.units import NS_PER_S
 from ..io.bag_writer import BagWriteError, DurableWriter
-from ..ros.qos import LATCHED_QOS, TOPIC_QOS
+from ..ros.qos import LATCHED_QOS
 from ..ros.topics import RECORDER_READY, TOPIC_TYPES
 
 STORAGES = {'mcap': StoragePlugin.MCAP, 'sqlite3': StoragePlugin.SQLITE3}
@@ -118,15 +118,15 @@ class RecorderNode(Node):
             raise RecorderError(f'output {self.path} exists already; not overwriting it',
                                 EXIT_BAD_INPUT)
         self._typestore = get_typestore(Stores.ROS2_JAZZY)
-        # name in the bag -> (type or None until discovered, subscription QoS or None)
-        self._wanted: Dict[str, tuple] = {}
+        # name in the bag -> type ('pkg/msg/Name'), None until discovered on the graph
+        self._wanted: Dict[str, Optional[str]] = {}
         for name in topics:
             try:
                 resolved = self.resolve_topic_name(name)
             except Exception as exc:  # noqa: B902 - rclpy raises several types here
                 raise RecorderError(f"topics: invalid topic name '{name}': {exc}",
                                     EXIT_BAD_INPUT) from exc
-            self._wanted[resolved] = (TOPIC_TYPES.get(name), TOPIC_QOS.get(name))
+            self._wanted[resolved] = TOPIC_TYPES.get(name)
         self._subs: Dict[str, object] = {}
         self._ready = False
         self._pub_ready = self.create_publisher(Bool, RECORDER_READY, LATCHED_QOS)
@@ -194,15 +194,14 @@ class RecorderNode(Node):
             offered = [i.qos_profile for i in self.get_publishers_info_by_topic(topic)]
             if not offered:
                 continue
-            msgtype, qos = self._wanted[topic]
+            msgtype = self._wanted[topic]
             if msgtype is None:
                 if graph is None:       # only for types not known from the interface
                     graph = dict(self.get_topic_names_and_types())
                 types = graph.get(topic)
                 if not types:
                     continue
-                msgtype = types[0]
-                self._wanted[topic] = (msgtype, qos)
+                msgtype = self._wanted[topic] = types[0]
             qos = adapted_qos(offered)
             try:
                 cls = message_class(msgtype)
@@ -233,8 +232,8 @@ class RecorderNode(Node):
             self.get_logger().info(f'all {len(self._subs)} topics have a publisher')
 
     def _connection(self, topic: str):
-        """Bag connection of a topic, added at its first message with the offered QoS."""
-        msgtype, qos = self._wanted[topic]
+        """Bag connection of a topic, added with the QoS its publishers offer."""
+        msgtype = self._wanted[topic]
         offered = [qos_to_rosbags(i.qos_profile)
                    for i in self.get_publishers_info_by_topic(topic)]
         if not offered:
@@ -256,7 +255,7 @@ class RecorderNode(Node):
         except BagWriteError as exc:
             self._stop_on_storage_error(exc)
         except Exception as exc:  # noqa: B902 - one bad type must not stop recording
-            self.get_logger().error(f'{topic}: cannot record {self._wanted[topic][0]}: '
+            self.get_logger().error(f'{topic}: cannot record {self._wanted[topic]}: '
                                     f'{exc}')
             self.destroy_subscription(self._subs.pop(topic))
             self._skipped.add(topic)
