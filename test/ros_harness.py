@@ -74,6 +74,7 @@ class Processes:
         self.log_dir = Path(log_dir)
         self.procs: List[subprocess.Popen] = []
         self.logs: Dict[str, Path] = {}
+        self.labels: List[str] = []
 
     def start(self, module: str, *ros_args: str, name: Optional[str] = None,
               params_file: bool = True, args: tuple = ()) -> subprocess.Popen:
@@ -88,12 +89,29 @@ class Processes:
         proc = subprocess.Popen(cmd, env=ros_env(self.domain), stdout=fh,
                                 stderr=subprocess.STDOUT, start_new_session=True)
         self.procs.append(proc)
+        self.labels.append(label)
         self.logs[label] = log
         return proc
 
     def log(self, label: str) -> str:
         """Return what a process printed so far."""
         return self.logs[label].read_text()
+
+    def stacks(self, wait_s: float = 1.0) -> str:
+        """
+        Ask every running process for its threads' Python stacks (SIGUSR1); return all logs' tails.
+
+        For a failure message: says where a hung node is blocked.
+        """
+        for p in self.procs:
+            if p.poll() is None:
+                try:
+                    p.send_signal(signal.SIGUSR1)
+                except ProcessLookupError:
+                    pass
+        time.sleep(wait_s)
+        return '\n'.join(f'--- {label} (exit {p.poll()}) ---\n{self.log(label)[-2500:]}'
+                         for (label, p) in zip(self.labels, self.procs))
 
     def close(self) -> None:
         """SIGINT every process, then SIGKILL what is left after 5 s."""

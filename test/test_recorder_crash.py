@@ -41,6 +41,8 @@ adaptation: true
 """
 KILL_AT = (1.6, 3.4, 4.6, 5.8, 7.0)
 """Simulated time (s after the first sample) at which each recorder is SIGKILLed."""
+STALL_S = 60.0
+"""A flight that publishes no state sample for this long (s, wall time) has hung."""
 LOSS_BOUND_S = 1.0
 """The guarantee: at most the last second (wall time) before a kill is lost."""
 STAMPED = {'state': Odometry, 'thrust/baseline': WrenchStamped,
@@ -123,8 +125,13 @@ def fly(tmp_path: Path, storage: str, recorders: int, kill_at=(), scenario: str 
         pending = list(enumerate(kill_at))
         states = watch.got['state']
         deadline = time.monotonic() + 400.0      # a loaded 2-core machine runs slow
+        seen, progress_at = 0, time.monotonic()
         while plant.poll() is None and time.monotonic() < deadline:
             probe.executor.spin_once(timeout_sec=0.005)
+            if len(states) != seen:
+                seen, progress_at = len(states), time.monotonic()
+            elif states and time.monotonic() - progress_at > STALL_S:
+                break                               # stalled: say where, below
             if not states:
                 continue
             now_s = (value('state', states[-1][1]) - value('state', states[0][1])) / NS_PER_S
@@ -136,7 +143,10 @@ def fly(tmp_path: Path, storage: str, recorders: int, kill_at=(), scenario: str 
                 end_rx = states[-1][0]
             if now_s >= duration + 0.5:
                 break
-        assert end_rx is not None and not pending, procs.log('plant_node')[-3000:]
+        assert end_rx is not None and not pending, (
+            f'the flight did not reach {duration} s: the probe has {len(states)} state samples '
+            f'up to {now_s if states else None} s; kills pending {pending}, plant exit '
+            f'{plant.poll()}\n' + procs.stacks())
         last = recs[-1]
         last.send_signal(signal.SIGINT)
         assert last.wait(30.0) == 0, procs.log(f'rec{recorders - 1}')[-3000:]

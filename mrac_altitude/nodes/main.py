@@ -21,6 +21,7 @@ completes, ``SPIN_SLICE_S`` at a time) avoids the unbounded wait and still
 runs every ready callback inside one C++ call.
 """
 
+import faulthandler
 import os
 import signal
 import sys
@@ -48,6 +49,8 @@ DEFAULT_EXECUTOR = 'events'
 EXECUTOR_ENV = 'MRAC_ALTITUDE_EXECUTOR'
 """Environment variable choosing the executor when ``--executor`` is not given."""
 SPIN_SLICE_S = 0.5
+STACK_DUMP_SIGNAL = signal.SIGUSR1
+"""Signal on which a running node prints every thread's Python stack to stderr."""
 """Longest single wait of the EventsExecutor (s); see the module docstring."""
 
 
@@ -171,6 +174,8 @@ def run(make_node: MakeNodes, args: Optional[List[str]] = None,
     # Installed before rclpy.init, whose handler shuts the context down and then
     # chains here instead of raising KeyboardInterrupt inside a callback.
     signal.signal(signal.SIGINT, _sigint_only_shuts_down)
+    # `kill -USR1 PID` prints where every thread is, even inside a blocked C call.
+    faulthandler.register(STACK_DUMP_SIGNAL, all_threads=True, chain=False)
     logger = rclpy.logging.get_logger(name)
     use_package_dds_profile()
     try:
