@@ -4,23 +4,38 @@
   (mrac_altitude/ros/middleware.py).  ROS QoS (history, depth, reliability,
   durability) still comes from the code: RMW_FASTRTPS_USE_QOS_FROM_XML stays unset.
 
-  Writers: a heartbeat every 250 ms instead of Fast DDS 2.14's 3 s.  A sample
-  dropped under load (a full shared-memory port or socket buffer) is repaired
-  only after the next heartbeat, and the reader holds every later sample of that
-  writer back until then: with 3 s, one topic of a recorder fell seconds behind
-  the others and a recorder killed meanwhile lost them.  Not faster: every
-  heartbeat also goes to readers that died, and Fast DDS 2.14's shared-memory
-  transport can hang a writer that keeps sending to a dead process's port
-  (eProsima/Fast-DDS#6485); at 50 ms that hung a lockstep plant after a
-  recorder was SIGKILLed.
+  User data over UDPv4 only, never Fast DDS 2.14's shared-memory transport.  A
+  shared-memory port is guarded by a non-robust interprocess mutex (boost
+  interprocess_mutex); a process killed (SIGKILL, OOM, crash) while it holds the
+  mutex of its port leaves it locked, and every writer that sends to that port
+  blocks in publish() for ever, and Fast DDS's tracker has more reports of
+  SIGKILLed processes stalling the others' shared-memory traffic (e.g.
+  eProsima/Fast-DDS#5469).  A lockstep flight whose recorders were SIGKILLed
+  stalled for 400 s once in CI (2026-12-14; cause not proven, a simple
+  kill-the-reader loop did not reproduce it in 60 kills).  Two settings, because rmw_fastrtps
+  chooses the transports itself when ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
+  (shared memory and UDP) and from builtinTransports otherwise:
+  * defaultUnicastLocatorList: every participant of the package asks for user
+    data on UDPv4 (any interface, default port) and opens no shared-memory port,
+    whatever the transports; discovery already uses UDP (metatraffic);
+  * builtinTransports UDPv4 where the profile chooses the transports.
+  Loopback UDP costs little at 250 Hz; nodes composed in one process (the
+  `loop` executable) talk in-process and use no transport at all.
 
-  UDPv4 only (no shared memory) where rmw_fastrtps lets the profile choose the
-  transports; with ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST it sets its own
-  (loopback UDP and shared memory).
+  Writers: a heartbeat every 250 ms instead of Fast DDS 2.14's 3 s.  A sample
+  dropped under load (a full socket buffer) is repaired only after the next
+  heartbeat, and the reader holds every later sample of that writer back until
+  then: with 3 s, one topic of a recorder fell seconds behind the others and a
+  recorder killed meanwhile lost them.
 -->
 <profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <participant profile_name="mrac_altitude_participant" is_default_profile="true">
     <rtps>
+      <defaultUnicastLocatorList>
+        <locator>
+          <udpv4/>
+        </locator>
+      </defaultUnicastLocatorList>
       <builtinTransports>UDPv4</builtinTransports>
     </rtps>
   </participant>

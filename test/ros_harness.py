@@ -99,7 +99,7 @@ class Processes:
 
     def stacks(self, wait_s: float = 1.0) -> str:
         """
-        Ask every running process for its threads' Python stacks (SIGUSR1); return all logs' tails.
+        Return every process's log tail after SIGUSR1 asked each to print its threads' frames.
 
         For a failure message: says where a hung node is blocked.
         """

@@ -63,6 +63,12 @@ class Rogue:
                 and self.adaptive.get_subscription_count() >= 1     # plant
                 and self.setpoint.get_subscription_count() >= 1)    # baseline
 
+    def unmatched(self, procs: Processes) -> str:
+        """Failure message: the subscribers each rogue publisher has, and the nodes' logs."""
+        counts = {p.topic_name: p.get_subscription_count()
+                  for p in (self.state, self.baseline, self.adaptive, self.setpoint)}
+        return f'the rogue was never matched within 60 s: subscribers {counts}\n' + procs.stacks()
+
     def attack(self, last_state_ns: int) -> None:
         """Publish each attack once, relative to the newest state the probe has seen."""
         future = msgs.make_force(0, 0.0, topics.BODY_FRAME)
@@ -132,7 +138,7 @@ def test_lockstep_flight_with_a_rogue_equals_the_offline_run(graph):
     diags = probe.record(DiagnosticArray, topics.DIAGNOSTICS, qos.DIAGNOSTICS_QOS)
     plant = start(procs, str(path), True)
     n = load_scenario(path).num_samples
-    assert probe.spin_until(rogue.matched, 60.0), 'the rogue was never matched'
+    assert probe.spin_until(rogue.matched, 60.0), rogue.unmatched(procs)
     assert probe.spin_until(lambda: len(states) > 0.4 * n, 120.0), procs.log('plant_loop')
     rogue.attack(max(msgs.stamp_to_ns(m.header.stamp) for m in states))
     assert probe.spin_until(lambda: plant.poll() is not None, 120.0), procs.log('plant_loop')
@@ -170,7 +176,7 @@ def test_real_time_flight_with_a_rogue_keeps_its_peak_deviation(graph):
     plants = [start(procs, str(path), False, ns) for ns in states]
     n = load_scenario(path).num_samples
     attacked = states['/attacked']
-    assert probe.spin_until(rogue.matched, 60.0), 'the rogue was never matched'
+    assert probe.spin_until(rogue.matched, 60.0), rogue.unmatched(procs)
     assert probe.spin_until(lambda: len(attacked) > 0.4 * n, 60.0), procs.log('plant_attacked')
     rogue.attack(max(msgs.stamp_to_ns(m.header.stamp) for m in attacked))
     assert probe.spin_until(lambda: all(p.poll() is not None for p in plants), 60.0)

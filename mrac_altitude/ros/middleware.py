@@ -1,15 +1,22 @@
 """
 The middleware settings the package's processes start with (Fast DDS profile).
 
-Fast DDS 2.14's reliable writers send a heartbeat every 3 s.  A sample dropped
-under load (a full shared-memory port or socket buffer on a busy machine) is
-only repaired after the next heartbeat, and the reader holds every later
-sample of that writer back until then: one topic of a recorder falls seconds
-behind the others, and a recorder killed meanwhile loses them.
-``config/fastdds_loop.xml`` makes the heartbeat 250 ms (not faster: Fast DDS
-2.14's shared-memory transport can hang a writer that keeps sending to a dead
-process, eProsima/Fast-DDS#6485); ROS QoS still comes from the code
-(RMW_FASTRTPS_USE_QOS_FROM_XML is not set).
+``config/fastdds_loop.xml`` (its comment has the measurements) makes two
+choices for every participant of the package:
+
+* user data over UDPv4, never shared memory: Fast DDS 2.14 guards a
+  shared-memory port with a non-robust interprocess mutex, and a process
+  killed while holding it (SIGKILL, OOM, crash) blocks every writer that
+  sends to it in publish() for ever (a lockstep flight whose recorders were
+  SIGKILLed stalled once in CI, cause not proven).  The profile's default
+  unicast locator is UDPv4, which holds also under
+  ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST, where rmw_fastrtps adds the
+  shared-memory transport itself;
+* reliable writers heartbeat every 250 ms instead of 3 s: a sample dropped
+  under load is repaired only after the next heartbeat, and the reader holds
+  every later sample of that writer back until then.
+
+ROS QoS still comes from the code (RMW_FASTRTPS_USE_QOS_FROM_XML is not set).
 """
 
 import os
