@@ -27,7 +27,7 @@ def test_a_users_profile_or_another_middleware_is_left_alone():
         assert env == before
 
 
-def test_the_profile_sets_a_250_ms_heartbeat_and_udp_only():
+def test_the_profile_sets_a_250_ms_heartbeat_and_udp_only_user_data():
     root = ET.parse(share_file(*PROFILE)).getroot()
     writers = root.findall('p:publisher', NS)
     assert len(writers) == 1 and writers[0].get('is_default_profile') == 'true'
@@ -37,6 +37,11 @@ def test_the_profile_sets_a_250_ms_heartbeat_and_udp_only():
     participant = root.find('p:participant', NS)
     assert participant.get('is_default_profile') == 'true'
     assert participant.find('p:rtps/p:builtinTransports', NS).text == 'UDPv4'
+    # user data over UDPv4 whatever the transports (rmw_fastrtps adds shared memory
+    # under LOCALHOST): one locator, kind udpv4, no address or port (any, default)
+    locators = participant.findall('p:rtps/p:defaultUnicastLocatorList/p:locator', NS)
+    assert [[c.tag.split('}')[1] for c in loc] for loc in locators] == [['udpv4']]
+    assert len(locators[0].find('p:udpv4', NS)) == 0
     assert participant.find('p:rtps/p:builtin', NS) is None      # Fast DDS's lease times
     # nothing that would override the QoS the code sets
     assert root.find('.//p:qos', NS) is None and root.find('.//p:topic', NS) is None
