@@ -5,14 +5,14 @@
   durability) still comes from the code: RMW_FASTRTPS_USE_QOS_FROM_XML stays unset.
 
   User data over UDPv4 only, never Fast DDS 2.14's shared-memory transport.  A
-  shared-memory port is guarded by a non-robust interprocess mutex (boost
-  interprocess_mutex); a process killed (SIGKILL, OOM, crash) while it holds the
-  mutex of its port leaves it locked, and every writer that sends to that port
-  blocks in publish() for ever, and Fast DDS's tracker has more reports of
-  SIGKILLed processes stalling the others' shared-memory traffic (e.g.
-  eProsima/Fast-DDS#5469).  A lockstep flight whose recorders were SIGKILLed
-  stalled for 400 s once in CI (2026-12-14; cause not proven, a simple
-  kill-the-reader loop did not reproduce it in 60 kills).  Two settings, because rmw_fastrtps
+  writer that sends to the port of a process that died (SIGKILL, OOM, crash)
+  can block in publish() for ever: under gdb, a lockstep plant that had sent
+  to a SIGKILLed recorder was stuck in SharedMemManager::Port::regenerate_port
+  (eProsima/Fast-DDS#6485; the port's mutex is a non-robust boost
+  interprocess_mutex).  A lockstep flight whose recorders were SIGKILLed then
+  stalled for 400 s in CI (2026-12-14) with the plant silent, as that hang
+  leaves it; a plain kill-the-reader loop did not reproduce it in 60 kills.
+  Two settings, because rmw_fastrtps
   chooses the transports itself when ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
   (shared memory and UDP) and from builtinTransports otherwise:
   * defaultUnicastLocatorList: every participant of the package asks for user

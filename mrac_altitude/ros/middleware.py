@@ -4,14 +4,13 @@ The middleware settings the package's processes start with (Fast DDS profile).
 ``config/fastdds_loop.xml`` (its comment has the measurements) makes two
 choices for every participant of the package:
 
-* user data over UDPv4, never shared memory: Fast DDS 2.14 guards a
-  shared-memory port with a non-robust interprocess mutex, and a process
-  killed while holding it (SIGKILL, OOM, crash) blocks every writer that
-  sends to it in publish() for ever (a lockstep flight whose recorders were
-  SIGKILLed stalled once in CI, cause not proven).  The profile's default
-  unicast locator is UDPv4, which holds also under
-  ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST, where rmw_fastrtps adds the
-  shared-memory transport itself;
+* user data over UDPv4, never shared memory: in Fast DDS 2.14 a writer that
+  sends to the shared-memory port of a process that died (SIGKILL, OOM,
+  crash) can block in publish() for ever (a lockstep plant was found in
+  SharedMemManager::Port::regenerate_port after a recorder was SIGKILLed,
+  eProsima/Fast-DDS#6485).  The profile's default unicast locator is UDPv4,
+  which holds also under ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST, where
+  rmw_fastrtps adds the shared-memory transport itself;
 * reliable writers heartbeat every 250 ms instead of 3 s: a sample dropped
   under load is repaired only after the next heartbeat, and the reader holds
   every later sample of that writer back until then.
