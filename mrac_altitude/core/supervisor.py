@@ -140,6 +140,32 @@ class TimingGuard:
         return GuardDecision(False, changed, reason)
 
 
+def interruption(stamp_gap_s: Optional[float], idle_s: Optional[float],
+                 timeout_s: float) -> Optional[str]:
+    """
+    Why the plant has flown without this augmenter's u_a for a while, or None.
+
+    ``stamp_gap_s``: time between this state sample's stamp and the last one
+    answered (sample time); ``idle_s``: wall time (the augmenter's monotonic
+    clock) since it last answered a sample, None in lockstep, where wall time
+    does not count.  Either beyond ``timeout_s`` (the state timeout, longer than
+    the plant's u_a timeout) means the plant applied no u_a meanwhile: u_a must
+    restart from 0 authority and fade in, not jump back.
+
+    Idle time, not the sample's age (augmenter clock minus stamp), catches a
+    link that comes back and delivers what it held (stamps without a gap) and
+    a stalled augmenter: the age is a comparison of two processes' clocks, and
+    a real-time plant whose timer missed ticks stamps its samples ever later
+    than wall time (20.144 s for a 20 s flight), so an age rule kept u_a out
+    for the rest of a flight after the plant's first hiccup.
+    """
+    if stamp_gap_s is not None and stamp_gap_s > timeout_s:
+        return f'no state sample for {stamp_gap_s:.3f} s'
+    if idle_s is not None and idle_s > timeout_s:
+        return f'no state sample answered for {idle_s:.3f} s'
+    return None
+
+
 def applied_lag(stamp_ns: int, time_ref_ns: int, source: str) -> Optional[float]:
     """
     Lag (s) of the answers the plant applied over the interval from ``stamp_ns``.

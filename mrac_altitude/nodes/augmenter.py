@@ -17,7 +17,9 @@ measured speed, as the simulator does: while landed the weights are frozen.
 Guard (rules in core.supervisor): the age of each state sample when processed
 and the lag of the answers the plant applied (from ``thrust/total``) are
 measured and reported; answers later than the delay margin fade u_a out and
-freeze adaptation until timing is back.  A core fault switches adaptation off
+freeze adaptation until timing is back; a gap in the samples, or in real time
+as long without answering one (core.supervisor.interruption), cuts u_a to 0 at
+once.  A core fault switches adaptation off
 (the parameter too) and raises an ERROR diagnostic.  With ``weights_file`` the
 weights are saved periodically and a restart warm-starts from them (or from
 ``augmenter/weights`` of another publisher within ``warm_start_wait``) and
@@ -54,7 +56,7 @@ from ..core.models import (augmenter_robust, make_land_detector, ModelOptions,
                            reference_input_offset, REFERENCE_MODELS)
 from ..core.plant import DEFAULT_THRUST_LIMITS
 from ..core.supervisor import (applied_lag, delay_margin_of, finite_weights, GuardConfig,
-                               NEVER_APPLIED, PeriodStats, TimingGuard)
+                               interruption, NEVER_APPLIED, PeriodStats, TimingGuard)
 from ..core.units import ns_to_seconds
 from ..io import margin_cache
 from ..io.weights import load_weights, save_weights, WeightsFileError
@@ -115,9 +117,9 @@ class AugmenterNode(Node):
                 read_only=True, float_range=(0.0, THRUST_LIMIT))
         declare(self, 'state_timeout', 0.1,
                 'A gap between samples longer than this (s) restarts the observer at the '
-                'measured state (weights kept) and is reported as stale; in real time a '
-                'sample older than this when processed also cuts u_a to 0 until the guard '
-                're-engages it',
+                'measured state (weights kept) and is reported as stale; in real time so '
+                'does this long (wall time) without answering a sample, and both cut u_a '
+                'to 0 until the guard re-engages it',
                 float_range=(0.001, 60.0))
         declare_intake(self)
         declare(self, 'state_frame', topics.WORLD_FRAME,
@@ -159,6 +161,7 @@ class AugmenterNode(Node):
             self.start_disengaged = 'start: waiting for good timing'
         self.intake = StateIntake(intake_limits(current_values(self, INTAKE_PARAMETERS)))
         self.last_done_ns: Optional[int] = None
+        self.answered_at: Optional[float] = None    # monotonic s of the last answer
         self.checked_rate_hz: Optional[float] = None
         self.pending_state: Dict[int, tuple] = {}
         self.pending_baseline: Dict[int, float] = {}
@@ -652,18 +655,15 @@ class AugmenterNode(Node):
         dt = 0.0 if last is None else ns_to_seconds(t_ns - last)
         timeout = self.get_parameter('state_timeout').value
         gap = last is not None and dt > timeout
-        # In real time, a sample older than state_timeout when it is processed (a link
-        # that came back and delivers what it held, a stalled process) means the same:
-        # the plant has been flying without u_a for longer than its u_a timeout.
-        age = (None if self.lockstep_inputs
-               else ns_to_seconds(self.get_clock().now().nanoseconds - t_ns))
-        stale = age is not None and age > timeout
-        if gap or stale:
+        now_mono = time.monotonic()
+        idle = (None if self.lockstep_inputs or self.answered_at is None
+                else now_mono - self.answered_at)
+        reason = interruption(dt if last is not None else None, idle, timeout)
+        if reason:
             # The plant flew without u_a meanwhile (its u_a timeout is shorter): u_a
             # restarts from 0 authority and fades in once the guard re-engages.
-            self.health.count('state_gaps' if gap else 'stale_samples')
-            self._interrupt_guard(t_ns, f'no state sample for {dt:.3f} s' if gap else
-                                  f'state sample {age:.3f} s old when processed')
+            self.health.count('state_gaps' if gap else 'answer_gaps')
+            self._interrupt_guard(t_ns, reason)
             if not self.lockstep_inputs:
                 self.augmenter.cut_authority()
         if restart or gap or dt < 0.0:
@@ -684,6 +684,7 @@ class AugmenterNode(Node):
             self.augmenter.reset()
             return
         self.last_done_ns = t_ns
+        self.answered_at = now_mono
         self.health.sample_processed()
         ref_alt, ref_speed = state_ned_to_enu(out.x_ref)
         self.last_answer = (t_ns, thrust_up, thrust_baseline_up)

@@ -3,7 +3,8 @@
 import math
 
 from mrac_altitude.core.supervisor import (applied_lag, delay_margin_of, GuardConfig,
-                                           NEVER_APPLIED, PeriodStats, TimingGuard)
+                                           interruption, NEVER_APPLIED, PeriodStats,
+                                           TimingGuard)
 import pytest
 
 MARGIN = 0.008
@@ -99,3 +100,18 @@ def test_an_interruption_disengages_at_once_and_resumes_after_the_hold():
     assert not guard.observe(10.3, 0.0, 'applied lag').engaged
     d = guard.observe(10.5, 0.0, 'applied lag')
     assert d.engaged and d.changed
+
+
+def test_interruption_is_a_stamp_gap_or_idle_wall_time_never_an_offset_clock():
+    # a 2 s link cut whose held samples come back without a gap in their stamps:
+    # the augmenter answered nothing for 2 s of wall time
+    assert interruption(0.004, 2.0, 0.1) == 'no state sample answered for 2.000 s'
+    # a gap in the stamps (the plant paused, samples lost)
+    assert interruption(0.3, 0.001, 0.1) == 'no state sample for 0.300 s'
+    # steady samples answered every 4 ms: nothing, however far the sample clock lags
+    # wall time (the rule takes no age, so a plant that slipped 144 ms cannot trip it)
+    assert interruption(0.004, 0.004, 0.1) is None
+    # lockstep (no wall time), or the first sample (nothing answered yet)
+    assert interruption(0.004, None, 0.1) is None
+    assert interruption(None, None, 0.1) is None
+    assert interruption(0.1, 0.1, 0.1) is None          # at the timeout is not beyond it
