@@ -397,7 +397,11 @@ def load_flight(path, progress: Progress = None,
     previous sample): thrust_*, reference, disturbance estimate and the plant's
     disturbance; the setpoint is held from its stamp.  Topics without a header
     (adaptation_enabled, plant/mass, weights) are held by bag receive time
-    against the state's receive time.  Held values take the first value before
+    against the state's receive time, so they are only as well aligned as the
+    recorder received them: a sample a recorder got only after a repair (a drop
+    under load, repaired at the writer's next heartbeat) arrives up to 0.25 s
+    late, and two recorders of one flight can place a mass step 50 samples
+    apart (250 Hz).  Held values take the first value before
     their first message; matched thrusts are NaN before theirs.  Topics are
     found by suffix, so a namespaced bag works; with several namespaces the one
     with the most state messages wins.  Missing optional topics leave their
