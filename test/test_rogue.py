@@ -19,6 +19,7 @@ from nav_msgs.msg import Odometry
 import numpy as np
 import pytest
 from ros_harness import new_domain, Probe, Processes
+from std_msgs.msg import Bool
 
 SCENARIO = """\
 duration: {duration}
@@ -83,9 +84,16 @@ class Rogue:
         self.setpoint.publish(msgs.make_setpoint(last_state_ns, 1e300))
 
 
-def start(procs: Processes, scenario: str, lockstep: bool, ns: str = ''):
-    """Start plant, baseline and augmenter (in namespace ``ns``); returns the plant."""
+def start(procs: Processes, scenario: str, lockstep: bool, ns: str = '',
+          wait_for_go: bool = False):
+    """
+    Start plant, baseline and augmenter (in namespace ``ns``); returns the plant.
+
+    ``wait_for_go``: the plant flies only once ``recorder/ready`` says true (its
+    wait_for_recorder gate), which the test publishes when the rogue is matched.
+    """
     remap = ['-r', f'__ns:={ns}'] if ns else []
+    go = ['-p', 'wait_for_recorder:=true'] if wait_for_go else []
     sim = ['-p', 'use_sim_time:=true'] if lockstep else []
     gamma = [] if lockstep else ['-p', 'gamma:=[100.0, 100.0, 100.0, 100.0, 100.0]']
     label = ns.strip('/') or 'loop'
@@ -94,7 +102,7 @@ def start(procs: Processes, scenario: str, lockstep: bool, ns: str = ''):
     altitude = [] if lockstep else ['-p', 'initial_altitude:=1.0']
     plant = procs.start('plant_node', '-p', f'scenario:={scenario}', '-p',
                         f'lockstep:={str(lockstep).lower()}', '-p', 'wait_subscribers:=3',
-                        '-p', 'exit_at_end:=true', *altitude, *remap,
+                        '-p', 'exit_at_end:=true', *altitude, *go, *remap,
                         name=f'plant_{label}')
     procs.start('baseline_node', *sim, *remap, name=f'baseline_{label}')
     procs.start('augmenter_node', *sim, *gamma, *remap, name=f'augmenter_{label}')
@@ -136,9 +144,14 @@ def test_lockstep_flight_with_a_rogue_equals_the_offline_run(graph):
     rogue = Rogue(probe)
     states = probe.record(Odometry, topics.STATE, qos.LOOP_QOS)
     diags = probe.record(DiagnosticArray, topics.DIAGNOSTICS, qos.DIAGNOSTICS_QOS)
-    plant = start(procs, str(path), True)
+    # The lockstep flight takes under 2 s: it must not start before the rogue is matched
+    # (a loaded machine once took longer to match it, and the plant had finished).
+    go = probe.node.create_publisher(Bool, topics.RECORDER_READY, qos.LATCHED_QOS)
+    plant = start(procs, str(path), True, wait_for_go=True)
     n = load_scenario(path).num_samples
     assert probe.spin_until(rogue.matched, 60.0), rogue.unmatched(procs)
+    assert not states, 'the plant flew before its go'
+    go.publish(Bool(data=True))
     assert probe.spin_until(lambda: len(states) > 0.4 * n, 120.0), procs.log('plant_loop')
     rogue.attack(max(msgs.stamp_to_ns(m.header.stamp) for m in states))
     assert probe.spin_until(lambda: plant.poll() is not None, 120.0), procs.log('plant_loop')
