@@ -17,26 +17,22 @@ config/scenarios/thesis.yaml at 250 Hz with both answers d samples late
   from the state it has caused (e = x - xhat) sees it one sample after it
   happened, so the second is the floor for any law driven by the state error.
 
-Prints a markdown table of peak |z - z_ref| (mm) from 10 s on.
+Prints a markdown table of peak |z - z_ref| (mm) from 10 s on, with
+bench/robustness.py's runs and cells (its baseline-alone and new-default
+columns are these).
 """
 
 import argparse
-from pathlib import Path
+import dataclasses
 import sys
 import types
 
 from mrac_altitude.core.design import true_matched_uncertainty
 from mrac_altitude.core.frames import force_up_to_ned
-from mrac_altitude.core.scenario import parse_scenario
+from mrac_altitude.core.scenario import Faults, load_scenario
 from mrac_altitude.core.simulation import simulate
 import numpy as np
-import yaml
-
-ROOT = Path(__file__).resolve().parents[1]
-
-THESIS = ROOT / 'config' / 'scenarios' / 'thesis.yaml'
-STEP_T = 10.0
-"""Time of the thesis's 50 N step (s)."""
+from robustness import peak_after_step, run, THESIS   # bench/robustness.py: the same cells
 
 
 class Oracle:
@@ -70,36 +66,25 @@ class Oracle:
                                      weights=np.zeros(5), matched_uncertainty=w)
 
 
-def peak_mm(result) -> float:
-    """Largest |z - z_ref| (mm) from the step on; inf if the run diverged."""
-    err = result.x[result.t >= STEP_T, 0] - result.setpoint_z[result.t >= STEP_T]
-    return float(np.max(np.abs(err))) * 1000.0 if np.all(np.isfinite(err)) else float('inf')
-
-
 def main() -> int:
     """Print the table."""
     ap = argparse.ArgumentParser(description=__doc__.split('\n')[1])
     ap.add_argument('--delays', type=int, nargs='+', default=[0, 1, 2, 3])
     a = ap.parse_args()
-    base = yaml.safe_load(THESIS.read_text())
+    thesis = dataclasses.replace(load_scenario(THESIS), rate_hz=250.0)
     print('| delay (samples) | baseline alone | new default | oracle, d late | '
           'oracle, d + 1 late |')
     print('|---|---|---|---|---|')
     for d in a.delays:
-        faults = ({'adaptive_delay': d / 250.0, 'baseline_delay': d / 250.0} if d else None)
-
-        def scenario(adaptation: bool):
-            spec = dict(base, rate_hz=250.0, adaptation=adaptation)
-            if faults:
-                spec['faults'] = faults
-            return parse_scenario(spec)
-
+        delay = d / thesis.rate_hz
+        sc = dataclasses.replace(thesis, adaptation=True,
+                                 faults=Faults(adaptive_delay=delay, baseline_delay=delay))
+        cells = [peak_after_step(run(column, sc))
+                 for column in ('baseline alone', 'new default')]
         with np.errstate(all='ignore'):
-            cells = [peak_mm(simulate(scenario(False))), peak_mm(simulate(scenario(True)))]
-            for extra in (0, 1):
-                sc = scenario(True)
-                cells.append(peak_mm(simulate(sc, augmenter=Oracle(sc, extra))))
-        print(f'| {d} ({1000 * d / 250.0:g} ms) | ' + ' | '.join(f'{c:.1f}' for c in cells) + ' |')
+            cells += [peak_after_step(simulate(sc, augmenter=Oracle(sc, extra)))
+                      for extra in (0, 1)]
+        print(f'| {d} ({1000 * delay:g} ms) | ' + ' | '.join(cells) + ' |')
     return 0
 
 

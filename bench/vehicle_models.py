@@ -38,7 +38,7 @@ def run(spec: dict, adaptation: bool):
 
 
 def deviation_mm(r) -> np.ndarray:
-    """|altitude - setpoint| (mm) per sample, capped at 1000 mm (on the ground)."""
+    """|altitude - setpoint| (mm) per sample, capped at 1e9 mm (a diverged run still prints)."""
     return np.minimum(1000.0 * np.abs(r.x[:, 0] - r.setpoint_z), 1e9)
 
 

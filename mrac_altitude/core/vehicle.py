@@ -36,6 +36,7 @@ from dataclasses import dataclass
 from typing import Callable, Optional, Sequence, Tuple
 
 import numpy as np
+from scipy.integrate import trapezoid
 
 from .design import GRAVITY
 from .options import option
@@ -119,11 +120,7 @@ def interval_mean(values: Sequence):
     """
     if len(values) < 2:
         raise ValueError('interval_mean needs the values at both ends at least')
-    inner = values[1]
-    for v in values[2:-1]:
-        inner = inner + v
-    ends = 0.5 * (values[0] + values[-1])
-    return (ends + inner if len(values) > 2 else ends) / (len(values) - 1)
+    return trapezoid(np.asarray(values, dtype=float), axis=0) / (len(values) - 1)
 
 
 def vehicle_substep(z, w, omega, omega_cmd, h: float, masses: Tuple, disturbances: Tuple,

@@ -49,9 +49,9 @@ DEFAULT_EXECUTOR = 'events'
 EXECUTOR_ENV = 'MRAC_ALTITUDE_EXECUTOR'
 """Environment variable choosing the executor when ``--executor`` is not given."""
 SPIN_SLICE_S = 0.5
+"""Longest single wait of the EventsExecutor (s); see the module docstring."""
 STACK_DUMP_SIGNAL = signal.SIGUSR1
 """Signal on which a running node prints every thread's Python stack to stderr."""
-"""Longest single wait of the EventsExecutor (s); see the module docstring."""
 
 
 class NodeStartError(RuntimeError):
