@@ -455,3 +455,49 @@ def test_nan_on_state_never_reaches_a_thrust_topic(loop):
         assert sorted(msgs.stamp_to_ns(m.header.stamp) for m in store) == sent_good
     assert 'rejected state' in procs.log('baseline_node')
     assert 'non-finite' in procs.log('augmenter_node')
+
+
+def test_a_late_answer_after_a_re_anchor_restarts_the_observer_not_the_node(loop):
+    # Seen under a CPU hog: a state sample accepted, its baseline answer late; meanwhile
+    # three samples 0.2 s ahead re-anchor the stream.  The late answer then completed a
+    # sample with nothing processed since the re-anchor (dt 0), and the core's
+    # ValueError killed the augmenter.  Now the observer restarts and the node answers on.
+    procs, probe, tmp = loop
+    procs.start('augmenter_node')
+    state = probe.node.create_publisher(Odometry, topics.STATE, qos.LOOP_QOS)
+    baseline = probe.node.create_publisher(WrenchStamped, topics.THRUST_BASELINE, qos.LOOP_QOS)
+    adaptive = probe.record(WrenchStamped, topics.THRUST_ADAPTIVE, qos.LOOP_QOS)
+    assert probe.spin_until(lambda: state.get_subscription_count() >= 1
+                            and baseline.get_subscription_count() >= 1, 20.0), \
+        'the augmenter never subscribed to state and thrust/baseline'
+    probe.spin_for(1.0)
+    period = 4_000_000
+    t0 = probe.node.get_clock().now().nanoseconds - 10 * period
+
+    def sample(t_ns, answer=True):
+        state.publish(msgs.make_state(t_ns, 1.0, 0.0))
+        probe.spin_for(0.05)
+        if answer:
+            baseline.publish(msgs.make_force(t_ns, 14.8, topics.BODY_FRAME))
+            probe.spin_for(0.05)
+
+    for k in range(3):
+        sample(t0 + k * period)                      # the stream, answered
+    late = t0 + 3 * period
+    sample(late, answer=False)                       # accepted, its answer late
+    ahead = late + 50 * period + period // 3          # off the grid: held back...
+    for k in range(3):
+        sample(ahead + k * period, answer=False)      # ...three re-anchor the stream
+    baseline.publish(msgs.make_force(late, 14.8, topics.BODY_FRAME))     # the late answer
+    probe.spin_for(0.2)
+    last = ahead + 2 * period
+    baseline.publish(msgs.make_force(last, 14.8, topics.BODY_FRAME))
+    after = last + period
+    sample(after)
+    stamps = lambda: {msgs.stamp_to_ns(m.header.stamp) for m in adaptive}  # noqa: E731
+    assert probe.spin_until(lambda: after in stamps(), 10.0), \
+        'the augmenter stopped answering after the re-anchor\n' + procs.log('augmenter_node')
+    log = procs.log('augmenter_node')
+    assert 're-anchored' in log, log
+    assert 'Traceback' not in log and 'FATAL' not in log, log
+    assert all(math.isfinite(m.wrench.force.z) for m in adaptive)

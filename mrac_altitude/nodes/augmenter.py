@@ -666,13 +666,20 @@ class AugmenterNode(Node):
             self._interrupt_guard(t_ns, reason)
             if not self.lockstep_inputs:
                 self.augmenter.cut_authority()
-        if restart or gap or dt < 0.0:
-            # A gap or a re-anchor: restart the observer at y (weights kept), integrate
-            # nothing over the interval.
+        if restart or gap or dt <= 0.0:
+            # A gap, a re-anchor, or nothing to integrate from (no sample processed since
+            # a re-anchor: a sample accepted before it whose answer came late): restart
+            # the observer at y (weights kept), integrate nothing over the interval.
             self.augmenter.reset()
             last, dt = None, 0.0
         self._observe_age(t_ns, dt)
-        out = self._core_step(t_ns, last, altitude, speed, thrust_baseline_up, dt)
+        try:
+            out = self._core_step(t_ns, last, altitude, speed, thrust_baseline_up, dt)
+        except ValueError as exc:
+            # The core refuses what it cannot integrate; the node must not die of it.
+            self.health.reject(self.get_logger(), 'state', f'{exc}; observer restarted')
+            self.augmenter.reset()
+            return
         if out.fault:
             self._on_fault(out.fault)
         self.last_authority = out.authority
