@@ -53,7 +53,8 @@ autopilot's reported setpoint); without it, the commanded u_a is assumed.
 Enable / disable, freeze, faults
 --------------------------------
 Disabled means u_a = 0: ``set_enabled`` moves the authority (the factor on u_a)
-linearly to 0 or 1 over ``transition_time`` (0: at once).  The observer keeps
+linearly to 0 or 1 over ``transition_time`` (0: at once).  ``set_held`` moves it
+to 0 as well but leaves the switch (and so the adaptation) as it is.  The observer keeps
 running; the weights are frozen while disabled (or fading out), or, with
 ``on_disable='reset'``, reset to their initial values once u_a has faded out.
 The first enabled sample does not adapt, so with transition_time 0 it outputs
@@ -170,6 +171,7 @@ class MracObaAugmenter:
         self.weights = w0.copy()
         self.enabled = bool(enabled)
         self.frozen = False
+        self.held = False
         self.authority = 1.0 if self.enabled else 0.0
         self._enabled_last_sample = self.enabled
         self._reset_pending = False
@@ -241,6 +243,17 @@ class MracObaAugmenter:
         the gap, a jump of the size of u_a; from 0, an enabled term fades back in.
         """
         self.authority = 0.0
+
+    def set_held(self, held: bool) -> None:
+        """
+        Hold u_a out (True: authority fades to 0 and stays there) or release it (False).
+
+        Unlike ``set_enabled(False)`` the switch stays as it is, so the weights keep
+        adapting unless frozen (``set_frozen``) and ``on_disable='reset'`` does not
+        apply: the timing guard's warm-up, where the weights catch up with what
+        changed while u_a was out before u_a fades back in.
+        """
+        self.held = bool(held)
 
     def set_frozen(self, frozen: bool) -> None:
         """Hold the weights (True) or let them adapt again (False); u_a stays applied."""
@@ -335,7 +348,7 @@ class MracObaAugmenter:
 
     def _fade(self, dt: float) -> None:
         """Move the authority towards 1 (enabled) or 0 over transition_time."""
-        target = 1.0 if self.enabled else 0.0
+        target = 1.0 if self.enabled and not self.held else 0.0
         if self.authority != target:
             if self.transition_time <= 0.0:
                 self.authority = target

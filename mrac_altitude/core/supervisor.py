@@ -12,7 +12,14 @@ tolerates more, so the safe answer to "too late" is to hand the vehicle to
 the baseline: fade u_a out (bumpless) and freeze the weights so the update
 law cannot wind up on an error that the delay, not the plant, produces; and
 to re-engage once timing has been good for a while (hysteresis, so a loop
-on the edge does not chatter between the two).
+on the edge does not chatter between the two).  Re-engaging has two stages:
+after ``adapt_share`` of that while the weights adapt again with u_a still
+held out, then u_a fades in.  With the observer fed the thrust applied (u_a
+held out: none), the estimation error is driven by the weight error alone,
+so the weights catch up with what changed while they were frozen (a push, a
+mass) before u_a acts on them; fading in stale weights instead made the
+estimator's catch-up transient show in the thrust, 1.9 N from one sample to
+the next after a kill and restart at Gamma 1.7e4 I.
 
 What is measured
 ----------------
@@ -63,6 +70,8 @@ class GuardConfig:
     """Number of recent observations considered (state ages and applied lags)."""
     resume_after: float = 1.0
     """Seconds (sample time) without a late observation before u_a fades back in."""
+    adapt_share: float = 0.5
+    """Adaptation resumes after this share of ``resume_after``, u_a still held out."""
 
     def __post_init__(self) -> None:
         """Refuse thresholds that make no sense, with the reason."""
@@ -74,6 +83,8 @@ class GuardConfig:
                              f'{self.trip_count!r}')
         if not (math.isfinite(self.resume_after) and self.resume_after >= 0.0):
             raise ValueError(f'resume_after must be >= 0, got {self.resume_after!r}')
+        if not (math.isfinite(self.adapt_share) and 0.0 <= self.adapt_share <= 1.0):
+            raise ValueError(f'adapt_share must lie in 0..1, got {self.adapt_share!r}')
 
 
 @dataclass(frozen=True)
@@ -81,11 +92,13 @@ class GuardDecision:
     """What the guard says after an observation."""
 
     engaged: bool
-    """True: u_a may act and adapt; False: fade u_a out and freeze adaptation."""
+    """True: u_a may act and adapt; False: fade u_a out (hold it out)."""
     changed: bool
-    """True when this observation switched ``engaged``."""
+    """True when this observation switched ``engaged`` or ``adapting``."""
     reason: str
     """Why the guard disengaged (or '' while engaged)."""
+    adapting: bool = True
+    """True: the weights may adapt (engaged, or warming up with u_a held out)."""
 
 
 class TimingGuard:
@@ -97,6 +110,7 @@ class TimingGuard:
         self._late: Deque[bool] = deque(maxlen=config.window)
         self._last_late_s = -math.inf
         self.engaged = True
+        self.adapting = True
         self.reason = ''
         self.trips = 0
 
@@ -117,6 +131,7 @@ class TimingGuard:
         if late:
             self._last_late_s = max(self._last_late_s, now_s)
         changed = False
+        adapting = self.adapting
         if self.engaged and sum(self._late) >= self.config.trip_count:
             self.engaged, changed = False, True
             self.trips += 1
@@ -128,16 +143,19 @@ class TimingGuard:
             self.engaged, changed = True, True
             self.reason = ''
             self._late.clear()
-        return GuardDecision(self.engaged, changed, self.reason)
+        self.adapting = self.engaged or (
+            now_s - self._last_late_s >= self.config.adapt_share * self.config.resume_after)
+        changed = changed or self.adapting != adapting
+        return GuardDecision(self.engaged, changed, self.reason, self.adapting)
 
     def interrupt(self, now_s: float, reason: str) -> GuardDecision:
         """Disengage at once (e.g. a gap in the samples); resume as after a late sample."""
         self._last_late_s = max(self._last_late_s, now_s)
-        changed = self.engaged
-        if changed:
+        changed = self.engaged or self.adapting
+        if self.engaged:
             self.trips += 1
-        self.engaged, self.reason = False, reason
-        return GuardDecision(False, changed, reason)
+        self.engaged, self.adapting, self.reason = False, False, reason
+        return GuardDecision(False, changed, reason, False)
 
 
 def interruption(stamp_gap_s: Optional[float], idle_s: Optional[float],

@@ -218,7 +218,8 @@ class AugmenterNode(Node):
                 'Recent observations (state ages and applied lags) the guard considers',
                 read_only=True, int_range=(1, 1000))
         declare(self, 'guard_resume_after', 1.0,
-                'Seconds (sample time) without a late observation before u_a fades back in',
+                'Seconds (sample time) without a late observation before u_a fades back in '
+                '(the weights adapt again, u_a still out, after half of it)',
                 float_range=(0.0, 600.0))
         declare(self, 'weights_file', '',
                 'Save What here every weights_save_period (atomic) and warm-start from it '
@@ -402,15 +403,21 @@ class AugmenterNode(Node):
         if decision.changed:
             if decision.engaged:
                 self.get_logger().info('timing back within the delay margin: u_a fades in')
+            elif decision.adapting:
+                self.get_logger().info('timing good again: the weights adapt, u_a held out '
+                                       'until it fades in')
             else:
                 self.get_logger().warn(f'{decision.reason}: u_a fades out, adaptation frozen')
             self._apply_enabled()
 
     def _apply_enabled(self) -> None:
         """Give the core the effective switch: the user's, the guard's, faults, warm start."""
-        engaged = (not self.start_disengaged if self.guard is None else self.guard.engaged)
-        want = self.user_enabled and engaged and not self.fault and not self.warming
-        self.augmenter.set_frozen(not engaged or self.landed)
+        guard = self.guard
+        engaged = not self.start_disengaged if guard is None else guard.engaged
+        adapting = engaged if guard is None else guard.adapting
+        want = self.user_enabled and not self.fault and not self.warming
+        self.augmenter.set_held(not engaged)
+        self.augmenter.set_frozen(not adapting or self.landed)
         if want != self.augmenter.enabled:
             self.augmenter.set_enabled(want)
 
@@ -791,7 +798,8 @@ class AugmenterNode(Node):
             self.health.put('delay_margin_ms', round(1e3 * self.margin, 3))
             self.health.put('delay_margin_source', self.margin_source)
         guard = self.guard
-        self.health.put('guard', 'engaged' if guard is None or guard.engaged else 'faded out')
+        self.health.put('guard', 'engaged' if guard is None or guard.engaged
+                        else 'adapting, u_a held out' if guard.adapting else 'faded out')
         self.health.put('guard_trips', 0 if guard is None else guard.trips)
         self.health.warn('timing', guard is not None and not guard.engaged,
                          f'u_a faded out: {guard.reason}' if guard is not None else '')

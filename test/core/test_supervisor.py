@@ -53,6 +53,27 @@ def test_resumes_only_after_resume_after_seconds_without_a_late_sample():
     assert guard.reason == ''
 
 
+def test_resuming_adapts_first_with_u_a_held_out_then_fades_u_a_in():
+    guard = TimingGuard(GuardConfig(MARGIN, trip_count=1, window=5, resume_after=1.0))
+    d = guard.observe(0.0, 0.02, 'applied lag')
+    assert (d.engaged, d.adapting, d.changed) == (False, False, True)
+    stages = {}
+    for k in range(1, 300):
+        d = guard.observe(k * DT, 0.0, 'applied lag')
+        if d.changed:
+            stages[(d.engaged, d.adapting)] = k * DT
+    # adaptation after adapt_share (0.5) of resume_after, u_a only after all of it
+    assert stages[(False, True)] == pytest.approx(0.5, abs=DT / 2)
+    assert stages[(True, True)] == pytest.approx(1.0, abs=DT / 2)
+    # a late sample while warming up freezes the weights again at once
+    guard = TimingGuard(GuardConfig(MARGIN, trip_count=1, window=5, resume_after=1.0))
+    guard.observe(0.0, 0.02, 'applied lag')
+    assert guard.observe(0.6, 0.0, 'applied lag').adapting
+    d = guard.observe(0.7, 0.02, 'applied lag')
+    assert (d.engaged, d.adapting, d.changed) == (False, False, True)
+    assert not guard.interrupt(2.0, 'no state sample for 2.000 s').adapting
+
+
 def test_config_refuses_nonsense():
     with pytest.raises(ValueError, match='delay_margin'):
         GuardConfig(0.0)
@@ -60,6 +81,8 @@ def test_config_refuses_nonsense():
         GuardConfig(MARGIN, trip_count=30, window=25)
     with pytest.raises(ValueError, match='resume_after'):
         GuardConfig(MARGIN, resume_after=-1.0)
+    with pytest.raises(ValueError, match='adapt_share'):
+        GuardConfig(MARGIN, adapt_share=1.5)
 
 
 def test_applied_lag_from_the_plants_report():
