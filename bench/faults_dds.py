@@ -20,8 +20,10 @@ import tempfile
 ROOT = Path(__file__).resolve().parents[1]
 sys.path[:0] = [str(ROOT / 'test'), str(ROOT)]
 
-from fault_flights import (Flight, Hog, largest_thrust_step, NETNS_ENV,  # noqa: E402
-                           peak_deviation, PUSH_AT, scenario, VethPair)
+from fault_flights import (baseline_answer_lag, Flight, Hog,  # noqa: E402
+                           largest_thrust_step, NETNS_ENV, peak_deviation, PUSH_AT, scenario,
+                           VethPair)
+import numpy as np  # noqa: E402
 from ros_harness import new_domain, stop_processes  # noqa: E402
 
 CONFIGS = {
@@ -34,7 +36,7 @@ HOVER = ('-p', 'initial_altitude:=1.0')
 
 
 def fly(flight, path, aug, during=None, plant=()):
-    """Fly once; return the columns, or None when the plant did not finish."""
+    """Fly once; return (columns, the flight's bag), columns None when the plant failed."""
     try:
         flight.start_loop(path, aug, plant)
         if during is not None:
@@ -42,17 +44,27 @@ def fly(flight, path, aug, during=None, plant=()):
         code = flight.finish(120.0)
     finally:
         stop_processes(flight.everything)
-    return flight.columns() if code == 0 else None
+    return (flight.columns() if code == 0 else None), flight.bag
 
 
-def row(cols, t_lost=None, t_back=None):
-    """Return the table cells of one flight."""
+def row(flown, t_lost=None, t_back=None):
+    """
+    Return the table cells of one flight.
+
+    After the fault's own cells: the mean lag of the baseline answers the plant
+    applied from the push on (how late this flight's answers were; the peak grows
+    with it), and the mean u_a over the last 4 s (about 8.2 N when u_a is back).
+    """
+    cols, bag = flown
     if cols is None:
-        return ['diverged (plant stopped)'] * (1 if t_lost is None else 3)
+        return ['diverged (plant stopped)'] * (3 if t_lost is None else 5)
     cells = [f'{1e3 * peak_deviation(cols, PUSH_AT):.1f} mm']
     if t_lost is not None:
         cells += [f'{1e3 * peak_deviation(cols, t_lost, t_back):.1f} mm',
                   f'{largest_thrust_step(cols, t_back):.2f} N']
+    tail = cols['t'] >= cols['t'][-1] - 4.0
+    cells += [f'{1e3 * baseline_answer_lag(bag, PUSH_AT):.1f} ms',
+              f'{float(np.mean(cols["thrust_adaptive"][tail])):.2f} N']
     return cells
 
 
@@ -68,11 +80,14 @@ def main() -> int:
     faults = ('hog', 'kill', 'cut') if a.fault == 'all' else (a.fault,)
     for fault in faults:
         print(f'\n### {fault}\n')
+        extra = ' | baseline answers late by, mean | u_a over the last 4 s |'
         if fault == 'hog':
-            print('| configuration | peak deviation after the push |\n|---|---:|')
+            print('| configuration | peak deviation after the push' + extra
+                  + '\n|---|---:|---:|---:|')
         else:
             print('| configuration | peak deviation after the push | peak while u_a is away '
-                  '| largest thrust step after its return |\n|---|---:|---:|---:|')
+                  '| largest thrust step after its return' + extra
+                  + '\n|---|---:|---:|---:|---:|---:|')
         for name, aug in CONFIGS.items():
             label = f'{fault}_{name.replace(" ", "_")}'
             if fault == 'hog':

@@ -7,6 +7,7 @@ baseline, augmenter and the recorder as separate processes, each in its own
 session, ended by pid; the numbers come from the recorded bag.
 """
 
+import dataclasses
 from dataclasses import dataclass, field
 import os
 from pathlib import Path
@@ -279,3 +280,45 @@ def answered_between(bag: Path, t0: float, t1: float = float('inf')) -> int:
     stamps = [1e-9 * (m.header.stamp.sec * 10**9 + m.header.stamp.nanosec - first)
               for _, m in bag_messages(bag, 'thrust/adaptive')]
     return sum(1 for t in stamps if t0 <= t < t1)
+
+
+def baseline_answer_lag(bag: Path, t0: float, t1: float = float('inf')) -> float:
+    """
+    Mean lag (s) of the baseline answers the plant applied at samples stamped in [t0, t1).
+
+    From ``plant/applied_answer``: a sample's stamp minus the stamp of the state
+    sample whose answer the plant applied over it (0 when answered in time).
+    """
+    answers = [(m.header.stamp.sec * 10**9 + m.header.stamp.nanosec,
+                m.time_ref.sec * 10**9 + m.time_ref.nanosec)
+               for _, m in bag_messages(bag, 'plant/applied_answer')]
+    answers = [(t, ref) for t, ref in answers if ref > 0]
+    if not answers:
+        return 0.0
+    first = min(t for t, _ in answers)
+    lags = [1e-9 * (t - ref) for t, ref in answers if t0 <= 1e-9 * (t - first) < t1]
+    return float(np.mean(lags)) if lags else 0.0
+
+
+def baseline_envelope(reference: Dict[str, np.ndarray], faulted_bag: Path,
+                      scenario_path: str, t0: float, t1: float = np.inf,
+                      initial_altitude: float = 0.0) -> float:
+    """
+    Peak deviation (m) in [t0, t1) that the baseline alone may reach in the faulted flight.
+
+    Two real-time flights run one after the other on a shared machine do not meet the
+    same lateness (seen here: the baseline's answers 0.2 ms late on average during the
+    push in one, 11.3 ms in the next, 106 against 122 mm with u_a out of both). So the
+    envelope is the larger of the reference flight's peak and the offline baseline
+    alone's with its answers as late as the faulted flight's were, on average, over
+    the same window (core.simulation, the plant's answer rule).
+    """
+    from mrac_altitude.core.scenario import Faults, load_scenario
+    from mrac_altitude.core.simulation import LoopConfig, simulate
+    lag = baseline_answer_lag(faulted_bag, t0, t1)
+    sc = dataclasses.replace(load_scenario(scenario_path), adaptation=False,
+                             faults=Faults(adaptive_delay=lag, baseline_delay=lag))
+    offline = simulate(sc, loop=LoopConfig(initial_altitude=initial_altitude))
+    sel = (offline.t >= t0) & (offline.t < t1)
+    late = float(np.max(np.abs(offline.x[sel, 0] - offline.setpoint_z[sel])))
+    return max(peak_deviation(reference, t0, t1), late)

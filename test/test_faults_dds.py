@@ -6,9 +6,9 @@ is bench/faults_dds.py) and compares against a run with adaptation off made in
 the same test under the same conditions, since other work loads the machine.
 """
 
-from fault_flights import (answered_between, augmenter_diagnostics, Flight, Hog,
-                           largest_thrust_step, NETNS_ENV, peak_deviation, PUSH_AT, scenario,
-                           VethPair)
+from fault_flights import (answered_between, augmenter_diagnostics, baseline_envelope, Flight,
+                           Hog, largest_thrust_step, NETNS_ENV, peak_deviation, PUSH_AT,
+                           scenario, VethPair)
 import numpy as np
 import pytest
 from ros_harness import new_domain, stop_processes
@@ -56,16 +56,21 @@ def report(name: str, **numbers) -> None:
 
 def test_cpu_hog_no_divergence_and_no_worse_than_the_baseline(tmp_path):
     path = scenario(tmp_path, 13.0)
-    peak = {}
+    peak, flown = {}, {}
     with Hog():
         for label, enabled in (('off', 'false'), ('on', 'true')):
-            cols = fly(Flight(tmp_path, new_domain(), f'hog_{label}'), path,
-                       ['-p', f'adaptation_enabled:={enabled}'], reference=label == 'off')
-            peak[label] = peak_deviation(cols, PUSH_AT)
+            flight = Flight(tmp_path, new_domain(), f'hog_{label}')
+            cols = fly(flight, path, ['-p', f'adaptation_enabled:={enabled}'],
+                       reference=label == 'off')
+            peak[label], flown[label] = peak_deviation(cols, PUSH_AT), (flight, cols)
             assert cols['t'][-1] > 12.9         # flew the whole scenario
-    report('CPU hog peak deviation (m)', baseline_alone=peak['off'], adaptive=peak['on'])
+    # The baseline alone "under the same load": the larger of its own flight's peak and
+    # the offline baseline's with answers as late as the adaptive flight's were.
+    envelope = baseline_envelope(flown['off'][1], flown['on'][0].bag, path, PUSH_AT)
+    report('CPU hog peak deviation (m)', baseline_alone=peak['off'], adaptive=peak['on'],
+           baseline_at_the_adaptive_flights_lateness=envelope)
     assert peak['off'] < 0.5                      # the baseline itself kept flying
-    assert peak['on'] <= 1.10 * peak['off']
+    assert peak['on'] <= 1.10 * envelope
 
 
 def reengaged_after(cols: dict, t0: float) -> float:
@@ -77,20 +82,22 @@ def reengaged_after(cols: dict, t0: float) -> float:
 
 
 def check_interruption(base: dict, faulted: dict, flight: Flight, t_lost: float,
-                       t_back: float, name: str) -> None:
+                       t_back: float, name: str, scenario_path: str) -> None:
     """Within the baseline's envelope while u_a is away; bumpless when it returns."""
-    envelope = peak_deviation(base, t_lost, t_back)
+    envelope = baseline_envelope(base, flight.bag, scenario_path, t_lost, t_back, 1.0)
+    whole = baseline_envelope(base, flight.bag, scenario_path, PUSH_AT, initial_altitude=1.0)
     during = peak_deviation(faulted, t_lost, t_back)
     jump = largest_thrust_step(faulted, t_back)
     jump_base = largest_thrust_step(base, t_back)
     t_re = reengaged_after(faulted, t_back)
     diags = augmenter_diagnostics(flight.bag)
     authority = max([float(d.get('authority', 0.0)) for d in diags[-4:]] or [0.0])
-    report(name, baseline_alone_peak=envelope, interrupted_peak=during,
+    report(name, baseline_alone_peak=peak_deviation(base, t_lost, t_back),
+           baseline_envelope=envelope, interrupted_peak=during,
            whole_flight_peak=peak_deviation(faulted, PUSH_AT), thrust_step_after_return=jump,
            baseline_thrust_step=jump_base, u_a_moved_at=t_re, final_authority=authority)
     assert during <= 1.10 * envelope + 0.005
-    assert peak_deviation(faulted, PUSH_AT) <= 1.10 * peak_deviation(base, PUSH_AT) + 0.005
+    assert peak_deviation(faulted, PUSH_AT) <= 1.10 * whole + 0.005
     assert answered_between(flight.bag, t_back + 1.0) > 100, 'the augmenter did not answer again'
     # u_a re-engages only when the guard has seen timing within the delay margin for
     # guard_resume_after: on a loaded machine it may stay out, which is the guard's job;
@@ -115,7 +122,7 @@ def test_augmenter_kill_and_restart(tmp_path):
     flight = Flight(tmp_path, new_domain(), 'kill')
     killed = fly(flight, path, args, kill_and_restart, FROM_HOVER)
     assert 'warm start from' in flight.log('augmenter'), flight.log('augmenter')[-2000:]
-    check_interruption(base, killed, flight, KILL_AT, RESTART_AT, 'kill and restart')
+    check_interruption(base, killed, flight, KILL_AT, RESTART_AT, 'kill and restart', path)
 
 
 reason = VethPair.available()
@@ -144,4 +151,4 @@ def test_link_cut_between_the_plant_and_the_augmenter(tmp_path):
         assert answered_between(flight.bag, 1.0, CUT_AT) > 50
     finally:
         pair.delete()
-    check_interruption(base, cut_cols, flight, CUT_AT, CUT_AT + CUT_FOR, 'link cut')
+    check_interruption(base, cut_cols, flight, CUT_AT, CUT_AT + CUT_FOR, 'link cut', path)
