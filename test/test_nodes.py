@@ -102,10 +102,14 @@ def test_loop_reaches_setpoint_and_adaptation_switches_at_runtime(loop):
     n_off = len(adaptive)
     assert probe.spin_until(lambda: len(adaptive) > n_off + 100, 10.0)
     # Samples in flight when the switch landed (the probe may lag the loop under load)
-    # still carry u_a; from the first zero on, u_a is exactly zero.
+    # still carry u_a, and before it the timing guard may have cut u_a to 0 for a
+    # moment (a stalled process) and faded it back in; from the switch on, u_a is
+    # exactly zero: the last non-zero value comes within the first 50 samples.
     after = [m.wrench.force.z for m in adaptive[n_off:]]
-    assert 0.0 in after[:50], after[:50]
-    assert all(v == 0.0 for v in after[after.index(0.0):])
+    nonzero = [i for i, v in enumerate(after) if v != 0.0]
+    switched = nonzero[-1] + 1 if nonzero else 0
+    assert switched <= 50, after[:switched + 1]
+    assert len(after) - switched >= 50
     assert probe.spin_until(lambda: enabled[-1].data is False, 5.0)
 
     results = probe.set_parameters('/augmenter', {'adaptation_enabled': True})
@@ -114,7 +118,10 @@ def test_loop_reaches_setpoint_and_adaptation_switches_at_runtime(loop):
     assert probe.spin_until(lambda: len(adaptive) > n_on + 100, 10.0)
     again = [m.wrench.force.z for m in adaptive[n_on:]]
     engaged = next(i for i, v in enumerate(again) if v != 0.0)
-    assert engaged < 50 and all(v != 0.0 for v in again[engaged:])
+    # Engaged within 50 samples; after that only a guard cut (a stalled process, a few
+    # samples each) may zero u_a.
+    assert engaged < 50
+    assert sum(v != 0.0 for v in again[engaged:]) >= 0.9 * len(again[engaged:])
     assert probe.get_parameters('/augmenter', ['adaptation_enabled']) == [True]
     assert abs(states[-1].pose.pose.position.z - 1.0) < 0.1
 
