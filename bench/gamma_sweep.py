@@ -27,7 +27,7 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 RATES = (50.0, 100.0, 250.0, 1000.0)
-GAMMAS = (1e3, 3e3, 1e4, 1e5, 1e6, 1e8, 1e10)
+GAMMAS = (1e3, 3e3, 1e4, 1.7e4, 1e5, 1e6, 1e8, 1e10)
 
 
 def verdict(result) -> str:
@@ -125,7 +125,7 @@ def markdown(title: str, table: dict) -> str:
     lines = [f'### {title}', '', '| Gamma | ' + ' | '.join(f'{r:g} Hz' for r in RATES) + ' |',
              '|---|' + '---|' * len(RATES)]
     for g in GAMMAS:
-        lines.append(f'| {g:.0e} I | ' + ' | '.join(table[(r, g)] for r in RATES) + ' |')
+        lines.append(f'| {g:.2g} I | ' + ' | '.join(table[(r, g)] for r in RATES) + ' |')
     return '\n'.join(lines) + '\n'
 
 

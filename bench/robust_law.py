@@ -8,7 +8,8 @@ answers applied d samples late (the scenario's faults adaptive_delay and
 baseline_delay, core.simulation) for the baseline alone, the thesis's law as
 printed and the new default, and prints the peak deviation after the 50 N step
 ('diverged' when the last 2 s do not stay within 1 cm).  The hover is at 1 m,
-mass 1.6 kg, noise 5 mm and 0.02 m/s, Gamma 1e4 I and 1e5 I (test/core/hover_loop.py,
+mass 1.6 kg, noise 5 mm and 0.02 m/s, Gamma 1e4 I and 1e5 I (and the default for the
+new law; test/core/hover_loop.py,
 the same core objects with the constant-mass plant in closed form).  The margins come
 from core/margins.py (the loop linearised at hover).
 """
@@ -23,7 +24,8 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / 'test' / 'core'))
 
 from hover_loop import noisy_hover  # noqa: E402, I100
-from mrac_altitude.core.augmenter import MracObaAugmenter, RobustConfig  # noqa: E402
+from mrac_altitude.core.augmenter import (DEFAULT_GAMMA, MracObaAugmenter,  # noqa: E402, I100
+                                          RobustConfig)
 from mrac_altitude.core.design import make_design  # noqa: E402
 from mrac_altitude.core.margins import robust_report  # noqa: E402
 from mrac_altitude.core.scenario import Faults, load_scenario  # noqa: E402
@@ -71,12 +73,13 @@ def hover_table(minutes: float) -> str:
              + ' | max \\|u_a\\| (N) | max \\|z - 1 m\\| (mm) |',
              '|---|---|' + '---|' * (len(marks) + 2)]
     for name in ("thesis's law", 'new default'):
-        for g in (1e4, 1e5):
+        gammas = (1e4, 1e5) if name == "thesis's law" else (1e4, DEFAULT_GAMMA[0], 1e5)
+        for g in gammas:
             robust = RobustConfig.thesis() if name == "thesis's law" else RobustConfig()
             with np.errstate(all='ignore'):
                 r = noisy_hover(MracObaAugmenter(make_design(), gamma=[g] * 5, robust=robust),
                                 60.0 * minutes, checkpoints=marks)
-            lines.append(f'| {name} | {g:.0e} I | '
+            lines.append(f'| {name} | {g:.2g} I | '.replace('e+0', 'e')
                          + ' | '.join(f'{r["norm"].get(t, float("nan")):.3g}' for t in marks)
                          + f' | {r["max_u_a"]:.3g} | {1000 * r["max_dev"]:.3g} |')
     return '\n'.join(lines) + '\n'

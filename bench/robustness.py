@@ -283,8 +283,10 @@ def write(out: Path, blocks: Dict[str, str]) -> None:
     out.write_text(text)
 
 
+DEFAULT_GAMMA_TEXT = f'{aug.DEFAULT_GAMMA[0]:.2g} I'.replace('e+0', 'e')
 INTRO = ('Deterministic offline runs (core.simulation) of the thesis scenario at 250 Hz '
-         'unless stated, Gamma = 1e4 I, the fault given as scenario data and applied by '
+         f'unless stated, Gamma = {DEFAULT_GAMMA_TEXT} (the default), the fault given '
+         'as scenario data and applied by '
          "the plant's answer rule (core/answers.py) exactly as the plant node applies it in "
          "lockstep. Columns: the baseline alone; the thesis's law as printed, with no "
          "protection; the new default (MracObaAugmenter's defaults, told the vehicle's "

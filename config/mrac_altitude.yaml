@@ -44,7 +44,7 @@
   ros__parameters:
     adaptation_enabled: true
     on_disable: freeze       # 'freeze' or 'reset'
-    gamma: [10000.0, 10000.0, 10000.0, 10000.0, 10000.0]
+    gamma: [17000.0, 17000.0, 17000.0, 17000.0, 17000.0]
     initial_weights: [0.0, 0.0, 0.0, 0.0, 0.0]
     nominal_mass: 1.51
     reference_model: thesis  # 'nominal' (with k1: [0.0, 0.0]) on the cascade

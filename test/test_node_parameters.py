@@ -8,6 +8,7 @@ and issue 12 item 3 (values that would wreck the loop are refused, also while un
 import subprocess
 import sys
 
+from mrac_altitude.core.augmenter import DEFAULT_GAMMA
 from mrac_altitude.core.units import seconds_to_ns
 from mrac_altitude.ros import messages as msgs, qos, topics
 from nav_msgs.msg import Odometry
@@ -102,7 +103,7 @@ def test_live_values_that_would_wreck_the_loop_are_refused(nodes):
     assert 'too fast for 250 Hz' in refused(probe, '/augmenter', {
         'observer_design': 'poles', 'observer_poles': [-40.0, -5000.0]})
     # The running values stay, and a good change is still taken.
-    assert probe.get_parameters('/augmenter', ['gamma'], WAIT) == [[1.0e4] * 5]
+    assert probe.get_parameters('/augmenter', ['gamma'], WAIT) == [list(DEFAULT_GAMMA)]
     assert probe.get_parameters('/baseline', ['poles'], WAIT) == [[-5.0, -10.0, -20.0]]
     assert all(r.successful for r in probe.set_parameters(
         '/baseline', {'poles': [-4.0, -8.0, -16.0]}, WAIT))

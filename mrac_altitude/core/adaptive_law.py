@@ -76,7 +76,7 @@ from .design import Design, DesignError, ideal_weight_norm_bound
 
 LEAKAGE_MODES = ('none', 'sigma', 'e')
 OBSERVER_INPUTS = ('applied', 'commanded')
-DEFAULT_MASS_RANGE_RATIO = (2.0 / 3.0, 2.0)
+DEFAULT_MASS_RANGE_RATIO = (0.7, 2.0)
 """Default stated mass range, as multiples of the nominal mass."""
 
 

@@ -81,7 +81,7 @@ __all__ = ['AugmenterOutput', 'check_gamma', 'DEFAULT_GAMMA', 'DEFAULT_TRANSITIO
 
 ON_DISABLE_MODES = ('freeze', 'reset')
 
-DEFAULT_GAMMA = (1.0e4, 1.0e4, 1.0e4, 1.0e4, 1.0e4)
+DEFAULT_GAMMA = (1.7e4, 1.7e4, 1.7e4, 1.7e4, 1.7e4)
 """Default diagonal of Gamma (order g, z, w, u_b, 1); see README for the choice."""
 DEFAULT_TRANSITION_TIME = 0.5
 """Default fade time (s) of u_a when adaptation is switched."""

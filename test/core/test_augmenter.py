@@ -183,8 +183,9 @@ def test_one_augmenter_follows_a_change_of_its_sample_rate(rate_after):
 
 
 def test_rate_change_is_handled_by_the_sample_time():
-    # The same augmenter serves any rate: dt comes from the caller.
-    sc = parse_scenario(THESIS)
+    # The same augmenter serves any rate: dt comes from the caller.  Gamma 1e4 I is
+    # the gain of the thesis's continuous-time reference answer (THESIS-NOTES: ~1.6 mm).
+    sc = dataclasses.replace(parse_scenario(THESIS), gamma=(1.0e4,) * 5)
     fast = simulate(dataclasses.replace(sc, rate_hz=1000.0))
     slow = simulate(sc)
     assert abs(peak_after(fast, 10.0) - 0.0017) < 0.0005    # ~ continuous time answer

@@ -35,11 +35,11 @@ def test_mrac_cancels_mass_change_and_step_on_the_cascade_with_state_filter():
     assert sc.models.reference_model == 'nominal'
     off = simulate(sc, adaptation=False)
     on = simulate(sc, adaptation=True)
-    # Mass ramp 1.51 -> 1.90 kg at 5-7 s: 335 mm sag with the PX4 gains alone, 15 mm with MRAC.
+    # Mass ramp 1.51 -> 1.90 kg at 5-7 s: 335 mm sag with the PX4 gains alone, 14 mm with MRAC.
     assert deviation(off, 5.0, 10.0) > 0.3
     assert deviation(on, 5.0, 10.0) < 0.02
     # 50 N step: beyond the cascade's integrator (|I| <= g), it falls away (35 m);
-    # with MRAC the peak is 242 mm and it is back within 1 cm at the end.
+    # with MRAC the peak is 159 mm (default Gamma) and it is back within 1 cm at the end.
     assert deviation(off, 10.0) > 5.0
     assert deviation(on, 10.0) < 0.3
     assert abs(on.x[-1, 0] - on.setpoint_z[-1]) < 0.01

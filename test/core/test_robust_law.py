@@ -114,7 +114,7 @@ def test_no_regression_in_the_thesis_scenario():
     r = simulate(parse_scenario(THESIS))
     peak = np.max(np.abs(r.x[r.t >= 10.0, 0] - r.setpoint_z[r.t >= 10.0]))
     assert peak <= 0.005
-    assert peak == pytest.approx(0.00296, abs=0.0002)
+    assert peak == pytest.approx(0.00226, abs=0.0002)
 
 
 @pytest.mark.parametrize('rate,delays', [(250.0, range(13)), (50.0, range(4))])
@@ -133,10 +133,10 @@ def test_delay_sweep_stable_wherever_the_baseline_is(rate, delays):
     assert baseline_ok == (8 if rate == 250.0 else 2)     # 0..7 at 250 Hz, 0..1 at 50 Hz
     if rate == 250.0:
         assert peaks[0] <= 0.005
-        # The issue asks for <= 10 mm up to 2 samples: measured 6.37 and 10.68 mm (see
-        # the report; 9.8 mm with applied_share 0.9, which cuts the margin at 1.0 kg from 7 to 1).
-        assert peaks[1] <= 0.0070
-        assert peaks[2] <= 0.0110
+        # The issue asks for <= 10 mm up to 2 samples: measured 5.55 and 9.75 mm with
+        # Gamma 1.7e4 I (1e4 I gave 6.37 and 10.68 mm; README, "Default Gamma").
+        assert peaks[1] <= 0.0060
+        assert peaks[2] <= 0.0100
     # The thesis's law as printed diverges where the new default holds.
     thesis = MracObaAugmenter(make_design(), robust=RobustConfig.thesis())
     assert not settled(fly(spec, 2 if rate == 250.0 else 1, augmenter=thesis))
@@ -152,6 +152,21 @@ def test_delay_margin_is_computed_from_the_linearised_loop():
     assert base.samples >= new.samples
     assert new.spectral_radius[new.samples] < 1.0 <= new.spectral_radius[-1]
     assert new.seconds == pytest.approx(new.samples / 250.0)
+
+
+def test_default_gamma_keeps_the_delay_margin_over_the_stated_mass_range():
+    # The default Gamma and the stated mass range are chosen together: at both ends
+    # of the range the linearised loop tolerates 7 samples (28 ms) at 250 Hz, more
+    # than the issue's 6; just below the range's light end (0.68 m_nom) the margin of
+    # Gamma 1.7e4 I collapses to 1 sample, where 1e4 I still has 7 (README).
+    d = make_design()
+    m_lo, m_hi = RobustConfig().mass_range_for(d)
+    assert m_lo == pytest.approx(0.7 * d.nominal_mass)
+    for mass in (m_lo, m_hi):
+        assert delay_margin(d, 250.0, mass=mass, max_delay=8).samples >= 7
+    below = 0.67 * d.nominal_mass
+    assert delay_margin(d, 250.0, mass=below, max_delay=8).samples <= 1
+    assert delay_margin(d, 250.0, (1.0e4,) * 5, mass=below, max_delay=8).samples >= 7
 
 
 def test_saturation_windup_case_keeps_the_command_within_limits_and_recovers():
@@ -303,7 +318,7 @@ def test_bench_law_swap_without_private_attributes():
 
 def test_report_prints_the_bound_and_bad_config_is_refused():
     text = robust_report(make_design(), 250.0, with_margins=False)
-    assert 'W_max = 176.7' in text and 'mass 1.007 .. 3.020 kg' in text
+    assert 'W_max = 176.7' in text and 'mass 1.057 .. 3.020 kg' in text
     with pytest.raises(ValueError, match='leakage'):
         RobustConfig(leakage='lots')
     with pytest.raises(ValueError, match='thrust_limits'):
