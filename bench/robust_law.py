@@ -8,9 +8,9 @@ answers applied d samples late (the scenario's faults adaptive_delay and
 baseline_delay, core.simulation) for the baseline alone, the thesis's law as
 printed and the new default, and prints the peak deviation after the 50 N step
 ('diverged' when the last 2 s do not stay within 1 cm).  The hover is at 1 m,
-mass 1.6 kg, noise 5 mm and 0.02 m/s, Gamma 1e4 I and 1e5 I (and the default for the
-new law; test/core/hover_loop.py,
-the same core objects with the constant-mass plant in closed form).  The margins come
+mass 1.6 kg, noise 5 mm and 0.02 m/s, Gamma 1e4 I and 1e5 I, and the default for the
+new law (test/core/hover_loop.py, the same core objects with the constant-mass plant
+in closed form).  The margins come
 from core/margins.py (the loop linearised at hover).
 """
 
@@ -31,6 +31,7 @@ from mrac_altitude.core.margins import robust_report  # noqa: E402
 from mrac_altitude.core.scenario import Faults, load_scenario  # noqa: E402
 from mrac_altitude.core.simulation import simulate  # noqa: E402
 import numpy as np  # noqa: E402
+from robustness import gamma_label  # noqa: E402, I100  (bench/robustness.py)
 
 LAWS = {
     'baseline alone': None,
@@ -79,7 +80,7 @@ def hover_table(minutes: float) -> str:
             with np.errstate(all='ignore'):
                 r = noisy_hover(MracObaAugmenter(make_design(), gamma=[g] * 5, robust=robust),
                                 60.0 * minutes, checkpoints=marks)
-            lines.append(f'| {name} | {g:.2g} I | '.replace('e+0', 'e')
+            lines.append(f'| {name} | {gamma_label(g)} | '
                          + ' | '.join(f'{r["norm"].get(t, float("nan")):.3g}' for t in marks)
                          + f' | {r["max_u_a"]:.3g} | {1000 * r["max_dev"]:.3g} |')
     return '\n'.join(lines) + '\n'

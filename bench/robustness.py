@@ -283,7 +283,12 @@ def write(out: Path, blocks: Dict[str, str]) -> None:
     out.write_text(text)
 
 
-DEFAULT_GAMMA_TEXT = f'{aug.DEFAULT_GAMMA[0]:.2g} I'.replace('e+0', 'e')
+def gamma_label(gamma: float) -> str:
+    """Return a diagonal Gamma as the docs write it: 1e4 I, 1.7e4 I."""
+    return f'{gamma:.2g} I'.replace('e+0', 'e')
+
+
+DEFAULT_GAMMA_TEXT = gamma_label(aug.DEFAULT_GAMMA[0])
 INTRO = ('Deterministic offline runs (core.simulation) of the thesis scenario at 250 Hz '
          f'unless stated, Gamma = {DEFAULT_GAMMA_TEXT} (the default), the fault given '
          'as scenario data and applied by '

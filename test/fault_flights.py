@@ -289,8 +289,8 @@ def baseline_answer_lag(bag: Path, t0: float, t1: float = float('inf')) -> float
     From ``plant/applied_answer``: a sample's stamp minus the stamp of the state
     sample whose answer the plant applied over it (0 when answered in time).
     """
-    answers = [(m.header.stamp.sec * 10**9 + m.header.stamp.nanosec,
-                m.time_ref.sec * 10**9 + m.time_ref.nanosec)
+    from mrac_altitude.ros.messages import stamp_to_ns
+    answers = [(stamp_to_ns(m.header.stamp), stamp_to_ns(m.time_ref))
                for _, m in bag_messages(bag, 'plant/applied_answer')]
     answers = [(t, ref) for t, ref in answers if ref > 0]
     if not answers:
