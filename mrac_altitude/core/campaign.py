@@ -34,11 +34,11 @@ import re
 from typing import Any, Dict, List, Mapping, Sequence, Tuple, Union
 
 import numpy as np
-import yaml
 
 from .batch import batch_supported, BatchRun, METRICS, scalar_metrics, simulate_batch
 from .scenario import MAX_SEED, parse_scenario, ScenarioError
 from .simulation import simulate
+from .yamlload import read_yaml, YamlInputError
 
 SPEC_KEYS = ('base', 'base_file', 'runs', 'seed', 'tolerance', 'metrics_start', 'batch_size',
              'distributions')
@@ -189,9 +189,9 @@ def parse_spec(data: Any, base_dir: Union[str, Path] = '.') -> CampaignSpec:
     if 'base_file' in data:
         path = Path(base_dir) / str(data['base_file'])
         try:
-            base = yaml.safe_load(path.read_text(encoding='utf-8'))
-        except (OSError, yaml.YAMLError) as exc:
-            raise CampaignSpecError(f'base_file: cannot read {path}: {exc}') from exc
+            base = read_yaml(path)
+        except YamlInputError as exc:
+            raise CampaignSpecError(f'base_file: {exc}') from None
     else:
         base = data['base']
     try:
@@ -228,11 +228,9 @@ def load_spec(path: Union[str, Path]) -> CampaignSpec:
     """Read and validate a spec file."""
     path = Path(path)
     try:
-        data = yaml.safe_load(path.read_text(encoding='utf-8'))
-    except OSError as exc:
-        raise CampaignSpecError(f'{path}: cannot be read: {exc.strerror or exc}') from exc
-    except yaml.YAMLError as exc:
-        raise CampaignSpecError(f'{path}: not valid YAML: {exc}') from exc
+        data = read_yaml(path)
+    except YamlInputError as exc:
+        raise CampaignSpecError(str(exc)) from None
     return parse_spec(data, path.parent)
 
 

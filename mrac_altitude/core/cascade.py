@@ -34,23 +34,28 @@ import numpy as np
 from .design import Design, GRAVITY
 from .options import option
 
+MAX_GAIN = 1.0e4
+"""Largest cascade gain accepted (1/s, 1/s^2 or -)."""
+
 
 @dataclass(frozen=True)
 class CascadeGains:
     """Gains and limits of the cascade baseline (scenario key ``cascade``)."""
 
-    altitude_p: float = option(1.0, '1/s', 'altitude P gain (MPC_Z_P)', minimum=0.0)
+    altitude_p: float = option(1.0, '1/s', 'altitude P gain (MPC_Z_P)', minimum=0.0,
+                               maximum=MAX_GAIN)
     speed_p: float = option(4.0, '1/s', 'vertical-speed P gain (MPC_Z_VEL_P_ACC)',
-                            minimum=0.0)
+                            minimum=0.0, maximum=MAX_GAIN)
     speed_i: float = option(2.0, '1/s^2', 'vertical-speed I gain (MPC_Z_VEL_I_ACC)',
-                            minimum=0.0)
+                            minimum=0.0, maximum=MAX_GAIN)
     speed_d: float = option(0.0, '-', 'vertical-speed D gain (MPC_Z_VEL_D_ACC)',
-                            minimum=0.0)
+                            minimum=0.0, maximum=MAX_GAIN)
     speed_max_up: float = option(3.0, 'm/s', 'climb speed limit (MPC_Z_VEL_MAX_UP)',
-                                 minimum=0.0, exclusive_minimum=True)
+                                 minimum=0.0, exclusive_minimum=True, maximum=100.0)
     speed_max_down: float = option(1.5, 'm/s', 'descent speed limit (MPC_Z_VEL_MAX_DN)',
-                                   minimum=0.0, exclusive_minimum=True)
-    integral_limit: float = option(GRAVITY, 'm/s^2', 'bound of |I| (PX4: g)', minimum=0.0)
+                                   minimum=0.0, exclusive_minimum=True, maximum=100.0)
+    integral_limit: float = option(GRAVITY, 'm/s^2', 'bound of |I| (PX4: g)', minimum=0.0,
+                                   maximum=1000.0)
 
 
 def cascade_step(integral, last_speed, altitude, speed, altitude_sp, dt: float,

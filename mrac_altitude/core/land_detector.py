@@ -27,13 +27,15 @@ class LandDetectorParams:
     """Thresholds of the land detector."""
 
     land_thrust_share: float = option(0.3, '-', 'thrust below this share of hover counts '
-                                      'as low (LNDMC_LOW_T_THR)', minimum=0.0)
+                                      'as low (LNDMC_LOW_T_THR)', minimum=0.0,
+                                      maximum=10.0)
     takeoff_thrust_share: float = option(1.0, '-', 'thrust above this share of hover '
-                                         'means in air', minimum=0.0)
+                                         'means in air', minimum=0.0, maximum=10.0)
     speed_max: float = option(0.5, 'm/s', 'vertical speed above this means in air '
-                                          '(LNDMC_Z_VEL_MAX)', minimum=0.0)
+                                          '(LNDMC_Z_VEL_MAX)', minimum=0.0, maximum=100.0)
     trigger_time: float = option(1.0, 's', 'low thrust and no motion this long means '
-                                 'landed (LNDMC_TRIG_TIME)', minimum=0.0)
+                                 'landed (LNDMC_TRIG_TIME)', minimum=0.0,
+                                 maximum=1.0e4)
 
     def check(self) -> str:
         """Cross-field rule; '' when fine."""

@@ -39,7 +39,11 @@ def _check(key: str, value: Any, meta: Mapping) -> Any:
     else:
         if not isinstance(value, (int, float)):
             raise OptionError(f'{key}: must be a number, got {value!r}')
-        v = float(value)
+        try:
+            v = float(value)
+        except OverflowError:
+            raise OptionError(f'{key}: must be finite, got an integer of {len(str(value))} '
+                              'digits') from None
         if not np.isfinite(v):
             raise OptionError(f'{key}: must be finite, got {value!r}')
     lo, hi = meta['minimum'], meta['maximum']

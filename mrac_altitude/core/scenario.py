@@ -40,18 +40,29 @@ from pathlib import Path
 from typing import Any, Mapping, Optional, Sequence, Tuple, Union
 
 import numpy as np
-import yaml
 
 from .models import MODEL_KEYS, ModelOptions, parse_model_options
 from .options import OptionError
+from .vehicle import MAX_THRUST_N
+from .yamlload import read_yaml, YamlInputError
 
 REQUIRED_KEYS = ('duration', 'rate_hz', 'setpoint', 'mass', 'disturbance')
 OPTIONAL_KEYS = ('adaptation', 'gamma', 'noise', 'thrust_limits', 'faults') + MODEL_KEYS
 MAX_RATE_HZ = 10000.0
 MAX_SEED = 2 ** 31 - 1
 """Largest seed (the plant node's noise_seed range)."""
-MAX_THRUST_N = 1.0e5
-"""Largest total thrust limit (N), the plant node's thrust_max range."""
+MAX_DURATION_S = 1.0e8
+"""Longest scenario and latest breakpoint time (s, about 3 years)."""
+MIN_RATE_HZ = 1.0
+"""Slowest controller rate accepted (Hz)."""
+MAX_ALTITUDE_M = 1.0e4
+"""Largest |setpoint| (m)."""
+MASS_RANGE_KG = (1.0e-3, 1.0e4)
+"""Vehicle mass range (kg): at 1e4 kg hover needs about the largest thrust, 1e5 N."""
+MAX_GAMMA = 1.0e9
+"""Largest diagonal entry of Gamma."""
+MAX_NOISE_STD = 100.0
+"""Largest sensor noise standard deviation (m, m/s)."""
 MAX_DELAY_S = 10.0
 """Largest answer delay fault (s)."""
 MAX_SCENARIO_SAMPLES = 10 ** 12
@@ -174,9 +185,12 @@ class Scenario:
         return int(np.floor(self.duration * self.rate_hz + 1e-9)) + 1
 
 
-def _number(key: str, value: Any, positive: bool = False) -> float:
+def _number(key: str, value: Any, positive: bool = False,
+            bounds: Tuple[float, float] = (-np.inf, np.inf)) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ScenarioError(f'{key}: must be a number, got {value!r}')
+        hint = (' (write exponents with a dot, 1.0e-9, or as a plain number)'
+                if isinstance(value, str) and 'e' in value.lower() else '')
+        raise ScenarioError(f'{key}: must be a number, got {value!r}{hint}')
     try:
         v = float(value)
     except OverflowError:
@@ -186,6 +200,9 @@ def _number(key: str, value: Any, positive: bool = False) -> float:
         raise ScenarioError(f'{key}: must be finite, got {value!r}')
     if positive and v <= 0.0:
         raise ScenarioError(f'{key}: must be positive, got {value!r}')
+    lo, hi = bounds
+    if not lo <= v <= hi:
+        raise ScenarioError(f'{key}: must be within {lo:g} .. {hi:g}, got {value!r}')
     return v
 
 
@@ -215,8 +232,11 @@ def _non_negative(key: str, value: Any, upper: float = float('inf')) -> float:
 
 
 def _noise(value: Any) -> Noise:
+    def std(key: str, v: Any) -> float:
+        return _non_negative(key, v, MAX_NOISE_STD)
+
     return Noise(**_section('noise', value, {
-        'altitude_std': _non_negative, 'vertical_speed_std': _non_negative, 'seed': _seed}))
+        'altitude_std': std, 'vertical_speed_std': std, 'seed': _seed}))
 
 
 def _faults(value: Any) -> Faults:
@@ -241,7 +261,7 @@ def _thrust_limits(value: Any) -> Tuple[float, float]:
     return (lo, hi)
 
 
-def _profile(key: str, value: Any, positive: bool = False) -> Profile:
+def _profile(key: str, value: Any, bounds: Tuple[float, float]) -> Profile:
     if not isinstance(value, list) or not value:
         raise ScenarioError(f'{key}: must be a non-empty list of [t, value] pairs, '
                             f'got {value!r}')
@@ -249,10 +269,8 @@ def _profile(key: str, value: Any, positive: bool = False) -> Profile:
     for i, row in enumerate(value):
         if not isinstance(row, list) or len(row) != 2:
             raise ScenarioError(f'{key}[{i}]: must be a [t, value] pair, got {row!r}')
-        t = _number(f'{key}[{i}] time', row[0])
-        if t < 0.0:
-            raise ScenarioError(f'{key}[{i}]: time must be >= 0, got {t}')
-        v = _number(f'{key}[{i}] value', row[1], positive=positive)
+        t = _number(f'{key}[{i}] time', row[0], bounds=(0.0, MAX_DURATION_S))
+        v = _number(f'{key}[{i}] value', row[1], bounds=bounds)
         times.append(t)
         values.append(v)
     for i in range(1, len(times)):
@@ -276,10 +294,9 @@ def parse_scenario(data: Any) -> Scenario:
     missing = [k for k in REQUIRED_KEYS if k not in data]
     if missing:
         raise ScenarioError(f'missing key(s) {", ".join(missing)}')
-    duration = _number('duration', data['duration'], positive=True)
-    rate_hz = _number('rate_hz', data['rate_hz'], positive=True)
-    if rate_hz > MAX_RATE_HZ:
-        raise ScenarioError(f'rate_hz: must be at most {MAX_RATE_HZ:g}, got {rate_hz:g}')
+    duration = _number('duration', data['duration'], positive=True,
+                       bounds=(0.0, MAX_DURATION_S))
+    rate_hz = _number('rate_hz', data['rate_hz'], bounds=(MIN_RATE_HZ, MAX_RATE_HZ))
     if duration * rate_hz >= MAX_SCENARIO_SAMPLES:
         raise ScenarioError(f'duration: {duration:g} s at {rate_hz:g} Hz is '
                             f'{duration * rate_hz:.3g} samples, more than '
@@ -292,17 +309,18 @@ def parse_scenario(data: Any) -> Scenario:
         if not isinstance(gamma, list) or len(gamma) != 5:
             raise ScenarioError(f'gamma: must be a list of 5 numbers (g, z, w, u_b, 1), '
                                 f'got {gamma!r}')
-        gamma = tuple(_number(f'gamma[{i}]', g) for i, g in enumerate(gamma))
-        if any(g < 0.0 for g in gamma):
-            raise ScenarioError(f'gamma: values must be >= 0, got {list(gamma)}')
+        gamma = tuple(_number(f'gamma[{i}]', g, bounds=(0.0, MAX_GAMMA))
+                      for i, g in enumerate(gamma))
     try:
         models = parse_model_options(data)
     except OptionError as exc:
         raise ScenarioError(str(exc)) from exc
     return Scenario(duration=duration, rate_hz=rate_hz, models=models,
-                    setpoint=_profile('setpoint', data['setpoint']),
-                    mass=_profile('mass', data['mass'], positive=True),
-                    disturbance=_profile('disturbance', data['disturbance']),
+                    setpoint=_profile('setpoint', data['setpoint'],
+                                      (-MAX_ALTITUDE_M, MAX_ALTITUDE_M)),
+                    mass=_profile('mass', data['mass'], MASS_RANGE_KG),
+                    disturbance=_profile('disturbance', data['disturbance'],
+                                         (-MAX_THRUST_N, MAX_THRUST_N)),
                     adaptation=adaptation, gamma=gamma,
                     noise=_noise(data['noise']) if 'noise' in data else None,
                     thrust_limits=(_thrust_limits(data['thrust_limits'])
@@ -314,16 +332,10 @@ def load_scenario(path: Union[str, Path]) -> Scenario:
     """Read and validate a scenario YAML file; ScenarioError on any problem."""
     path = Path(path)
     try:
-        text = path.read_text(encoding='utf-8')
-    except OSError as exc:
-        raise ScenarioError(f'{path}: cannot be read: {exc.strerror or exc}') from exc
-    except UnicodeDecodeError as exc:
-        raise ScenarioError(f'{path}: not UTF-8 text (byte {exc.start}: {exc.reason})') from exc
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        raise ScenarioError(f'{path}: not valid YAML: {exc}') from exc
+        data = read_yaml(path)
+    except YamlInputError as exc:
+        raise ScenarioError(str(exc)) from None
     try:
         return parse_scenario(data)
     except ScenarioError as exc:
-        raise ScenarioError(f'{path}: {exc}') from exc
+        raise ScenarioError(f'{path}: {exc}') from None

@@ -34,12 +34,14 @@ class StateFilterParams:
     """Parameters of the state filter and its accelerometer (scenario key ``state_filter``)."""
 
     altitude_std: float = option(0.005, 'm', 'altitude noise the filter assumes (R)',
-                                 minimum=0.0, exclusive_minimum=True)
+                                 minimum=1.0e-6, maximum=100.0)
     acceleration_std: float = option(0.1, 'm/s^2', 'accelerometer noise: simulated and '
-                                     'assumed (Q)', minimum=0.0, exclusive_minimum=True)
+                                     'assumed (Q)', minimum=1.0e-6, maximum=1000.0)
     acceleration_noise: float = option(1.0, '-', 'share of acceleration_std actually '
-                                       'simulated (0: a perfect accelerometer)', minimum=0.0)
-    seed: int = option(0, '-', 'seed of the accelerometer noise', minimum=0, integer=True)
+                                       'simulated (0: a perfect accelerometer)', minimum=0.0,
+                                       maximum=10.0)
+    seed: int = option(0, '-', 'seed of the accelerometer noise', minimum=0,
+                    maximum=2 ** 31 - 1, integer=True)
 
 
 def kalman_gain(params: StateFilterParams, dt: float) -> np.ndarray:

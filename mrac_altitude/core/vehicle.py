@@ -43,33 +43,48 @@ from .options import option
 
 Profile = Callable[[float], float]
 
+MAX_ROTORS = 16
+"""Most rotors of one vehicle (an octocopter with coaxial pairs has 16)."""
+MAX_ROTOR_SPEED = 1.0e4
+"""Highest rotor speed accepted (rad/s, about 95,000 rpm)."""
+MAX_THRUST_N = 1.0e5
+"""Largest total thrust (N): rotor_count x thrust_coefficient x rotor_speed_max^2."""
+STIFF_ROTOR_RATIO = 1.0
+"""Substep over rotor time constant above which the rotor lag is solved exactly."""
+
 
 @dataclass(frozen=True)
 class VehicleParams:
     """Parameters of the nonlinear vehicle (scenario key ``vehicle``), SI."""
 
-    rotor_count: int = option(4, '-', 'number of identical rotors', minimum=1, integer=True)
+    rotor_count: int = option(4, '-', 'number of identical rotors', minimum=1,
+                              maximum=MAX_ROTORS, integer=True)
     thrust_coefficient: float = option(1.5e-5, 'N s^2/rad^2', 'k in T = k omega^2 per rotor',
-                                       minimum=0.0, exclusive_minimum=True)
-    rotor_speed_min: float = option(100.0, 'rad/s', 'idle rotor speed (lowest)', minimum=0.0)
+                                       minimum=1.0e-12, maximum=1.0)
+    rotor_speed_min: float = option(100.0, 'rad/s', 'idle rotor speed (lowest)', minimum=0.0,
+                                    maximum=MAX_ROTOR_SPEED)
     rotor_speed_max: float = option(1150.0, 'rad/s', 'highest rotor speed', minimum=0.0,
-                                    exclusive_minimum=True)
+                                    exclusive_minimum=True, maximum=MAX_ROTOR_SPEED)
     rotor_time_constant: float = option(0.03, 's', 'first-order lag of the rotor speed',
-                                        minimum=0.0, exclusive_minimum=True)
+                                        minimum=1.0e-6, maximum=10.0)
     rotor_radius: float = option(0.127, 'm', 'propeller radius R (ground effect)',
-                                 minimum=0.0, exclusive_minimum=True)
+                                 minimum=1.0e-3, maximum=10.0)
     rotor_height: float = option(0.10, 'm', 'rotor plane above the ground when landed',
-                                 minimum=0.0)
+                                 minimum=0.0, maximum=100.0)
     ground_effect: float = option(1.0, '-', 'scale of the Cheeseman-Bennett term '
                                   '(1: as published, 0: off)', minimum=0.0, maximum=1.0)
     drag_coefficient: float = option(0.06, 'N s^2/m^2', 'vertical drag F = -c_d v |v|',
-                                     minimum=0.0)
+                                     minimum=0.0, maximum=100.0)
 
     def check(self) -> str:
-        """Cross-field rule; '' when fine."""
+        """Cross-field rules; '' when fine."""
         if self.rotor_speed_min >= self.rotor_speed_max:
             return (f'rotor_speed_min ({self.rotor_speed_min:g}) must be below '
                     f'rotor_speed_max ({self.rotor_speed_max:g})')
+        if self.thrust_max_up > MAX_THRUST_N:
+            return (f'thrust_coefficient: rotor_count x thrust_coefficient x '
+                    f'rotor_speed_max^2 = {self.thrust_max_up:.3g} N, more than '
+                    f'{MAX_THRUST_N:g} N')
         return ''
 
     @property
@@ -133,16 +148,36 @@ def vehicle_substep(z, w, omega, omega_cmd, h: float, masses: Tuple, disturbance
     """
     m0, m_mid, m1 = masses
     d0, d_mid, d1 = disturbances
-    k1 = vehicle_derivative(z, w, omega, omega_cmd, m0, d0, p)
-    k2 = vehicle_derivative(z + 0.5 * h * k1[0], w + 0.5 * h * k1[1], omega + 0.5 * h * k1[2],
-                            omega_cmd, m_mid, d_mid, p)
-    k3 = vehicle_derivative(z + 0.5 * h * k2[0], w + 0.5 * h * k2[1], omega + 0.5 * h * k2[2],
-                            omega_cmd, m_mid, d_mid, p)
-    k4 = vehicle_derivative(z + h * k3[0], w + h * k3[1], omega + h * k3[2],
-                            omega_cmd, m1, d1, p)
-    z = z + (h / 6.0) * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0])
-    w = w + (h / 6.0) * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + k4[1])
-    omega = omega + (h / 6.0) * (k1[2] + 2.0 * k2[2] + 2.0 * k3[2] + k4[2])
+    stiff = h / p.rotor_time_constant > STIFF_ROTOR_RATIO
+    with np.errstate(over='ignore', invalid='ignore'):
+        k1 = vehicle_derivative(z, w, omega, omega_cmd, m0, d0, p)
+        k2 = vehicle_derivative(z + 0.5 * h * k1[0], w + 0.5 * h * k1[1],
+                                omega + 0.5 * h * k1[2], omega_cmd, m_mid, d_mid, p)
+        k3 = vehicle_derivative(z + 0.5 * h * k2[0], w + 0.5 * h * k2[1],
+                                omega + 0.5 * h * k2[2], omega_cmd, m_mid, d_mid, p)
+        k4 = vehicle_derivative(z + h * k3[0], w + h * k3[1], omega + h * k3[2],
+                                omega_cmd, m1, d1, p)
+        z_new = z + (h / 6.0) * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0])
+        w_new = w + (h / 6.0) * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + k4[1])
+        omega_new = omega + (h / 6.0) * (k1[2] + 2.0 * k2[2] + 2.0 * k3[2] + k4[2])
+    if np.any(stiff):
+        # RK4 is unstable for the rotor lag when h >> tau: solve omega exactly (held
+        # command) and use its values at the stage times in the vertical dynamics.
+        lag = omega - omega_cmd
+        o_mid = omega_cmd + lag * np.exp(-0.5 * h / p.rotor_time_constant)
+        o_end = omega_cmd + lag * np.exp(-h / p.rotor_time_constant)
+        s1 = vehicle_derivative(z, w, omega, omega_cmd, m0, d0, p)
+        s2 = vehicle_derivative(z + 0.5 * h * s1[0], w + 0.5 * h * s1[1], o_mid,
+                                omega_cmd, m_mid, d_mid, p)
+        s3 = vehicle_derivative(z + 0.5 * h * s2[0], w + 0.5 * h * s2[1], o_mid,
+                                omega_cmd, m_mid, d_mid, p)
+        s4 = vehicle_derivative(z + h * s3[0], w + h * s3[1], o_end, omega_cmd, m1, d1, p)
+        z_new = np.where(stiff, z + (h / 6.0) * (s1[0] + 2.0 * s2[0] + 2.0 * s3[0] + s4[0]),
+                         z_new)
+        w_new = np.where(stiff, w + (h / 6.0) * (s1[1] + 2.0 * s2[1] + 2.0 * s3[1] + s4[1]),
+                         w_new)
+        omega_new = np.where(stiff, o_end, omega_new)
+    z, w, omega = z_new, w_new, omega_new
     below = z > 0.0
     return np.where(below, 0.0, z), np.where(below, np.minimum(w, 0.0), w), omega
 

@@ -188,7 +188,7 @@ def recovery_reason(path) -> Optional[str]:
         custom = (info.get('rosbag2_bagfile_information') or {}).get('custom_data') or {}
         if isinstance(custom, dict) and RECORDING_MARK in custom:
             return 'metadata.yaml marks the recording as still in progress'
-    except (OSError, yaml.YAMLError, AttributeError):
+    except (OSError, ValueError, yaml.YAMLError, AttributeError):   # ValueError: not UTF-8
         return None
     return None
 

@@ -118,7 +118,7 @@ def _source_hashes(source: Path) -> Dict[tuple, str]:
         return {(t['topic_metadata']['name'], t['topic_metadata']['type']):
                 t['topic_metadata'].get('type_description_hash', '')
                 for t in info['topics_with_message_count']}
-    except (OSError, yaml.YAMLError, KeyError, TypeError):
+    except (OSError, ValueError, yaml.YAMLError, KeyError, TypeError):   # binary text too
         return {}
 
 

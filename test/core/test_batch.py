@@ -78,9 +78,9 @@ def test_batch_refuses_mixed_rates_and_empty_batches():
 
 def test_a_diverging_run_is_flagged_and_does_not_spoil_the_others():
     good = random_runs(1, seed=2, duration=2.0)[0]
-    # A push of 1 MN up: beyond DIVERGED_ALTITUDE within the run.
+    # A push of 100 kN up (the largest accepted): beyond DIVERGED_ALTITUDE within the run.
     wild = BatchRun(parse_scenario({'duration': 2.0, 'rate_hz': 250.0, 'setpoint': [[0.0, 1.0]],
-                                    'mass': [[0.0, 1.5]], 'disturbance': [[0.0, 1e6]]}))
+                                    'mass': [[0.0, 1.5]], 'disturbance': [[0.0, 1e5]]}))
     alone = simulate_batch([good]).metrics
     both = simulate_batch([good, wild]).metrics
     assert both['diverged'][1] == 1.0
