@@ -36,7 +36,7 @@ from typing import Any, Dict, List, Mapping, Sequence, Tuple, Union
 import numpy as np
 
 from .batch import batch_supported, BatchRun, METRICS, scalar_metrics, simulate_batch
-from .scenario import MAX_SEED, parse_scenario, ScenarioError
+from .scenario import MAX_DURATION_S, MAX_SEED, parse_scenario, ScenarioError
 from .simulation import simulate
 from .yamlload import read_yaml, YamlInputError
 
@@ -45,6 +45,13 @@ SPEC_KEYS = ('base', 'base_file', 'runs', 'seed', 'tolerance', 'metrics_start', 
 DISTRIBUTIONS = ('uniform', 'normal', 'choice')
 SEEDED_SECTIONS = ('noise', 'state_filter', 'faults')
 MAX_RUNS = 10_000_000
+MAX_SPEC_SEED = 2 ** 63 - 1
+MAX_BATCH_SIZE = 100_000
+"""Most draws per task (one vectorised pass holds batch_size x samples states)."""
+MAX_TOLERANCE_M = 1.0e4
+MAX_PARAMETER = 1.0e15
+"""Largest |value| of a distribution parameter or bound (a sampled key has its own range)."""
+MAX_CHOICES = 10_000
 
 
 class CampaignSpecError(ValueError):
@@ -135,12 +142,21 @@ def set_path(data: Any, path: Tuple, value: Any, key: str) -> None:
     set_path(data[head], rest, value, key)
 
 
-def _number(key: str, value: Any, minimum: float = -np.inf, integer: bool = False) -> float:
+def _number(key: str, value: Any, minimum: float = -MAX_PARAMETER,
+            maximum: float = MAX_PARAMETER, integer: bool = False) -> float:
+    """Check a number within [minimum, maximum] (Python ints of any size too)."""
     ok = isinstance(value, int) if integer else isinstance(value, (int, float))
-    if isinstance(value, bool) or not ok or not np.isfinite(value) or value < minimum:
-        kind = 'an integer' if integer else 'a number'
-        raise CampaignSpecError(f'{key}: must be {kind} >= {minimum:g}, got {value!r}')
-    return value
+    if not isinstance(value, bool) and ok and (
+            (isinstance(value, int) and minimum <= value <= maximum)
+            or (isinstance(value, float) and np.isfinite(value)
+                and minimum <= value <= maximum)):
+        return value
+    kind = 'an integer' if integer else 'a number'
+    shown = repr(value) if len(repr(value)) <= 40 else f'a number of {len(repr(value))} digits'
+    hint = (' (write exponents with a dot, 1.0e-9)'
+            if isinstance(value, str) and 'e' in value.lower() else '')
+    raise CampaignSpecError(f'{key}: must be {kind} within {minimum:g} .. {maximum:g}, '
+                            f'got {shown}{hint}')
 
 
 def _distribution(key: str, value: Any) -> Distribution:
@@ -161,11 +177,19 @@ def _distribution(key: str, value: Any) -> Distribution:
             shape = 'lo, hi' if kind == 'uniform' else 'mean, std'
             raise CampaignSpecError(f'{where}.{kind}: must be [{shape}]')
         a = _number(f'{where}.{kind}[0]', params[0])
-        b = _number(f'{where}.{kind}[1]', params[1], 0.0 if kind == 'normal' else -np.inf)
+        b = _number(f'{where}.{kind}[1]', params[1], 0.0 if kind == 'normal' else -MAX_PARAMETER)
         if kind == 'uniform' and b < a:
             raise CampaignSpecError(f'{where}.uniform: lo must not exceed hi, got {params}')
         params = (float(a), float(b))
     else:
+        if len(params) > MAX_CHOICES:
+            raise CampaignSpecError(f'{where}.choice: at most {MAX_CHOICES} values')
+        for i, c in enumerate(params):
+            if isinstance(c, (list, dict)) or c is None:
+                raise CampaignSpecError(f'{where}.choice[{i}]: must be a scalar (number, '
+                                        f'string or boolean), got {type(c).__name__}')
+            if isinstance(c, (int, float)) and not isinstance(c, bool):
+                _number(f'{where}.choice[{i}]', c)
         params = tuple(params)
     if ('min' in value or 'max' in value) and kind != 'normal':
         raise CampaignSpecError(f'{where}: min/max only apply to normal')
@@ -201,13 +225,13 @@ def parse_spec(data: Any, base_dir: Union[str, Path] = '.') -> CampaignSpec:
     for key in ('runs', 'seed'):
         if key not in data:
             raise CampaignSpecError(f'missing key {key}')
-    runs = int(_number('runs', data['runs'], 1, integer=True))
-    if runs > MAX_RUNS:
-        raise CampaignSpecError(f'runs: at most {MAX_RUNS}, got {runs}')
-    seed = int(_number('seed', data['seed'], 0, integer=True))
-    tolerance = float(_number('tolerance', data.get('tolerance', 0.05), 0.0))
-    metrics_start = float(_number('metrics_start', data.get('metrics_start', 3.0), 0.0))
-    batch_size = int(_number('batch_size', data.get('batch_size', 250), 1, integer=True))
+    runs = int(_number('runs', data['runs'], 1, MAX_RUNS, integer=True))
+    seed = int(_number('seed', data['seed'], 0, MAX_SPEC_SEED, integer=True))
+    tolerance = float(_number('tolerance', data.get('tolerance', 0.05), 0.0, MAX_TOLERANCE_M))
+    metrics_start = float(_number('metrics_start', data.get('metrics_start', 3.0), 0.0,
+                                  MAX_DURATION_S))
+    batch_size = int(_number('batch_size', data.get('batch_size', 250), 1, MAX_BATCH_SIZE,
+                             integer=True))
     dists = data.get('distributions', {})
     if not isinstance(dists, Mapping):
         raise CampaignSpecError('distributions: must be a mapping of path: distribution')
@@ -303,20 +327,81 @@ def run_task(draws: Sequence[Tuple[int, int, dict]], metrics_start: float) -> Li
 
 def summarise(rows: Sequence[Mapping], tolerance: float) -> Dict[str, Dict[str, float]]:
     """Success rate and p50/p95/p99/max of peak deviation and RMS error, per adaptation."""
+    return summarise_arrays(*(np.array([r[k] for r in rows], float) for k in
+                              ('adaptation', 'peak_deviation', 'rms_error', 'diverged')),
+                            tolerance)
+
+
+def summarise_arrays(adaptation: np.ndarray, peak_deviation: np.ndarray,
+                     rms_error: np.ndarray, diverged: np.ndarray,
+                     tolerance: float) -> Dict[str, Dict[str, float]]:
+    """``summarise`` on columns (one element per run; adaptation 1/0, metrics in m)."""
     out = {}
     for on in (1, 0):
-        sel = [r for r in rows if int(r['adaptation']) == on]
-        peak = np.array([r['peak_deviation'] for r in sel], float)
-        rms = np.array([r['rms_error'] for r in sel], float)
-        bad = np.array([r['diverged'] for r in sel], float) > 0.0
+        sel = np.asarray(adaptation) == on
+        peak = np.asarray(peak_deviation, float)[sel]
+        rms = np.asarray(rms_error, float)[sel]
+        bad = np.asarray(diverged, float)[sel] > 0.0
+        n = peak.size
         peak = np.where(bad | ~np.isfinite(peak), np.inf, peak)
         rms = np.where(bad | ~np.isfinite(rms), np.inf, rms)
-        stats = {'runs': float(len(sel)),
-                 'success_rate': float(np.mean(peak <= tolerance)) if sel else float('nan'),
+        stats = {'runs': float(n),
+                 'success_rate': float(np.mean(peak <= tolerance)) if n else float('nan'),
                  'diverged': float(np.sum(bad))}
         for name, arr in (('peak_deviation', peak), ('rms_error', rms)):
             for q in (50, 95, 99):
-                stats[f'{name}_p{q}'] = float(np.percentile(arr, q)) if sel else float('nan')
-            stats[f'{name}_max'] = float(np.max(arr)) if sel else float('nan')
+                stats[f'{name}_p{q}'] = float(np.percentile(arr, q)) if n else float('nan')
+            stats[f'{name}_max'] = float(np.max(arr)) if n else float('nan')
         out['on' if on else 'off'] = stats
     return out
+
+
+def run_draws(spec: CampaignSpec, draw_ids: Sequence[int]) -> List[dict]:
+    """
+    Draw and run the given draws of a spec (in a worker): ``run_task``'s rows plus the values.
+
+    The draws are made here, not by the caller, so a campaign never holds more
+    draws than its tasks in flight.
+    """
+    draws, values = [], {}
+    for i in draw_ids:
+        data, vals, seed = draw_scenario(spec, int(i))
+        draws.append((int(i), seed, data))
+        values[int(i)] = vals
+    rows = run_task(draws, spec.metrics_start)
+    for r in rows:
+        r.update(values[r['id']])
+    return rows
+
+
+def spec_record(spec: CampaignSpec) -> Dict[str, Any]:
+    """Every setting of a spec that decides its table (JSON types), to compare on resume."""
+    return json.loads(json.dumps({
+        'base': spec.base, 'runs': spec.runs, 'seed': spec.seed, 'tolerance': spec.tolerance,
+        'metrics_start': spec.metrics_start,
+        'distributions': {d.key: {'kind': d.kind, 'params': list(d.params),
+                                  'min': d.lower, 'max': d.upper}
+                          for d in spec.distributions}}, default=str))
+
+
+def record_changes(old: Mapping[str, Any], new: Mapping[str, Any]) -> List[str]:
+    """List the settings that differ between two spec records ('key: old -> new', short)."""
+    changes = []
+    for key in sorted(set(old) | set(new)):
+        a, b = old.get(key), new.get(key)
+        if a != b:
+            if isinstance(a, dict) and isinstance(b, dict) and key != 'base':
+                changes += [f'{key}.{c}' for c in record_changes(a, b)]
+            elif key == 'base' or len(repr(a)) + len(repr(b)) > 60:
+                changes.append(f'{key} changed')
+            else:
+                changes.append(f'{key}: {a!r} -> {b!r}')
+    return changes
+
+
+def code_version() -> str:
+    """Digest of the ROS-free core's sources: what computes a campaign's numbers."""
+    digest = hashlib.sha256()
+    for path in sorted(Path(__file__).resolve().parent.glob('*.py')):
+        digest.update(path.name.encode() + b'\0' + path.read_bytes())
+    return digest.hexdigest()[:16]

@@ -41,7 +41,7 @@ class StateFilterParams:
                                        'simulated (0: a perfect accelerometer)', minimum=0.0,
                                        maximum=10.0)
     seed: int = option(0, '-', 'seed of the accelerometer noise', minimum=0,
-                    maximum=2 ** 31 - 1, integer=True)
+                       maximum=2 ** 31 - 1, integer=True)
 
 
 def kalman_gain(params: StateFilterParams, dt: float) -> np.ndarray:

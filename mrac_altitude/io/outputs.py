@@ -8,17 +8,24 @@ The one rule for output paths: no command destroys a file it did not create.
   replaced or removed.
 * An output **file** (simulate --csv, --plot) must not exist, unless the user
   says ``--force``; a directory or a path under a file is always refused.
-* The recorder refuses any existing bag path (rosbag2's own rule).
+* The recorder records into a new path or an empty directory; anything else
+  is refused (rosbag2's own rule, and this one).
 
 Check first (``check_output_dir``, ``check_output_file``), write only after
-every other check of the command has passed.
+every other check of the command has passed.  A command's output appears
+whole or not at all: ``StagedOutput`` builds a directory in a hidden sibling
+(``.NAME.partial-XXXX``) and moves it into place only when complete, and
+``staged_file`` does the same for one file; after a failure the sibling is
+removed (after a SIGKILL it is left, hidden, for the user to delete).
 """
 
+import contextlib
 import json
 import os
 from pathlib import Path
 import shutil
-from typing import Iterable, List
+import tempfile
+from typing import Iterable, Iterator, List, Optional
 
 MARKER = '.mrac_altitude-output.json'
 """Marker file of an output directory: the entries this package wrote there."""
@@ -128,3 +135,116 @@ def check_output_file(path: Path, force: bool = False) -> None:
             raise OutputError(f'{path}: not writable')
         return
     _writable_parent(path)
+
+
+def _stage_root(target: Path) -> Path:
+    target.parent.mkdir(parents=True, exist_ok=True)
+    return Path(tempfile.mkdtemp(prefix=f'.{target.name}.partial-', dir=target.parent))
+
+
+class StagedOutput:
+    """
+    An output directory built beside its target and moved into place when complete.
+
+    ``target`` is checked (``check_output_dir``) at construction.  ``path``
+    gives the staged directory (created, with its marker) and ``claim`` lists
+    entries in it; ``bag_path`` instead gives a not yet existing path named
+    like the target (a bag writer creates it; its files are named after it).
+    ``commit`` moves the result into ``target``: whole when the target does
+    not exist or ``clean`` is set (the earlier output, only ours, is removed),
+    else entry by entry over the target's own entries.  Used as a context
+    manager, anything not committed is removed on exit.
+    """
+
+    def __init__(self, target: Path, clean: bool = False) -> None:
+        """Check the target; nothing is written yet."""
+        self.target = Path(target)
+        self.clean = clean
+        check_output_dir(self.target)
+        self._root: Optional[Path] = None
+
+    def _new(self) -> Path:
+        if self._root is None:
+            self._root = _stage_root(self.target)
+        return self._root / self.target.name
+
+    def bag_path(self) -> Path:
+        """Not yet existing staged path for a writer that creates its own folder."""
+        return self._new()
+
+    @property
+    def path(self) -> Path:
+        """Return the staged output directory (created with an empty marker on first use)."""
+        staged = self._new()
+        if not staged.exists():
+            staged.mkdir()
+            _write_marker(staged, [])
+        return staged
+
+    def claim(self, *names: str) -> List[Path]:
+        """List entries in the staged directory's marker; their staged paths."""
+        return claim(self.path, *names)
+
+    def mark_all(self) -> None:
+        """List every entry of the staged directory in its marker (a finished bag)."""
+        staged = self._new()
+        _write_marker(staged, [p.name for p in staged.iterdir() if p.name != MARKER])
+
+    def commit(self) -> Path:
+        """Move the staged output into the target (checked again first); returns target."""
+        staged = self._new()
+        if not (staged / MARKER).exists():
+            self.mark_all()
+        check_output_dir(self.target)
+        target = self.target
+        if target.exists() and not any(target.iterdir()):
+            target.rmdir()
+        if not target.exists():
+            os.rename(staged, target)
+        elif self.clean:
+            old = self._root / '.replaced'
+            os.rename(target, old)
+            os.rename(staged, target)
+        else:
+            entries = _listed(staged)
+            _write_marker(target, _listed(target) + entries)
+            for name in entries:
+                dst = target / name
+                if dst.is_dir() and not dst.is_symlink():
+                    os.rename(dst, self._root / f'.replaced-{name}')
+                os.replace(staged / name, dst)
+        self.discard()
+        return target
+
+    def discard(self) -> None:
+        """Remove the staging directory and everything in it (idempotent)."""
+        if self._root is not None:
+            shutil.rmtree(self._root, ignore_errors=True)
+            self._root = None
+
+    def __enter__(self) -> 'StagedOutput':
+        """Return self."""
+        return self
+
+    def __exit__(self, *exc) -> None:
+        """Remove whatever was not committed."""
+        self.discard()
+
+
+@contextlib.contextmanager
+def staged_file(path: Path) -> Iterator[Path]:
+    """Yield a hidden sibling path to write; it replaces ``path`` only if the block succeeds."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f'.{path.stem}.partial-', suffix=path.suffix,
+                               dir=path.parent)
+    os.close(fd)
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(tmp, 0o666 & ~umask)       # as open() would make it, not mkstemp's 0600
+    try:
+        yield Path(tmp)
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)

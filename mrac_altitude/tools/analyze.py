@@ -26,7 +26,7 @@ from typing import Dict, List, Optional, Sequence, Tuple
 from ..core.analysis import analyse_flight
 from ..io.bags import BagError, BagNeedsRecovery, load_flight
 from ..io.csvlog import CsvFormatError, read_csv
-from ..io.outputs import check_output_dir, claim, open_output_dir, OutputError
+from ..io.outputs import OutputError, StagedOutput
 from ..io.recovery import recover_bag, RecoveryError
 from ..ros.topics import SETPOINT, THRUST_BASELINE
 
@@ -183,12 +183,12 @@ def _labels(inputs: Sequence[Path], given: Optional[Sequence[str]]) -> List[str]
     return [n if names.count(n) == 1 else f'{n} [{i + 1}]' for i, n in enumerate(names)]
 
 
-def _write_outputs(ns, labels, kinds, flights, results, header, rows) -> list:
-    """Write metrics.json, report.md and the figures into the checked --out; figure paths."""
+def _write_outputs(ns, stage, labels, kinds, flights, results, header, rows) -> list:
+    """Write metrics.json, report.md and the figures into the staged --out; figure paths."""
     from . import plots
-    out = open_output_dir(ns.out)
-    claim(out, 'metrics.json', 'report.md', 'overview.png',
-          *(f'fig_{name}.png' for name in plots.PANELS))
+    out = stage.path
+    stage.claim('metrics.json', 'report.md', 'overview.png',
+                *(f'fig_{name}.png' for name in plots.PANELS))
     figures = plots.thesis_figures(flights, out)
     figures.append(plots.overview_figure(flights, out / 'overview.png'))
     doc = {
@@ -222,10 +222,14 @@ def main(args: Optional[List[str]] = None) -> int:
               'each flight needs its own label', file=sys.stderr)
         return 2
     try:
-        check_output_dir(ns.out)
+        with StagedOutput(ns.out) as stage:     # the io/outputs.py rule; whole or nothing
+            return _analyze(ns, stage, labels)
     except OutputError as exc:
         print(f'analyze: error: --out {exc}', file=sys.stderr)
         return 2
+
+
+def _analyze(ns, stage: StagedOutput, labels: List[str]) -> int:
     flights = {}
     kinds = {}
     errors = []
@@ -237,8 +241,8 @@ def main(args: Optional[List[str]] = None) -> int:
                 errors.append(str(exc))
                 continue
             try:
-                claim(open_output_dir(ns.out), 'recovered')     # ours: io/outputs.py rule
-                kinds[label], flights[label] = load_recovered(path, ns.out / 'recovered')
+                recovered, = stage.claim('recovered')
+                kinds[label], flights[label] = load_recovered(path, recovered)
             except (BagError, RecoveryError, OSError) as exc2:
                 errors.append(f'{path}: recovery failed: {exc2}')
         except (BagError, CsvFormatError) as exc:
@@ -254,7 +258,8 @@ def main(args: Optional[List[str]] = None) -> int:
     print(format_text(header, rows))
 
     try:
-        figures = _write_outputs(ns, labels, kinds, flights, results, header, rows)
+        figures = _write_outputs(ns, stage, labels, kinds, flights, results, header, rows)
+        stage.commit()
     except OutputError as exc:
         print(f'analyze: error: --out {exc}', file=sys.stderr)
         return 2

@@ -23,21 +23,37 @@ A bad spec exits with code 2 and names the key; also ``python -m mrac_altitude.c
 
 import argparse
 import csv
+import io
+import itertools
 import json
 import math
 import os
 from pathlib import Path
+import re
+import socket
 import sys
 import time
-from typing import Dict, List, Optional, Sequence, Tuple
+from typing import Iterator, List, Optional, Sequence
 
+import numpy as np
 import yaml
 
 from ..core.batch import METRICS
-from ..core.campaign import (CampaignSpec, CampaignSpecError, draw_scenario, load_spec,
-                             run_task, summarise)
+from ..core.campaign import (CampaignSpec, CampaignSpecError, code_version, draw_scenario,
+                             load_spec, record_changes, run_draws, spec_record,
+                             summarise_arrays)
+from ..io.bag_writer import write_atomically
+from ..io.outputs import (check_output_dir, claim, open_output_dir, OutputError, staged_file,
+                          StagedOutput)
 
 WORST_COUNT = 5
+SCHEDULER_TIMEOUT_S = 5.0
+"""How long --scheduler may take to answer before the campaign gives up (s)."""
+IN_FLIGHT_PER_WORKER = 2
+"""Tasks submitted per worker at a time: the draws a campaign holds are this x batch_size."""
+SCATTER_POINTS = 20_000
+"""Most points per series of a figure."""
+MAX_WORKERS = 1024
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -64,27 +80,89 @@ def _format(value) -> str:
     return str(value)
 
 
-def read_rows(path: Path, spec: CampaignSpec) -> List[dict]:
-    """Complete rows of an existing runs.csv (a line cut by a kill is skipped)."""
-    if not path.exists():
-        return []
-    cols = columns(spec)
-    rows = []
-    with path.open(newline='', encoding='utf-8') as fh:
-        for rec in csv.DictReader(fh):
-            if None in rec or any(rec.get(c) in (None, '') for c in cols):
-                continue
+class Table:
+    """
+    The complete rows of a runs.csv, as columns (numpy arrays) and line offsets.
+
+    Holds about 40 bytes per run plus 8 per sampled key, never the rows
+    themselves; a line cut by a kill, a foreign line or a draw at or beyond
+    ``spec.runs`` is skipped.
+    """
+
+    def __init__(self, path: Path, spec: CampaignSpec) -> None:
+        """Read ``path`` (missing: empty); CampaignSpecError if it is not our table."""
+        cols = columns(spec)
+        text = io.StringIO()
+        csv.writer(text, lineterminator='\n').writerow(cols)
+        self.header = text.getvalue()
+        """The header line, as csv writes it (with its newline)."""
+        ids, adapt, offsets, seeds = [], [], [], []
+        metrics = {m: [] for m in METRICS}
+        values = {d.key: [] for d in spec.distributions}
+        self.skipped = 0
+        if path.exists():
             try:
-                row = {'id': int(rec['id']), 'seed': int(rec['seed']),
-                       'adaptation': int(rec['adaptation'])}
-                for m in METRICS + ('success',):
-                    row[m] = float(rec[m])
-            except ValueError:
-                continue
-            for d in spec.distributions:
-                row[d.key] = _parse_value(rec[d.key])
-            rows.append(row)
-    return rows
+                self._read(path, spec, cols, ids, adapt, offsets, seeds, metrics, values)
+            except UnicodeDecodeError as exc:
+                raise CampaignSpecError(f'{path}: not UTF-8 text (byte {exc.start}); not a '
+                                        'table of this tool') from None
+        self.ids = np.array(ids, np.int64)
+        self.adaptation = np.array(adapt, np.int8)
+        self.offsets = np.array(offsets, np.int64)
+        self.seeds = seeds
+        self.metrics = {m: np.array(v, float) for m, v in metrics.items()}
+        self.values = values
+
+    def _read(self, path, spec, cols, ids, adapt, offsets, seeds, metrics, values) -> None:
+        with path.open('rb') as fh:
+            head = fh.readline().decode('utf-8')
+            if next(csv.reader([head]), []) != cols:
+                raise CampaignSpecError(f'{path}: its header is not the columns of this spec; '
+                                        'not a table of this campaign')
+            seen = set()
+            while True:
+                offset = fh.tell()
+                line = fh.readline()
+                if not line:
+                    break
+                rec = next(csv.reader([line.decode('utf-8')]), [])
+                row = self._parse(rec, cols, spec)
+                if row is None or not line.endswith(b'\n') or (row[0], row[1]) in seen:
+                    self.skipped += 1
+                    continue
+                seen.add((row[0], row[1]))
+                ids.append(row[0])
+                adapt.append(row[1])
+                seeds.append(row[2])
+                offsets.append(offset)
+                for m, v in zip(METRICS, row[3]):
+                    metrics[m].append(v)
+                for d, v in zip(spec.distributions, row[4]):
+                    values[d.key].append(v)
+
+    @staticmethod
+    def _parse(rec, cols, spec):
+        if len(rec) != len(cols):
+            return None
+        rec = dict(zip(cols, rec))
+        try:
+            draw, on, seed = int(rec['id']), int(rec['adaptation']), int(rec['seed'])
+            ms = [float(rec[m]) for m in METRICS]
+        except ValueError:
+            return None
+        if not 0 <= draw < spec.runs or on not in (0, 1):
+            return None
+        return draw, on, seed, ms, [_parse_value(rec[d.key]) for d in spec.distributions]
+
+    def complete(self, runs: int) -> np.ndarray:
+        """Boolean per draw id: both runs (on and off) are in the table."""
+        count = np.zeros(runs, np.int8)
+        np.add.at(count, self.ids, 1)
+        return count == 2
+
+    def __len__(self) -> int:
+        """Return the number of rows."""
+        return int(self.ids.size)
 
 
 def _parse_value(text: str):
@@ -92,6 +170,21 @@ def _parse_value(text: str):
         return float(text)
     except ValueError:
         return text
+
+
+def read_rows(path: Path, spec: CampaignSpec) -> List[dict]:
+    """Complete rows of an existing runs.csv as dicts (a line cut by a kill is skipped)."""
+    table = Table(path, spec)
+    rows = []
+    for k in range(len(table)):
+        row = {'id': int(table.ids[k]), 'seed': table.seeds[k],
+               'adaptation': int(table.adaptation[k])}
+        row.update({m: float(table.metrics[m][k]) for m in METRICS})
+        row.update({key: v[k] for key, v in table.values.items()})
+        row['success'] = float(table.metrics['diverged'][k] == 0.0
+                               and table.metrics['peak_deviation'][k] <= spec.tolerance)
+        rows.append(row)
+    return rows
 
 
 def append_rows(path: Path, spec: CampaignSpec, rows: Sequence[dict]) -> None:
@@ -114,101 +207,187 @@ def append_rows(path: Path, spec: CampaignSpec, rows: Sequence[dict]) -> None:
         os.fsync(fh.fileno())
 
 
-def write_sorted(path: Path, spec: CampaignSpec, rows: Sequence[dict]) -> None:
-    """Rewrite runs.csv sorted by (id, adaptation on first)."""
-    tmp = path.with_suffix('.csv.tmp')
-    if tmp.exists():
-        tmp.unlink()
-    append_rows(tmp, spec, sorted(rows, key=lambda r: (r['id'], -r['adaptation'])))
-    tmp.replace(path)
+def rewrite_table(path: Path, table: Table, keep: np.ndarray) -> None:
+    """Rewrite runs.csv with the rows ``keep`` selects, sorted by (id, adaptation on first)."""
+    order = np.lexsort((-table.adaptation.astype(int), table.ids))
+    order = order[keep[order]]
+    with staged_file(path) as tmp:
+        with path.open('rb') as src, tmp.open('wb') as dst:
+            dst.write(table.header.encode())
+            for k in order:
+                src.seek(int(table.offsets[k]))
+                dst.write(src.readline())
+            dst.flush()
+            os.fsync(dst.fileno())
 
 
 def _make_client(ns: argparse.Namespace):
     from distributed import Client, LocalCluster
     if ns.scheduler:
-        return Client(ns.scheduler, timeout=60), None
+        _probe(ns.scheduler)
+        try:
+            return Client(ns.scheduler, timeout=SCHEDULER_TIMEOUT_S), None
+        except (OSError, TimeoutError) as exc:
+            raise CampaignRunError(f'--scheduler {ns.scheduler}: no Dask scheduler answered '
+                                   f'within {SCHEDULER_TIMEOUT_S:g} s ({type(exc).__name__})')
+        except (ValueError, TypeError) as exc:
+            raise CampaignRunError(f'--scheduler {ns.scheduler!r}: not a scheduler address '
+                                   f'(tcp://HOST:PORT): {str(exc).splitlines()[0]}', 2)
+        except Exception as exc:  # noqa: B902 - whatever answers there, it is not dask
+            text = (str(exc).splitlines() or [''])[0][:100]
+            raise CampaignRunError(f'--scheduler {ns.scheduler}: what answers there is not '
+                                   f'a Dask scheduler ({type(exc).__name__}: {text})')
     workers = ns.workers or os.cpu_count() or 1
     cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
                            dashboard_address=None, host='127.0.0.1')
     return Client(cluster), cluster
 
 
-def _tasks(spec: CampaignSpec, todo: Sequence[Tuple[int, int, dict]],
-           workers: int) -> List[list]:
-    """Split the draws into tasks of at most batch_size (and at least one per worker)."""
-    size = max(1, min(spec.batch_size, math.ceil(len(todo) / max(1, workers))))
-    return [list(todo[i:i + size]) for i in range(0, len(todo), size)]
+def _probe(address: str) -> None:
+    """Fail fast (CampaignRunError) when nothing listens at a tcp:// scheduler address."""
+    match = re.fullmatch(r'tcp://\[?([^\]\s/]+?)\]?:(\d{1,5})/?', address.strip())
+    if match is None:
+        return              # another protocol or spelling: distributed judges it
+    try:
+        socket.create_connection((match.group(1), int(match.group(2))),
+                                 timeout=SCHEDULER_TIMEOUT_S).close()
+    except (OSError, ValueError, OverflowError) as exc:
+        raise CampaignRunError(f'--scheduler {address}: no Dask scheduler there '
+                               f'({getattr(exc, "strerror", None) or exc})') from None
 
 
-def run_campaign(spec: CampaignSpec, out: Path, ns: argparse.Namespace) -> List[dict]:
-    """Run every missing draw and return all rows (resumed ones included)."""
-    out.mkdir(parents=True, exist_ok=True)
-    marker = out / 'campaign.json'
-    if marker.exists():
-        old = json.loads(marker.read_text(encoding='utf-8'))
-        if old.get('digest') != spec.digest:
-            raise CampaignSpecError(f'--out {out} holds another campaign (digest '
-                                    f'{old.get("digest")}, this spec {spec.digest}); '
-                                    'use a new directory')
-    marker.write_text(json.dumps({'digest': spec.digest, 'runs': spec.runs}), encoding='utf-8')
-    table = out / 'runs.csv'
-    rows = read_rows(table, spec)
-    done: Dict[Tuple[int, int], int] = {}
-    for r in rows:
-        done[(r['id'], r['seed'])] = done.get((r['id'], r['seed']), 0) + 1
-    todo, values = [], {}
-    for i in range(spec.runs):
-        data, vals, seed = draw_scenario(spec, i)
-        values[i] = vals
-        if done.get((i, seed), 0) < 2:
-            todo.append((i, seed, data))
-    keep = {(i, s) for i, s, _ in todo}
-    rows = [r for r in rows if (r['id'], r['seed']) not in keep]
-    if rows and todo:
-        write_sorted(table, spec, rows)          # drop half-done draws before appending
-    if todo:
-        _execute(spec, table, todo, values, rows, ns)
-    write_sorted(table, spec, rows)
-    return rows
+class CampaignRunError(Exception):
+    """A campaign that cannot run (no scheduler, bad --out): one line and an exit code."""
+
+    def __init__(self, message: str, code: int = 1) -> None:
+        """Keep the message and the exit code."""
+        super().__init__(message)
+        self.code = code
 
 
-def _execute(spec, table, todo, values, rows, ns) -> None:
+def _task_ids(todo: np.ndarray, size: int) -> Iterator[np.ndarray]:
+    """Yield the draw ids to run, in tasks of ``size`` (made as they are needed)."""
+    for i in range(0, todo.size, size):
+        yield todo[i:i + size]
+
+
+def check_campaign(spec: CampaignSpec, out: Path) -> dict:
+    """
+    Check --out (the io/outputs.py rule) and, on resume, that it holds this campaign.
+
+    Refuses (CampaignRunError, code 2) a directory with foreign files, an
+    unreadable campaign.json, or one written for another spec, seed or code
+    version, saying what changed.  Writes nothing; returns campaign.json's record.
+    """
+    try:
+        check_output_dir(out)
+    except OutputError as exc:
+        raise CampaignRunError(f'--out {exc}', 2) from None
+    record = {'format': 'mrac_altitude/campaign', 'version': 2, 'digest': spec.digest,
+              'code': code_version(), 'spec': spec_record(spec)}
+    state = out / 'campaign.json'
+    if state.exists():
+        try:
+            old = json.loads(state.read_text(encoding='utf-8'))
+            if not isinstance(old, dict):
+                raise ValueError('not a JSON object')
+        except (OSError, ValueError) as exc:       # UnicodeDecodeError is a ValueError
+            raise CampaignRunError(f'--out {out}: its campaign.json is unreadable '
+                                   f'({str(exc).splitlines()[0][:80]}); use a new directory',
+                                   2) from None
+        changes = []
+        if old.get('spec') != record['spec']:
+            changes = (record_changes(old['spec'], record['spec'])
+                       if isinstance(old.get('spec'), dict) else ['spec'])
+        if old.get('code') != record['code']:
+            changes.append(f'code version {old.get("code")} -> {record["code"]}')
+        if changes:
+            raise CampaignRunError(
+                f'--out {out} holds a campaign that differs from this one '
+                f'({"; ".join(changes)}); its runs cannot be mixed with these: use a new '
+                'directory, or the same spec and code', 2)
+    return record
+
+
+def open_campaign(out: Path, record: dict) -> None:
+    """Create (or reuse) the checked --out with its marker and campaign.json."""
+    state = out / 'campaign.json'
+    try:
+        open_output_dir(out)
+        claim(out, 'campaign.json', 'runs.csv')
+        write_atomically(state, json.dumps(record, sort_keys=True) + '\n')
+    except OSError as exc:
+        raise CampaignRunError(f'cannot write {out}: {exc.strerror or exc}') from None
+
+
+def run_campaign(spec: CampaignSpec, out: Path, ns: argparse.Namespace) -> Table:
+    """Run every missing draw into out/runs.csv; returns the complete, sorted table."""
+    record = check_campaign(spec, out)
+    path = out / 'runs.csv'
+    table = Table(path, spec)
+    complete = table.complete(spec.runs)
+    if table.skipped or not np.all(complete[table.ids]):
+        # half-done draws and cut lines out before appending
+        rewrite_table(path, table, complete[table.ids])
+        table = Table(path, spec)
+    todo = np.nonzero(~complete)[0]
+    print(f'campaign: {spec.runs} draws, {int(complete.sum())} already in {path}, '
+          f'{todo.size} to run', file=sys.stderr, flush=True)
+    if todo.size:
+        client, cluster = _make_client(ns)      # before anything is written
+        try:
+            open_campaign(out, record)
+            _execute(spec, path, todo, int(2 * complete.sum()), ns, client)
+        finally:
+            client.close()
+            if cluster is not None:
+                cluster.close()
+        table = Table(path, spec)
+    else:
+        open_campaign(out, record)
+    rewrite_table(path, table, np.ones(len(table), bool))
+    return Table(path, spec)
+
+
+def _execute(spec: CampaignSpec, path: Path, todo: np.ndarray, done: int,
+             ns: argparse.Namespace, client) -> None:
     from distributed import as_completed
     from tqdm import tqdm
-    client, cluster = _make_client(ns)
-    try:
-        workers = max(1, len(client.scheduler_info().get('workers', {})) or (ns.workers or 1))
-        tasks = _tasks(spec, todo, workers)
-        futures = [client.submit(run_task, t, spec.metrics_start, pure=False) for t in tasks]
-        bar = tqdm(total=2 * spec.runs, initial=len(rows), unit='run', disable=ns.no_progress,
-                   dynamic_ncols=True, desc='campaign')
-        for fut in as_completed(futures):
-            new = fut.result()
-            for r in new:
-                r.update(values[r['id']])
-                r['success'] = float(r['diverged'] == 0.0
-                                     and r['peak_deviation'] <= spec.tolerance)
-            append_rows(table, spec, new)
-            rows.extend(new)
-            bar.update(len(new))
-        bar.close()
-    finally:
-        client.close()
-        if cluster is not None:
-            cluster.close()
+    workers = max(1, len(client.scheduler_info().get('workers', {})) or (ns.workers or 1))
+    size = max(1, min(spec.batch_size, math.ceil(todo.size / workers)))
+    tasks = _task_ids(todo, size)
+    spec_future = client.scatter(spec, broadcast=True)
+    pending = as_completed()
+    for ids in itertools.islice(tasks, IN_FLIGHT_PER_WORKER * workers):
+        pending.add(client.submit(run_draws, spec_future, ids, pure=False))
+    bar = tqdm(total=2 * spec.runs, initial=done, unit='run', disable=ns.no_progress,
+               dynamic_ncols=True, desc='campaign')
+    for fut in pending:
+        new = fut.result()
+        for ids in itertools.islice(tasks, 1):
+            pending.add(client.submit(run_draws, spec_future, ids, pure=False))
+        for r in new:
+            r['success'] = float(r['diverged'] == 0.0
+                                 and r['peak_deviation'] <= spec.tolerance)
+        append_rows(path, spec, new)
+        bar.update(len(new))
+    bar.close()
 
 
 def _mm(value: float) -> str:
     return 'inf' if not math.isfinite(value) else f'{1000.0 * value:.2f}'
 
 
-def write_summary(spec: CampaignSpec, rows: Sequence[dict], out: Path, wall: float,
+def write_summary(spec: CampaignSpec, table: Table, out: Path, wall: float,
                   spec_path: Path) -> str:
-    """Write summary.md and return its text."""
-    s = summarise(rows, spec.tolerance)
+    """Write summary.md into ``out`` (a staged directory) and return its text."""
+    m = table.metrics
+    s = summarise_arrays(table.adaptation, m['peak_deviation'], m['rms_error'],
+                         m['diverged'], spec.tolerance)
     lines = [f'# Campaign `{spec_path.name}`', '',
-             f'{spec.runs} draws x (adaptation on, off) = {len(rows)} runs, seed {spec.seed}, '
-             f'digest {spec.digest}; wall time of this invocation {wall:.1f} s.', '',
+             f'{spec.runs} draws x (adaptation on, off) = {len(table)} runs, seed {spec.seed}, '
+             f'digest {spec.digest}, code {code_version()}; wall time of this invocation '
+             f'{wall:.1f} s.', '',
              f'Metrics from t = {spec.metrics_start:g} s; success: no divergence and peak '
              f'deviation <= {1000 * spec.tolerance:g} mm.', '',
              '| | adaptation on | adaptation off |', '|---|---:|---:|',
@@ -229,98 +408,145 @@ def write_summary(spec: CampaignSpec, rows: Sequence[dict], out: Path, wall: flo
     return text
 
 
-def write_worst(spec: CampaignSpec, rows: Sequence[dict], out: Path) -> List[Path]:
+def _peaks(table: Table) -> np.ndarray:
+    """Peak deviation per run (m), inf for a diverged run."""
+    m = table.metrics
+    bad = (m['diverged'] > 0.0) | ~np.isfinite(m['peak_deviation'])
+    return np.where(bad, np.inf, m['peak_deviation'])
+
+
+def write_worst(spec: CampaignSpec, table: Table, out: Path) -> List[Path]:
     """Write the worst runs (adaptation on, by peak deviation) as scenario YAML files."""
     folder = out / 'worst'
     folder.mkdir(exist_ok=True)
-    for old in folder.glob('worst_*.yaml'):
-        old.unlink()
-    on = [r for r in rows if r['adaptation'] == 1]
-
-    def badness(r):
-        peak = r['peak_deviation']
-        return math.inf if r['diverged'] or not math.isfinite(peak) else peak
+    on = np.nonzero(table.adaptation == 1)[0]
+    peaks = _peaks(table)[on]
+    # worst first; ties (e.g. several diverged runs) by draw id
+    order = on[np.lexsort((table.ids[on], -peaks))][:WORST_COUNT]
     paths = []
-    for rank, r in enumerate(sorted(on, key=badness, reverse=True)[:WORST_COUNT], 1):
-        data, vals, seed = draw_scenario(spec, r['id'])
+    for rank, k in enumerate(order, 1):
+        draw = int(table.ids[k])
+        data, vals, seed = draw_scenario(spec, draw)
         data['adaptation'] = True
-        path = folder / f'worst_{rank}_id{r["id"]}.yaml'
-        header = (f'# campaign draw {r["id"]} (seed {seed}), adaptation on: peak deviation '
-                  f'{r["peak_deviation"]!r} m, RMS error {r["rms_error"]!r} m\n'
+        path = folder / f'worst_{rank}_id{draw}.yaml'
+        header = (f'# campaign draw {draw} (seed {seed}), adaptation on: peak deviation '
+                  f'{float(table.metrics["peak_deviation"][k])!r} m, RMS error '
+                  f'{float(table.metrics["rms_error"][k])!r} m\n'
                   f'# sampled: {json.dumps(vals)}\n')
         path.write_text(header + yaml.safe_dump(data, sort_keys=False), encoding='utf-8')
         paths.append(path)
     return paths
 
 
-def write_figures(spec: CampaignSpec, rows: Sequence[dict], out: Path) -> None:
+def _thin(index: np.ndarray) -> np.ndarray:
+    """At most SCATTER_POINTS evenly spread elements (a figure of millions shows no more)."""
+    step = max(1, math.ceil(index.size / SCATTER_POINTS))
+    return index[::step]
+
+
+def _log_axis(ax, axis: str, values: np.ndarray) -> None:
+    """Log scale when there is a finite positive value to show (else linear, labelled)."""
+    shown = values[np.isfinite(values) & (values > 0.0)]
+    if shown.size:
+        (ax.set_xscale if axis == 'x' else ax.set_yscale)('log')
+    else:
+        ax.text(0.5, 0.5, 'no finite peak deviation (every run diverged)',
+                transform=ax.transAxes, ha='center')
+
+
+def write_figures(spec: CampaignSpec, table: Table, out: Path) -> List[str]:
     """CDF of peak deviation on vs off, and scatter plots against the sampled values."""
     import matplotlib
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
-    import numpy as np
-    on = [r for r in rows if r['adaptation'] == 1]
-    off = [r for r in rows if r['adaptation'] == 0]
-
-    def peaks(sel):
-        return np.array([r['peak_deviation'] if not r['diverged'] else np.inf for r in sel])
+    peaks = 1000.0 * _peaks(table)
+    on = np.nonzero(table.adaptation == 1)[0]
+    off = np.nonzero(table.adaptation == 0)[0]
+    names = ['cdf_peak_deviation.png']
     fig, ax = plt.subplots(figsize=(6, 4))
     for sel, label in ((on, 'adaptation on'), (off, 'adaptation off')):
-        p = np.sort(1000.0 * peaks(sel))
-        ax.step(p, np.arange(1, p.size + 1) / max(1, p.size), where='post', label=label)
+        p = np.sort(peaks[sel])
+        share = np.arange(1, p.size + 1) / max(1, p.size)
+        keep = _thin(np.arange(p.size))
+        finite = np.isfinite(p[keep])
+        ax.step(p[keep][finite], share[keep][finite], where='post', label=label)
     ax.axvline(1000.0 * spec.tolerance, color='k', ls=':', label='tolerance')
-    ax.set_xscale('log')
+    _log_axis(ax, 'x', peaks)
     ax.set_xlabel('peak |altitude - setpoint| (mm)')
     ax.set_ylabel('share of runs')
     ax.grid(True, which='both', alpha=0.3)
     ax.legend()
     fig.tight_layout()
-    fig.savefig(out / 'cdf_peak_deviation.png', dpi=120)
+    fig.savefig(out / names[0], dpi=120)
     plt.close(fig)
     for d in spec.distributions:
         fig, ax = plt.subplots(figsize=(6, 4))
+        values = table.values[d.key]
+        cats = [str(c) for c in d.params] if d.kind == 'choice' else []
+        # a choice as runs.csv gives it back (3 is read as 3.0) -> its index
+        index = {_parse_value(_format(c)): i for i, c in enumerate(d.params)}
         for sel, label, mark in ((on, 'on', 'o'), (off, 'off', 'x')):
-            xs = [r[d.key] for r in sel]
+            sel = _thin(sel)
+            xs = [values[k] for k in sel]
             if d.kind == 'choice':
-                cats = [str(c) for c in d.params]
-                xs = [cats.index(str(x)) + (0.15 if label == 'off' else -0.15) for x in xs]
-            ax.scatter(xs, 1000.0 * peaks(sel), s=6, marker=mark, alpha=0.5,
-                       label=f'adaptation {label}')
+                xs = [index.get(x, np.nan) + (0.15 if label == 'off' else -0.15) for x in xs]
+            ys = peaks[sel]
+            finite = np.isfinite(ys)
+            ax.scatter(np.asarray(xs, float)[finite], ys[finite], s=6, marker=mark,
+                       alpha=0.5, label=f'adaptation {label}')
         if d.kind == 'choice':
             ax.set_xticks(range(len(d.params)))
-            ax.set_xticklabels([str(c) for c in d.params])
-        ax.set_yscale('log')
+            ax.set_xticklabels(cats)
+        _log_axis(ax, 'y', peaks)
         ax.set_xlabel(d.key)
         ax.set_ylabel('peak deviation (mm)')
         ax.grid(True, which='both', alpha=0.3)
         ax.legend()
         fig.tight_layout()
         safe = ''.join(c if c.isalnum() else '_' for c in d.key)
-        fig.savefig(out / f'scatter_{safe}.png', dpi=120)
+        names.append(f'scatter_{safe}.png')
+        fig.savefig(out / names[-1], dpi=120)
         plt.close(fig)
+    return names
+
+
+def write_results(spec: CampaignSpec, table: Table, out: Path, wall: float,
+                  spec_path: Path) -> str:
+    """summary.md, worst/ and the figures, staged and moved into ``out`` together."""
+    with StagedOutput(out) as stage:
+        staged = stage.path
+        text = write_summary(spec, table, staged, wall, spec_path)
+        write_worst(spec, table, staged)
+        names = write_figures(spec, table, staged)
+        stage.claim('summary.md', 'worst', *names)
+        stage.commit()
+    return text
 
 
 def main(args: Optional[List[str]] = None) -> int:
-    """Run a campaign; returns the exit code (2: bad spec)."""
+    """Run a campaign; returns the exit code (2: bad spec or --out, 1: could not run)."""
     ns = build_parser().parse_args(args)
-    if ns.workers is not None and ns.workers < 1:
-        print('campaign: error: --workers must be >= 1', file=sys.stderr)
-        return 2
-    try:
-        spec = load_spec(ns.spec)
-    except CampaignSpecError as exc:
-        print(f'campaign: error: {exc}', file=sys.stderr)
+    if ns.workers is not None and not 1 <= ns.workers <= MAX_WORKERS:
+        print(f'campaign: error: --workers must be within 1..{MAX_WORKERS}', file=sys.stderr)
         return 2
     t0 = time.perf_counter()
     try:
-        rows = run_campaign(spec, ns.out, ns)
+        spec = load_spec(ns.spec)
+        table = run_campaign(spec, ns.out, ns)
+        text = write_results(spec, table, ns.out, time.perf_counter() - t0, ns.spec)
     except CampaignSpecError as exc:
         print(f'campaign: error: {exc}', file=sys.stderr)
         return 2
-    wall = time.perf_counter() - t0
-    text = write_summary(spec, rows, ns.out, wall, ns.spec)
-    write_worst(spec, rows, ns.out)
-    write_figures(spec, rows, ns.out)
+    except CampaignRunError as exc:
+        print(f'campaign: error: {exc}', file=sys.stderr)
+        return exc.code
+    except OutputError as exc:
+        print(f'campaign: error: --out {exc}', file=sys.stderr)
+        return 2
+    except OSError as exc:
+        print(f'campaign: error: could not write {exc.filename or ns.out}: '
+              f'{exc.strerror or exc}', file=sys.stderr)
+        return 1
     print(text)
     return 0
 

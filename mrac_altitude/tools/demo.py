@@ -26,7 +26,7 @@ from typing import List, Optional
 from . import analyze, bringup
 from ..core.scenario import load_scenario, ScenarioError
 from ..io.bags import summarise
-from ..io.outputs import check_output_dir, claim, open_output_dir, OutputError
+from ..io.outputs import OutputError, StagedOutput
 from ..ros import topics
 from ..ros.paths import share_file
 
@@ -70,18 +70,33 @@ def main(args: Optional[List[str]] = None) -> int:
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     # Every check before anything is written: OUT must be new, empty or hold only
     # an earlier demo's output (its marker lists it); only that output is replaced.
+    # Everything is built beside OUT and moved into place only when complete.
     try:
         samples = load_scenario(ns.scenario).num_samples
-        check_output_dir(ns.out)
+        stage = StagedOutput(ns.out, clean=True)
     except (ScenarioError, OutputError) as exc:
         print(f'demo: error: {exc}', file=sys.stderr)
         return 2
-    if ns.out.exists() and any(ns.out.iterdir()):
-        print(f'demo: replacing the previous demo output in {ns.out}/', file=sys.stderr)
-    open_output_dir(ns.out, clean=True)
+    with stage:
+        code = _fly_and_analyze(ns, stage, samples)
+        if code == 0:
+            if ns.out.exists() and any(ns.out.iterdir()):
+                print(f'demo: replacing the previous demo output in {ns.out}/',
+                      file=sys.stderr)
+            try:
+                stage.commit()
+            except (OutputError, OSError) as exc:
+                print(f'demo: error: cannot move the output into {ns.out}: {exc}',
+                      file=sys.stderr)
+                return 1
+        return code
+
+
+def _fly_and_analyze(ns: argparse.Namespace, stage: StagedOutput, samples: int) -> int:
+    """Fly both flights into the staged output and analyse them there; the exit code."""
     bags = []
     for mode in ('off', 'on'):
-        bag, = claim(ns.out, f'bag_adaptation_{mode}')
+        bag, = stage.claim(f'bag_adaptation_{mode}')
         layout = 'separate processes' if ns.separate else 'composed'
         print(f'demo: flying {ns.scenario} with adaptation {mode} (lockstep, {layout}, '
               f'recording {bag})', file=sys.stderr, flush=True)
@@ -100,8 +115,15 @@ def main(args: Optional[List[str]] = None) -> int:
                   f'({missing}; {samples} samples flown); not analysing it', file=sys.stderr)
             return 1
         bags.append(str(bag))
-    return analyze.main(bags + ['--out', str(ns.out), '--labels', 'adaptation off',
-                                'adaptation on'])
+    # Analysed in place, the bags named relative to the output (it moves after this).
+    cwd = os.getcwd()
+    os.chdir(stage.path)
+    try:
+        return analyze.main([Path(b).name for b in bags]
+                            + ['--out', str(stage.path), '--labels', 'adaptation off',
+                               'adaptation on'])
+    finally:
+        os.chdir(cwd)
 
 
 if __name__ == '__main__':

@@ -7,11 +7,13 @@ Rebuild a readable bag from one whose recording was never closed.
 MCAP: the summary and indexes are rebuilt from the chunks that are intact
 (the last, incomplete chunk is what a crash loses).  SQLite3: metadata.yaml is
 rebuilt from the database, as ``ros2 bag reindex`` does, on a copy.  The
-original files are never modified: the new bag goes to DIR (which must not
-exist), by default BAG_recovered beside BAG.  Prints how many messages were
-kept, per topic, and the time range.  Exit code 0 when recovered (or nothing
-to recover), 2 when BAG is no bag or holds nothing readable, 1 when the output
-cannot be written.
+original files are never modified: the new bag goes to DIR (new, empty or an
+earlier recovered bag; built beside it and moved there when complete), by
+default BAG_recovered beside BAG.  A damaged chunk (a bad length or CRC) is
+skipped and the scan goes on at the next intact one.  Prints how many
+messages were kept and lost, per topic, and the time range.  Exit code 0 when
+recovered (or nothing to recover), 2 when BAG is no bag (with or without
+--force) or holds nothing readable, 1 when the output cannot be written.
 """
 
 import argparse
@@ -19,7 +21,7 @@ from pathlib import Path
 import sys
 from typing import List, Optional
 
-from ..io.recovery import needs_recovery, recover_bag, RecoveryError
+from ..io.recovery import check_source, needs_recovery, recover_bag, RecoveryError
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -37,8 +39,13 @@ def build_parser() -> argparse.ArgumentParser:
 def main(args: Optional[List[str]] = None) -> int:
     """Run recover; returns the exit code."""
     ns = build_parser().parse_args(args)
+    try:
+        check_source(ns.bag)            # not a bag at all: exit 2, with or without --force
+    except RecoveryError as exc:
+        print(f'recover: error: {exc}', file=sys.stderr)
+        return exc.code
     reason = needs_recovery(ns.bag)
-    if ns.bag.exists() and reason is None and not ns.force:
+    if reason is None and not ns.force:
         print(f'recover: {ns.bag} was closed cleanly; nothing to recover '
               '(--force rebuilds it anyway)')
         return 0

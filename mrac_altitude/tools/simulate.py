@@ -24,7 +24,7 @@ from ..core.margins import robust_report
 from ..core.scenario import load_scenario, ScenarioError
 from ..core.simulation import LoopConfig, simulate
 from ..io.csvlog import write_csv
-from ..io.outputs import check_output_file, OutputError
+from ..io.outputs import check_output_file, OutputError, staged_file
 
 MAX_SAMPLES = 2_000_000
 """Most samples one run holds in memory (about 0.5 kB each with the CSV columns)."""
@@ -96,11 +96,13 @@ def main(args: Optional[List[str]] = None) -> int:
     cols = simulation_to_enu(result)
     label = 'adaptation on' if result.adaptation_enabled.any() else 'adaptation off'
     try:
-        write_csv(cols, ns.csv)
+        # Each file appears whole or not at all (written beside it, then renamed).
+        with staged_file(ns.csv) as tmp:
+            write_csv(cols, tmp)
         if ns.plot:
             from .plots import overview_figure
-            ns.plot.parent.mkdir(parents=True, exist_ok=True)
-            overview_figure({label: cols}, ns.plot)
+            with staged_file(ns.plot) as tmp:
+                overview_figure({label: cols}, tmp)
     except OSError as exc:
         return _error(f'could not write {exc.filename or ns.csv}: {exc.strerror or exc}', 1)
     print(f'wrote {ns.csv} ({len(result.t)} samples at {scenario.rate_hz:g} Hz)')

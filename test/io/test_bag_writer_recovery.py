@@ -140,8 +140,10 @@ def test_a_crashed_bag_is_flagged_and_recovers_every_synced_message(tmp_path, st
     assert 'recovered' in report.text() and '/state' in report.text()
     meta = yaml.safe_load((report.output / 'metadata.yaml').read_text())
     assert meta['rosbag2_bagfile_information']['message_count'] == report.messages
-    with pytest.raises(RecoveryError, match='exists'):
+    (report.output / 'notes.txt').write_text('mine')     # no longer only our output
+    with pytest.raises(RecoveryError, match='notes.txt'):
         recover_bag(crashed, report.output)
+    assert (report.output / 'notes.txt').read_text() == 'mine'
 
 
 def test_mcap_truncated_anywhere_keeps_the_complete_chunks(tmp_path):
@@ -169,7 +171,9 @@ def test_recover_command_exit_codes(tmp_path, capsys):
     assert recover.main([str(crashed), '--out', str(tmp_path / 'fixed')]) == 0
     out = capsys.readouterr().out
     assert 'recovered 200 messages' in out and 'fixed' in out
-    assert recover.main([str(crashed), '--out', str(tmp_path / 'fixed')]) == 2
+    (tmp_path / 'fixed' / 'notes.txt').write_text('mine')
+    assert recover.main([str(crashed), '--out', str(tmp_path / 'fixed')]) == 1
+    assert 'notes.txt' in capsys.readouterr().err
     assert recover.main([str(tmp_path / 'nothing')]) == 2
     blocker = tmp_path / 'file'
     blocker.write_text('x')
