@@ -189,10 +189,24 @@ def test_existing_output_is_never_overwritten(procs, domain, tmp_path):
     out.mkdir()
     (out / 'keep.txt').write_text('precious')
     rec = start_recorder(procs, domain, tmp_path, '-p', f'output:={out}')
-    assert rec.wait(15.0) != 0
-    assert 'exists already' in (tmp_path / 'recorder0.log').read_text()
+    assert rec.wait(15.0) == 2
+    log = (tmp_path / 'recorder0.log').read_text()
+    assert 'exists already' in log and 'Traceback' not in log
     assert sorted(p.name for p in out.iterdir()) == ['keep.txt']
     assert (out / 'keep.txt').read_text() == 'precious'
     rec2 = start_recorder(procs, domain, tmp_path, '-p', f'output:={tmp_path / "x"}',
                           '-p', 'storage:=rosbag1')
     assert rec2.wait(15.0) != 0 and not (tmp_path / 'x').exists()
+
+
+def test_an_empty_output_directory_is_recorded_into(procs, domain, tmp_path):
+    out = tmp_path / 'empty'
+    out.mkdir()
+    rec = start_recorder(procs, domain, tmp_path, '-p', f'output:={out}')
+    deadline = time.monotonic() + 30.0
+    while time.monotonic() < deadline and not (out / 'metadata.yaml').exists():
+        assert rec.poll() is None, (tmp_path / 'recorder0.log').read_text()
+        time.sleep(0.05)
+    rec.send_signal(signal.SIGTERM)
+    assert rec.wait(10.0) == 0
+    assert (out / 'metadata.yaml').exists() and list(out.glob('*.mcap'))

@@ -6,6 +6,10 @@ The file holds ``{"format": "mrac_altitude/weights", "version": 1,
 (weights of the NED regressor, as on ``augmenter/weights``).  It is written to
 a temporary file in the same folder and moved over the old one with
 ``os.replace``, so a crash mid-write leaves the previous file whole.
+
+A path that holds anything but a readable weights file (a text file, another
+JSON, /etc/passwd) is never written over unless the caller says
+``overwrite``; a directory or other non-regular file never.
 """
 
 import json
@@ -20,18 +24,43 @@ from ..core.design import REGRESSOR_LABELS
 
 FORMAT = 'mrac_altitude/weights'
 VERSION = 1
+MAX_BYTES = 65536
+"""Largest file read as a weights file."""
 
 
 class WeightsFileError(ValueError):
     """A weights file that cannot be used; the text says why."""
 
 
-def save_weights(path: Path, weights: Sequence[float], stamp_ns: int) -> Path:
-    """Write What (5 finite values) and the stamp of its sample atomically to ``path``."""
+def foreign_file(path: Path) -> str:
+    """Say why ``path`` holds something other than our weights ('' if new or ours)."""
+    path = Path(path)
+    if not path.exists() and not path.is_symlink():
+        return ''
+    if not path.is_file():
+        return f'{path} is not a regular file'
+    try:
+        load_weights(path)
+    except WeightsFileError as exc:
+        return str(exc)
+    return ''
+
+
+def save_weights(path: Path, weights: Sequence[float], stamp_ns: int,
+                 overwrite: bool = False) -> Path:
+    """
+    Write What (5 finite values) and the stamp of its sample atomically to ``path``.
+
+    Refuses (WeightsFileError) to replace a file that is not a readable
+    weights file unless ``overwrite``, and anything but a regular file always.
+    """
     values = [float(w) for w in weights]
     if len(values) != len(REGRESSOR_LABELS) or not all(np.isfinite(values)):
         raise WeightsFileError(f'refusing to save weights {values!r}: need 5 finite values')
     path = Path(path)
+    foreign = foreign_file(path)
+    if foreign and (not overwrite or not path.is_file() or path.is_symlink()):
+        raise WeightsFileError(f'{foreign}; not replacing it')
     path.parent.mkdir(parents=True, exist_ok=True)
     text = json.dumps({'format': FORMAT, 'version': VERSION,
                        'labels': list(REGRESSOR_LABELS), 'weights': values,
@@ -56,7 +85,13 @@ def load_weights(path: Path) -> Tuple[np.ndarray, int]:
     """Read (What, stamp_ns) from ``path``; WeightsFileError naming what is wrong."""
     path = Path(path)
     try:
-        data = json.loads(path.read_text())
+        if not path.is_file():
+            raise WeightsFileError(f'{path} is not a regular file' if path.exists()
+                                   else f'cannot read {path}: no such file')
+        if path.stat().st_size > MAX_BYTES:
+            raise WeightsFileError(f'{path} is not a weights file ({path.stat().st_size} '
+                                   f'bytes; one is about 200)')
+        data = json.loads(path.read_text(encoding='utf-8'))
     except OSError as exc:
         raise WeightsFileError(f'cannot read {path}: {exc.strerror or exc}')
     except (ValueError, UnicodeDecodeError) as exc:

@@ -23,7 +23,9 @@ once.  A core fault switches adaptation off
 (the parameter too) and raises an ERROR diagnostic.  With ``weights_file`` the
 weights are saved periodically and a restart warm-starts from them (or from
 ``augmenter/weights`` of another publisher within ``warm_start_wait``) and
-fades back in.
+fades back in.  A weights_file that exists but does not load as weights is
+left untouched and nothing is saved (the log says so), unless
+``weights_overwrite`` is true.
 """
 
 from concurrent.futures import ProcessPoolExecutor
@@ -133,6 +135,8 @@ class AugmenterNode(Node):
 
         self.health = Health(self.get_fully_qualified_name(), 'mrac_altitude/augmenter')
         p = self.get_parameter
+        self.weights_save_refused = ''
+        """Why weights_file is not saved to (it holds something else), '' when it is."""
         warm = self._weights_from_file()
         # In real time u_a engages once timing has been seen good (lockstep is exact).
         prove_timing = not p('use_sim_time').value
@@ -224,6 +228,10 @@ class AugmenterNode(Node):
         declare(self, 'weights_file', '',
                 'Save What here every weights_save_period (atomic) and warm-start from it '
                 "on start ('': no file)", read_only=True)
+        declare(self, 'weights_overwrite', False,
+                'Replace a weights_file that exists but is not a readable weights file '
+                '(default: such a file is left untouched and nothing is saved)',
+                read_only=True)
         declare(self, 'weights_save_period', 1.0,
                 'Period (s, wall time) of saving What to weights_file', read_only=True,
                 float_range=(0.05, 3600.0))
@@ -476,7 +484,16 @@ class AugmenterNode(Node):
         try:
             weights, stamp_ns = load_weights(path)
         except (WeightsFileError, ValueError) as exc:
-            self.get_logger().warn(f'weights file ignored: {exc}')
+            if self.get_parameter('weights_overwrite').value and os.path.isfile(path) \
+                    and not os.path.islink(path):
+                self.get_logger().warn(f'weights file ignored: {exc}; it will be replaced at '
+                                       'the first save (weights_overwrite is true)')
+            else:
+                self.weights_save_refused = str(exc)
+                self.get_logger().warn(f'weights file ignored: {exc}; it is left untouched '
+                                       'and the weights are not saved (give a new '
+                                       'weights_file, or weights_overwrite:=true to replace '
+                                       'it)')
             return None
         self.get_logger().info(f'warm start from {path} (saved at stamp '
                                f'{ns_to_seconds(stamp_ns):.3f} s): {list(weights)}')
@@ -485,7 +502,7 @@ class AugmenterNode(Node):
     def _start_warm(self, weights) -> None:
         """Warm-start from file weights, or wait for the graph's, then fade in."""
         p = self.get_parameter
-        if p('weights_file').value:
+        if p('weights_file').value and not self.weights_save_refused:
             self.create_timer(p('weights_save_period').value, self._save_weights)
         if weights is not None:
             self._engage_warm(weights, 'file')
@@ -542,7 +559,8 @@ class AugmenterNode(Node):
         if last is None or last == self.last_saved_ns or self.fault or self.warming:
             return
         try:
-            save_weights(self.get_parameter('weights_file').value, self.augmenter.weights, last)
+            save_weights(self.get_parameter('weights_file').value, self.augmenter.weights, last,
+                         overwrite=self.get_parameter('weights_overwrite').value)
             self.last_saved_ns = last
         except (OSError, WeightsFileError) as exc:
             self.health.reject(self.get_logger(), 'weights_file', str(exc))

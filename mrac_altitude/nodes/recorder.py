@@ -45,6 +45,7 @@ from std_msgs.msg import Bool
 from .main import EXIT_BAD_INPUT, EXIT_COULD_NOT_START, NodeStartError, run
 from ..core.units import NS_PER_S
 from ..io.bag_writer import BagWriteError, DurableWriter
+from ..io.outputs import check_output_dir, OutputError
 from ..ros.qos import LATCHED_QOS
 from ..ros.topics import RECORDER_READY, TOPIC_TYPES
 
@@ -114,9 +115,7 @@ class RecorderNode(Node):
             raise RecorderError(f"storage '{storage}' is not one of {', '.join(STORAGES)}",
                                 EXIT_BAD_INPUT)
         self.path = Path(output or default_output()).absolute()
-        if self.path.exists() or self.path.is_symlink():
-            raise RecorderError(f'output {self.path} exists already; not overwriting it',
-                                EXIT_BAD_INPUT)
+        self._check_output()
         self._typestore = get_typestore(Stores.ROS2_JAZZY)
         # name in the bag -> type ('pkg/msg/Name'), None until discovered on the graph
         self._wanted: Dict[str, Optional[str]] = {}
@@ -153,6 +152,23 @@ class RecorderNode(Node):
         except BaseException:
             self.close()        # e.g. a signal during start-up: still a valid (empty) bag
             raise
+
+    def _check_output(self) -> None:
+        """Refuse an output that exists (an empty directory is replaced) or cannot be made."""
+        path = self.path
+        if path.is_dir() and not path.is_symlink() and not any(path.iterdir()):
+            try:
+                path.rmdir()        # an empty directory: the bag is made in its place
+            except OSError as exc:
+                raise RecorderError(f'output {path}: cannot use it ({exc.strerror})',
+                                    EXIT_BAD_INPUT) from None
+        if path.exists() or path.is_symlink():
+            raise RecorderError(f'output {path} exists already and is not an empty '
+                                'directory; not overwriting it', EXIT_BAD_INPUT)
+        try:
+            check_output_dir(path)      # the parent: a writable directory
+        except OutputError as exc:
+            raise RecorderError(f'output {exc}', EXIT_BAD_INPUT) from None
 
     def _declare_parameters(self) -> tuple:
         """

@@ -65,3 +65,34 @@ def test_missing_file(tmp_path):
         load_weights(tmp_path / 'none.json')
     data = json.loads(save_weights(tmp_path / 'x.json', W, 5).read_text())
     assert data['labels'] == ['g', 'z', 'w', 'u_b', '1']
+
+
+@pytest.mark.parametrize('content', [b'root:x:0:0:root:/root:/bin/bash\n', b'{"other": 1}',
+                                     b'\xff\xfe\x00binary', b'\xef\xbb\xbf{"format": 1}', b''])
+def test_a_file_that_is_not_ours_is_never_replaced_without_overwrite(tmp_path, content):
+    path = tmp_path / 'passwd'
+    path.write_bytes(content)
+    with pytest.raises(WeightsFileError, match='not replacing it'):
+        save_weights(path, W, 1)
+    assert path.read_bytes() == content
+    save_weights(path, W, 2, overwrite=True)        # said explicitly: replaced
+    assert load_weights(path)[1] == 2
+    save_weights(path, W, 3)                        # now ours: saved over without asking
+    assert load_weights(path)[1] == 3
+
+
+def test_a_directory_or_device_is_never_a_weights_file(tmp_path):
+    (tmp_path / 'd').mkdir()
+    for path in (tmp_path / 'd', '/dev/null'):
+        with pytest.raises(WeightsFileError, match='not a regular file'):
+            load_weights(path)
+        with pytest.raises(WeightsFileError, match='not a regular file'):
+            save_weights(path, W, 1, overwrite=True)
+    assert (tmp_path / 'd').is_dir()
+
+
+def test_a_huge_file_is_not_read(tmp_path):
+    path = tmp_path / 'big.json'
+    path.write_bytes(b' ' * 100_000)
+    with pytest.raises(WeightsFileError, match='not a weights file'):
+        load_weights(path)
