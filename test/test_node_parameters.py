@@ -31,12 +31,31 @@ from ros_harness import new_domain, PARAMS, Probe, Processes, ros_env
      'land_thrust_share must not exceed takeoff_thrust_share'),
     ('plant_node', 'rate_hz:=0.0', "parameter 'rate_hz'"),
     ('plant_node', 'scenario:=NOT_UTF8', 'not UTF-8'),
+    ('plant_node', 'scenario:=DEEP', 'nested deeper'),
+    ('plant_node', 'scenario:=ALIAS', 'aliases'),
+    ('plant_node', 'scenario:=HUGE_ROTORS', 'vehicle.rotor_count'),
+    ('plant_node', 'scenario:=FAST_ROTORS', 'vehicle.rotor_speed_max'),
+    ('plant_node', 'scenario:=STIFF_FILTER', 'state_filter.altitude_std'),
+    ('augmenter_node', 'land_detector.trigger_time:=1.0e+300', "'land_detector.trigger_time'"),
 ])
 def test_a_bad_start_up_override_gives_one_line_and_exit_2(tmp_path, module, override,
                                                            words):
     bad = tmp_path / 'latin1.yaml'
     bad.write_bytes(b'duration: 1.0  # \xe9\n')
     override = override.replace('NOT_UTF8', str(bad))
+    base = ('duration: 1.0\nrate_hz: 250.0\nsetpoint: [[0.0, 1.0]]\nmass: [[0.0, 1.5]]\n'
+            'disturbance: [[0.0, 0.0]]\n')
+    for name, text in {'DEEP': base + 'noise: ' + '[' * 5000 + ']' * 5000 + '\n',
+                       'ALIAS': base.replace('[[0.0, 1.0]]', '&a [[0.0, 1.0]]') + 'x: *a\n',
+                       'HUGE_ROTORS': base + f'model: nonlinear\nvehicle: {{rotor_count: '
+                                             f'{10 ** 400}}}\n',
+                       'FAST_ROTORS': base + 'model: nonlinear\nvehicle: {rotor_speed_max: '
+                                             '1.0e+200}\n',
+                       'STIFF_FILTER': base + 'state_filter: {altitude_std: 1.0e+300, '
+                                              'acceleration_std: 1.0e-300}\n'}.items():
+        if name in override:
+            (tmp_path / f'{name}.yaml').write_text(text)
+            override = override.replace(name, str(tmp_path / f'{name}.yaml'))
     done = subprocess.run([sys.executable, '-m', f'mrac_altitude.{module}', '--ros-args',
                            '--params-file', PARAMS, '-p', override],
                           env=ros_env(new_domain()), capture_output=True, text=True,

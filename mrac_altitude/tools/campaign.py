@@ -22,6 +22,7 @@ A bad spec exits with code 2 and names the key; also ``python -m mrac_altitude.c
 """
 
 import argparse
+from array import array
 import csv
 import io
 import itertools
@@ -84,9 +85,10 @@ class Table:
     """
     The complete rows of a runs.csv, as columns (numpy arrays) and line offsets.
 
-    Holds about 40 bytes per run plus 8 per sampled key, never the rows
-    themselves; a line cut by a kill, a foreign line or a draw at or beyond
-    ``spec.runs`` is skipped.
+    Holds 8 bytes per value (id, seed, line offset, each metric, each sampled
+    key; a choice as its index), about 100 bytes per run, never the rows
+    themselves; a line cut by a kill, a foreign line, a repeated run or a
+    draw at or beyond ``spec.runs`` is skipped.
     """
 
     def __init__(self, path: Path, spec: CampaignSpec) -> None:
@@ -96,63 +98,74 @@ class Table:
         csv.writer(text, lineterminator='\n').writerow(cols)
         self.header = text.getvalue()
         """The header line, as csv writes it (with its newline)."""
-        ids, adapt, offsets, seeds = [], [], [], []
-        metrics = {m: [] for m in METRICS}
-        values = {d.key: [] for d in spec.distributions}
         self.skipped = 0
+        store = {'ids': array('q'), 'adaptation': array('b'), 'offsets': array('q'),
+                 'seeds': array('q')}
+        store.update({m: array('d') for m in METRICS})
+        store.update({d.key: array('d') for d in spec.distributions})
         if path.exists():
             try:
-                self._read(path, spec, cols, ids, adapt, offsets, seeds, metrics, values)
+                self._read(path, spec, cols, store)
             except UnicodeDecodeError as exc:
                 raise CampaignSpecError(f'{path}: not UTF-8 text (byte {exc.start}); not a '
                                         'table of this tool') from None
-        self.ids = np.array(ids, np.int64)
-        self.adaptation = np.array(adapt, np.int8)
-        self.offsets = np.array(offsets, np.int64)
-        self.seeds = seeds
-        self.metrics = {m: np.array(v, float) for m, v in metrics.items()}
-        self.values = values
+        arrays = {k: np.frombuffer(v, dtype=v.typecode) if len(v) else
+                  np.zeros(0, dtype=v.typecode) for k, v in store.items()}
+        # a run that appears twice: the first one counts
+        key = 2 * arrays['ids'] + arrays['adaptation']
+        first = np.sort(np.unique(key, return_index=True)[1])
+        if first.size < key.size:
+            self.skipped += key.size - first.size
+            arrays = {k: v[first] for k, v in arrays.items()}
+        self.ids = arrays['ids']
+        self.adaptation = arrays['adaptation']
+        self.offsets = arrays['offsets']
+        self.seeds = arrays['seeds']
+        self.metrics = {m: arrays[m] for m in METRICS}
+        self.values = {d.key: arrays[d.key] for d in spec.distributions}
+        """Sampled value per run by key; for a choice the index into its values."""
 
-    def _read(self, path, spec, cols, ids, adapt, offsets, seeds, metrics, values) -> None:
+    def _read(self, path: Path, spec: CampaignSpec, cols: List[str], store: dict) -> None:
+        choices = [{_parse_value(_format(c)): float(i) for i, c in enumerate(d.params)}
+                   if d.kind == 'choice' else None for d in spec.distributions]
+        at = {c: i for i, c in enumerate(cols)}
+        metric_at = [at[m] for m in METRICS]
+        value_at = [at[d.key] for d in spec.distributions]
+        targets = ([store['ids'], store['adaptation'], store['seeds']]
+                   + [store[m] for m in METRICS] + [store[d.key] for d in spec.distributions])
         with path.open('rb') as fh:
-            head = fh.readline().decode('utf-8')
-            if next(csv.reader([head]), []) != cols:
+            head = fh.readline()
+            if next(csv.reader([head.decode('utf-8')]), []) != cols:
                 raise CampaignSpecError(f'{path}: its header is not the columns of this spec; '
                                         'not a table of this campaign')
-            seen = set()
-            while True:
-                offset = fh.tell()
-                line = fh.readline()
-                if not line:
-                    break
-                rec = next(csv.reader([line.decode('utf-8')]), [])
-                row = self._parse(rec, cols, spec)
-                if row is None or not line.endswith(b'\n') or (row[0], row[1]) in seen:
+            offset = len(head)
+            for line in fh:
+                start, offset = offset, offset + len(line)
+                text = line.decode('utf-8')
+                rec = (next(csv.reader([text]), []) if '"' in text
+                       else text.rstrip('\r\n').split(','))
+                row = (self._parse(rec, at, metric_at, value_at, choices, spec.runs)
+                       if len(rec) == len(cols) and line.endswith(b'\n') else None)
+                if row is None:
                     self.skipped += 1
                     continue
-                seen.add((row[0], row[1]))
-                ids.append(row[0])
-                adapt.append(row[1])
-                seeds.append(row[2])
-                offsets.append(offset)
-                for m, v in zip(METRICS, row[3]):
-                    metrics[m].append(v)
-                for d, v in zip(spec.distributions, row[4]):
-                    values[d.key].append(v)
+                for target, value in zip(targets, row):
+                    target.append(value)
+                store['offsets'].append(start)
 
     @staticmethod
-    def _parse(rec, cols, spec):
-        if len(rec) != len(cols):
-            return None
-        rec = dict(zip(cols, rec))
+    def _parse(rec, at, metric_at, value_at, choices, runs):
+        """(id, adaptation, seed, metrics..., values...) of one line, None if not ours."""
         try:
-            draw, on, seed = int(rec['id']), int(rec['adaptation']), int(rec['seed'])
-            ms = [float(rec[m]) for m in METRICS]
+            draw, on, seed = int(rec[at['id']]), int(rec[at['adaptation']]), int(rec[at['seed']])
+            row = [draw, on, seed] + [float(rec[i]) for i in metric_at]
+            row += [float(rec[i]) if c is None else c.get(_parse_value(rec[i]), math.nan)
+                    for i, c in zip(value_at, choices)]
         except ValueError:
             return None
-        if not 0 <= draw < spec.runs or on not in (0, 1):
+        if not 0 <= draw < runs or on not in (0, 1) or not 0 <= seed < 2 ** 63:
             return None
-        return draw, on, seed, ms, [_parse_value(rec[d.key]) for d in spec.distributions]
+        return row
 
     def complete(self, runs: int) -> np.ndarray:
         """Boolean per draw id: both runs (on and off) are in the table."""
@@ -170,21 +183,6 @@ def _parse_value(text: str):
         return float(text)
     except ValueError:
         return text
-
-
-def read_rows(path: Path, spec: CampaignSpec) -> List[dict]:
-    """Complete rows of an existing runs.csv as dicts (a line cut by a kill is skipped)."""
-    table = Table(path, spec)
-    rows = []
-    for k in range(len(table)):
-        row = {'id': int(table.ids[k]), 'seed': table.seeds[k],
-               'adaptation': int(table.adaptation[k])}
-        row.update({m: float(table.metrics[m][k]) for m in METRICS})
-        row.update({key: v[k] for key, v in table.values.items()})
-        row['success'] = float(table.metrics['diverged'][k] == 0.0
-                               and table.metrics['peak_deviation'][k] <= spec.tolerance)
-        rows.append(row)
-    return rows
 
 
 def append_rows(path: Path, spec: CampaignSpec, rows: Sequence[dict]) -> None:
@@ -265,10 +263,17 @@ class CampaignRunError(Exception):
         self.code = code
 
 
-def _task_ids(todo: np.ndarray, size: int) -> Iterator[np.ndarray]:
-    """Yield the draw ids to run, in tasks of ``size`` (made as they are needed)."""
-    for i in range(0, todo.size, size):
-        yield todo[i:i + size]
+def _task_ids(complete: np.ndarray, size: int) -> Iterator[np.ndarray]:
+    """Yield the ids of the draws to run (not complete), in tasks of ``size``."""
+    block = max(size, 1 << 16)
+    pending = np.zeros(0, np.int64)
+    for start in range(0, complete.size, block):
+        pending = np.concatenate([pending, start + np.nonzero(~complete[start:start + block])[0]])
+        while pending.size >= size:
+            yield pending[:size]
+            pending = pending[size:]
+    if pending.size:
+        yield pending
 
 
 def check_campaign(spec: CampaignSpec, out: Path) -> dict:
@@ -330,32 +335,34 @@ def run_campaign(spec: CampaignSpec, out: Path, ns: argparse.Namespace) -> Table
         # half-done draws and cut lines out before appending
         rewrite_table(path, table, complete[table.ids])
         table = Table(path, spec)
-    todo = np.nonzero(~complete)[0]
-    print(f'campaign: {spec.runs} draws, {int(complete.sum())} already in {path}, '
-          f'{todo.size} to run', file=sys.stderr, flush=True)
-    if todo.size:
+    done = int(complete.sum())
+    del table           # during the run: 1 byte per draw and the tasks in flight
+    print(f'campaign: {spec.runs} draws, {done} already in {path}, '
+          f'{spec.runs - done} to run', file=sys.stderr, flush=True)
+    if done < spec.runs:
         client, cluster = _make_client(ns)      # before anything is written
         try:
             open_campaign(out, record)
-            _execute(spec, path, todo, int(2 * complete.sum()), ns, client)
+            _execute(spec, path, complete, 2 * done, ns, client)
         finally:
             client.close()
             if cluster is not None:
                 cluster.close()
-        table = Table(path, spec)
     else:
         open_campaign(out, record)
+    table = Table(path, spec)
     rewrite_table(path, table, np.ones(len(table), bool))
     return Table(path, spec)
 
 
-def _execute(spec: CampaignSpec, path: Path, todo: np.ndarray, done: int,
+def _execute(spec: CampaignSpec, path: Path, complete: np.ndarray, done: int,
              ns: argparse.Namespace, client) -> None:
     from distributed import as_completed
     from tqdm import tqdm
     workers = max(1, len(client.scheduler_info().get('workers', {})) or (ns.workers or 1))
-    size = max(1, min(spec.batch_size, math.ceil(todo.size / workers)))
-    tasks = _task_ids(todo, size)
+    todo = int(complete.size - complete.sum())
+    size = max(1, min(spec.batch_size, math.ceil(todo / workers)))
+    tasks = _task_ids(complete, size)
     spec_future = client.scatter(spec, broadcast=True)
     pending = as_completed()
     for ids in itertools.islice(tasks, IN_FLIGHT_PER_WORKER * workers):
@@ -483,13 +490,11 @@ def write_figures(spec: CampaignSpec, table: Table, out: Path) -> List[str]:
         fig, ax = plt.subplots(figsize=(6, 4))
         values = table.values[d.key]
         cats = [str(c) for c in d.params] if d.kind == 'choice' else []
-        # a choice as runs.csv gives it back (3 is read as 3.0) -> its index
-        index = {_parse_value(_format(c)): i for i, c in enumerate(d.params)}
         for sel, label, mark in ((on, 'on', 'o'), (off, 'off', 'x')):
             sel = _thin(sel)
-            xs = [values[k] for k in sel]
+            xs = values[sel]
             if d.kind == 'choice':
-                xs = [index.get(x, np.nan) + (0.15 if label == 'off' else -0.15) for x in xs]
+                xs = xs + (0.15 if label == 'off' else -0.15)
             ys = peaks[sel]
             finite = np.isfinite(ys)
             ax.scatter(np.asarray(xs, float)[finite], ys[finite], s=6, marker=mark,
