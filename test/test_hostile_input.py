@@ -134,24 +134,20 @@ def test_campaign_resume_refuses_another_code_version(tmp_path, capsys):
     assert code == 2 and 'code version 0123456789abcdef' in err
 
 
-@pytest.mark.parametrize('content', [b'{not json', b'\xff\xfe\x00\x01', b'[1, 2]'])
-def test_campaign_resume_refuses_a_corrupt_campaign_json(tmp_path, capsys, content):
+@pytest.mark.parametrize('name, content, words', [
+    ('campaign.json', b'{not json', 'campaign.json is unreadable'),
+    ('campaign.json', b'\xff\xfe\x00\x01', 'campaign.json is unreadable'),
+    ('campaign.json', b'[1, 2]', 'campaign.json is unreadable'),
+    ('runs.csv', b'\xff\xfe garbage\n', 'runs.csv: not UTF-8'),
+    ('runs.csv', b'id,other\n1,2\n', 'runs.csv: its header'),
+])
+def test_campaign_resume_refuses_a_corrupt_state_file(tmp_path, capsys, name, content, words):
     out = ours(tmp_path, SPEC)
-    (out / 'campaign.json').write_bytes(content)
+    (out / name).write_bytes(content)
     code, err = run(campaign.main, [write(tmp_path / 's.yaml', SPEC), '--out', out,
                                     '--no-progress'], capsys)
-    assert code == 2 and 'campaign.json is unreadable' in err
-    assert (out / 'campaign.json').read_bytes() == content
-
-
-@pytest.mark.parametrize('content', [b'\xff\xfe garbage\n', b'id,other\n1,2\n'])
-def test_campaign_resume_refuses_a_runs_csv_that_is_not_its_table(tmp_path, capsys, content):
-    out = ours(tmp_path, SPEC)
-    (out / 'runs.csv').write_bytes(content)
-    code, err = run(campaign.main, [write(tmp_path / 's.yaml', SPEC), '--out', out,
-                                    '--no-progress'], capsys)
-    assert code == 2 and 'runs.csv' in err
-    assert (out / 'runs.csv').read_bytes() == content
+    assert code == 2 and words in err, err
+    assert (out / name).read_bytes() == content
 
 
 # --- campaign: bad specs -----------------------------------------------------------

@@ -5,8 +5,11 @@ Covers issue 11 item 2 (every node: NodeStartError, one line, exit 2 for bad inp
 and issue 12 item 3 (values that would wreck the loop are refused, also while unused).
 """
 
+import os
+import signal
 import subprocess
 import sys
+import time
 
 from mrac_altitude.core.augmenter import DEFAULT_GAMMA
 from mrac_altitude.core.units import seconds_to_ns
@@ -64,6 +67,36 @@ def test_a_bad_start_up_override_gives_one_line_and_exit_2(tmp_path, module, ove
     assert done.returncode == 2, out
     assert 'Traceback' not in out and words in out, out
     assert len([line for line in out.splitlines() if line.strip()]) == 1, out
+
+
+@pytest.mark.parametrize('overwrite, words', [
+    (False, 'left untouched and the weights are not saved'),
+    (True, 'replaced at the first save (weights_overwrite is true)'),
+])
+def test_a_weights_file_that_is_not_weights_is_left_untouched(tmp_path, overwrite, words):
+    foreign = tmp_path / 'passwd'
+    foreign.write_text('root:x:0:0:root:/root:/bin/bash\n')
+    log = tmp_path / 'augmenter.log'
+    with log.open('w') as out:
+        proc = subprocess.Popen([sys.executable, '-m', 'mrac_altitude.augmenter_node',
+                                 '--ros-args', '--params-file', PARAMS,
+                                 '-p', f'weights_file:={foreign}',
+                                 '-p', f'weights_overwrite:={str(overwrite).lower()}',
+                                 '-p', 'weights_save_period:=0.05'],
+                                env=ros_env(new_domain()), stdout=out,
+                                stderr=subprocess.STDOUT, start_new_session=True)
+    try:
+        deadline = time.monotonic() + 60.0
+        while time.monotonic() < deadline and words not in log.read_text():
+            assert proc.poll() is None, log.read_text()
+            time.sleep(0.05)
+    finally:
+        os.killpg(proc.pid, signal.SIGTERM)
+        proc.wait(timeout=20.0)
+    text = log.read_text()
+    assert words in text and 'is not JSON' in text and 'Traceback' not in text, text
+    # no sample came, so nothing was due: the file is the user's either way
+    assert foreign.read_text() == 'root:x:0:0:root:/root:/bin/bash\n'
 
 
 @pytest.fixture

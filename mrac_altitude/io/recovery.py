@@ -376,32 +376,29 @@ def _definitions(buf, size: int, damaged: List[tuple], section_end: Optional[int
     the definitions, which a writer puts only in the chunk of a channel's
     first message.  Only definitions are taken from a damaged chunk.
     """
-    spans = []
+    spans: List[tuple] = []
     footer = size - len(MCAP_MAGIC) - 29
     if section_end is not None and footer > section_end and buf[footer] == 0x02:
-        pos = section_end + 9 + struct.unpack_from('<Q', buf, section_end + 1)[0]
-        while pos + 9 <= footer:
-            end = pos + 9 + struct.unpack_from('<Q', buf, pos + 1)[0]
-            if end > footer:
-                break
-            if buf[pos] in (0x03, 0x04):
-                spans.append((pos, end))
-            pos = end
+        start = section_end + 9 + struct.unpack_from('<Q', buf, section_end + 1)[0]
+        _definition_spans(buf, start, footer, MCAP_OPCODES, spans)
     for begin, end in damaged:
         if buf[begin] != MCAP_CHUNK or end - begin < 49:
             continue
-        clen = struct.unpack_from('<I', buf, begin + 9 + 28)[0]
-        if clen:
+        if struct.unpack_from('<I', buf, begin + 9 + 28)[0]:
             continue            # compressed: nothing to read without its exact length
-        pos = begin + 9 + 40
-        while pos + 9 <= end and buf[pos] in MCAP_INNER_RECORDS:
-            rec_end = pos + 9 + struct.unpack_from('<Q', buf, pos + 1)[0]
-            if rec_end > end:
-                break
-            if buf[pos] in (0x03, 0x04):
-                spans.append((pos, rec_end))
-            pos = rec_end
+        _definition_spans(buf, begin + 9 + 40, end, MCAP_INNER_RECORDS, spans)
     return spans
+
+
+def _definition_spans(buf, pos: int, end: int, opcodes, spans: List[tuple]) -> None:
+    """Walk the records in [pos, end) while their opcodes are ``opcodes``; keep 0x03, 0x04."""
+    while pos + 9 <= end and buf[pos] in opcodes:
+        rec_end = pos + 9 + struct.unpack_from('<Q', buf, pos + 1)[0]
+        if rec_end > end:
+            return
+        if buf[pos] in (0x03, 0x04):
+            spans.append((pos, rec_end))
+        pos = rec_end
 
 
 def _rihs01(conn, hashes: Dict[tuple, str]) -> str:

@@ -45,7 +45,6 @@ from std_msgs.msg import Bool
 from .main import EXIT_BAD_INPUT, EXIT_COULD_NOT_START, NodeStartError, run
 from ..core.units import NS_PER_S
 from ..io.bag_writer import BagWriteError, DurableWriter
-from ..io.outputs import check_output_dir, OutputError
 from ..ros.qos import LATCHED_QOS
 from ..ros.topics import RECORDER_READY, TOPIC_TYPES
 
@@ -154,7 +153,7 @@ class RecorderNode(Node):
             raise
 
     def _check_output(self) -> None:
-        """Refuse an output that exists (an empty directory is replaced) or cannot be made."""
+        """Refuse an output that exists (an empty directory is used: replaced by the bag)."""
         path = self.path
         if path.is_dir() and not path.is_symlink() and not any(path.iterdir()):
             try:
@@ -165,10 +164,6 @@ class RecorderNode(Node):
         if path.exists() or path.is_symlink():
             raise RecorderError(f'output {path} exists already and is not an empty '
                                 'directory; not overwriting it', EXIT_BAD_INPUT)
-        try:
-            check_output_dir(path)      # the parent: a writable directory
-        except OutputError as exc:
-            raise RecorderError(f'output {exc}', EXIT_BAD_INPUT) from None
 
     def _declare_parameters(self) -> tuple:
         """
