@@ -303,15 +303,22 @@ def _record_problem(buf, pos: int, size: int) -> Optional[str]:
 
 
 def _resync(buf, pos: int, size: int) -> Optional[int]:
-    """Offset of the next intact chunk (or the data end) at or after ``pos``, or None."""
-    data_end = buf.find(b'\x0f\x04\x00\x00\x00\x00\x00\x00\x00', pos)
-    limit = size if data_end < 0 else data_end
-    p = buf.find(bytes([MCAP_CHUNK]), pos, limit)
+    """Offset of the next intact chunk, else of a plausible data end, at or after ``pos``."""
+    p = buf.find(bytes([MCAP_CHUNK]), pos)
     while p >= 0:
         if _record_problem(buf, p, size) is None:
             return p
-        p = buf.find(bytes([MCAP_CHUNK]), p + 1, limit)
-    return None if data_end < 0 else data_end
+        p = buf.find(bytes([MCAP_CHUNK]), p + 1)
+    # no intact chunk after the damage: the data end record (4 bytes of CRC), if what
+    # follows it is the summary's first record or the end of the file
+    p = buf.find(b'\x0f\x04\x00\x00\x00\x00\x00\x00\x00', pos)
+    while p >= 0:
+        after = p + 13
+        if after == size or (after + 9 <= size and buf[after] in MCAP_OPCODES
+                             and _record_problem(buf, after, size) is None):
+            return p
+        p = buf.find(b'\x0f\x04\x00\x00\x00\x00\x00\x00\x00', p + 1)
+    return None
 
 
 def _index_counts(buf, begin: int, end: int) -> Dict[int, int]:

@@ -12,10 +12,11 @@ import sqlite3
 import struct
 import zlib
 
+from mrac_altitude.io.bag_writer import DurableWriter
 from mrac_altitude.io.recovery import recover_bag, RecoveryError
 from mrac_altitude.tools import recover
 import pytest
-from test_bag_writer_recovery import read, record
+from test_bag_writer_recovery import FLOAT, number, PLUGINS, read, record, TS
 
 REAL = Path('/work/shared/realbags')
 MAGIC = b'\x89MCAP0\r\n'
@@ -217,3 +218,22 @@ def test_recovering_again_replaces_only_its_own_output(mcap_bag, tmp_path):
         recover_bag(mcap_bag, out)
     assert (out / 'notes.txt').read_text() == 'mine'
     assert not [p for p in tmp_path.iterdir() if '.partial' in p.name]
+
+
+def test_bytes_that_look_like_the_data_end_do_not_stop_the_scan(tmp_path):
+    # Bag times 1000 .. 1599 ns: 1039 is 0f 04 00 .. 00, the data end record's opening.
+    w = DurableWriter(tmp_path / 'bag', storage_plugin=PLUGINS['mcap'])
+    w.open()
+    conn = w.add_connection('/plant/mass', FLOAT, typestore=TS)
+    for k in range(600):
+        w.write(conn, 1000 + k, number(1.5))
+        if k % 100 == 99:
+            w.sync()
+    w.close()
+    path = tmp_path / 'bag' / 'bag.mcap'
+    data = path.read_bytes()
+    assert b'\x0f\x04\x00\x00\x00\x00\x00\x00\x00' in data[:mcap_chunks(data)[1][0]]
+    chunks = mcap_chunks(data)
+    path.write_bytes(damage_mcap(data, chunks[0][0], 'length'))
+    report = recover_bag(tmp_path / 'bag', tmp_path / 'out')
+    assert report.messages == 600 - chunks[0][1], report.text()
