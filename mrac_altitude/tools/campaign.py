@@ -207,6 +207,8 @@ def append_rows(path: Path, spec: CampaignSpec, rows: Sequence[dict]) -> None:
 
 def rewrite_table(path: Path, table: Table, keep: np.ndarray) -> None:
     """Rewrite runs.csv with the rows ``keep`` selects, sorted by (id, adaptation on first)."""
+    if not path.exists():
+        return
     order = np.lexsort((-table.adaptation.astype(int), table.ids))
     order = order[keep[order]]
     with staged_file(path) as tmp:
@@ -236,8 +238,12 @@ def _make_client(ns: argparse.Namespace):
             raise CampaignRunError(f'--scheduler {ns.scheduler}: what answers there is not '
                                    f'a Dask scheduler ({type(exc).__name__}: {text})')
     workers = ns.workers or os.cpu_count() or 1
-    cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                           dashboard_address=None, host='127.0.0.1')
+    try:
+        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                               dashboard_address=None, host='127.0.0.1')
+    except Exception as exc:  # noqa: B902 - distributed raises several types here
+        raise CampaignRunError(f'could not start a local Dask cluster of {workers} workers '
+                               f'({type(exc).__name__}: {str(exc)[:100]})') from None
     return Client(cluster), cluster
 
 
@@ -370,7 +376,12 @@ def _execute(spec: CampaignSpec, path: Path, complete: np.ndarray, done: int,
     bar = tqdm(total=2 * spec.runs, initial=done, unit='run', disable=ns.no_progress,
                dynamic_ncols=True, desc='campaign')
     for fut in pending:
-        new = fut.result()
+        try:
+            new = fut.result()
+        except Exception as exc:  # noqa: B902 - a task's own error, or a lost worker
+            raise CampaignRunError(f'a task failed ({type(exc).__name__}: '
+                                   f'{(str(exc).splitlines() or [""])[0][:100]}); the runs '
+                                   f'done so far are in {path}: a rerun resumes') from None
         for ids in itertools.islice(tasks, 1):
             pending.add(client.submit(run_draws, spec_future, ids, pure=False))
         for r in new:
