@@ -335,6 +335,9 @@ def run_campaign(spec: CampaignSpec, out: Path, ns: argparse.Namespace) -> Table
     """Run every missing draw into out/runs.csv; returns the complete, sorted table."""
     record = check_campaign(spec, out)
     path = out / 'runs.csv'
+    if path.exists():
+        print(f'campaign: reading {path} ({path.stat().st_size} bytes) to resume',
+              file=sys.stderr, flush=True)
     table = Table(path, spec)
     complete = table.complete(spec.runs)
     if table.skipped or not np.all(complete[table.ids]):
