@@ -1,10 +1,23 @@
 """ament_python setup for mrac_altitude."""
 
 from glob import glob
+import importlib.util
+import os
 
 from setuptools import find_packages, setup
 
 package_name = 'mrac_altitude'
+
+
+def console_scripts() -> list:
+    """Return the console scripts of the one table of executables (imports no rclpy)."""
+    path = os.path.join(os.path.dirname(os.path.abspath(__file__)), package_name,
+                        'executables.py')
+    spec = importlib.util.spec_from_file_location('mrac_altitude_executables', path)
+    table = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(table)
+    return table.console_scripts()
+
 
 setup(
     name=package_name,
@@ -26,18 +39,6 @@ setup(
     license='Apache-2.0',
     tests_require=['pytest'],
     entry_points={
-        'console_scripts': [
-            'simulate = mrac_altitude.tools.simulate:main',
-            'plant = mrac_altitude.nodes.plant:main',
-            'baseline = mrac_altitude.nodes.baseline:main',
-            'augmenter = mrac_altitude.nodes.augmenter:main',
-            'recorder = mrac_altitude.nodes.recorder:main',
-            'loop = mrac_altitude.nodes.loop:main',
-            'analyze = mrac_altitude.tools.analyze:main',
-            'bringup = mrac_altitude.tools.bringup:main',
-            'demo = mrac_altitude.tools.demo:main',
-            'campaign = mrac_altitude.tools.campaign:main',
-            'recover = mrac_altitude.tools.recover:main',
-        ],
+        'console_scripts': console_scripts(),
     },
 )

@@ -102,7 +102,7 @@ def run_command(cmd: List[str], env: dict, log: Path, timeout: float) -> dict:
 def commands(work: Path, rep: int) -> Dict[str, List[str]]:
     """Return the command of every configuration (the bag folders are new each time)."""
     py = sys.executable
-    bringup = [py, '-m', 'mrac_altitude.bringup', '--lockstep', '--exit-at-end',
+    bringup = [py, '-m', 'mrac_altitude', 'bringup', '--lockstep', '--exit-at-end',
                '--timeout', '300']
     relay = [py, str(REPO / 'bench' / 'relay_node.py')]
 
@@ -112,7 +112,7 @@ def commands(work: Path, rep: int) -> Dict[str, List[str]]:
         return str(path)
 
     sep_relay = ' & '.join(' '.join(relay + r) for r in (['baseline'], ['augmenter']))
-    rec = [py, '-m', 'mrac_altitude.nodes.recorder', '--ros-args', '-p',
+    rec = [py, '-m', 'mrac_altitude', 'recorder', '--ros-args', '-p',
            '"topics:=[state, thrust/baseline, thrust/adaptive]"', '-p']
     return {
         'loop separate': bringup,
@@ -133,7 +133,7 @@ def commands(work: Path, rep: int) -> Dict[str, List[str]]:
 
 def realtime_commands() -> Dict[str, List[str]]:
     """Return the real-time (250 Hz, 20 s thesis flight) runs of both layouts."""
-    base = [sys.executable, '-m', 'mrac_altitude.bringup', '--exit-at-end', '--timeout', '300']
+    base = [sys.executable, '-m', 'mrac_altitude', 'bringup', '--exit-at-end', '--timeout', '300']
     return {'real time separate': base, 'real time composed': base + ['--composed']}
 
 

@@ -1,12 +1,12 @@
 """
 Latency, missed samples and CPU of the real-time loop against a bare rclpy relay.
 
-    cd /work/main && source scripts/env.sh
+    source scripts/env.sh
     python bench/loop_latency.py [--seconds 30] [--rates 250 1000] [--domain 163]
 
 At each rate it runs, one after the other:
 
-* ``loop``: plant_node, baseline_node and augmenter_node in real time with the
+* ``loop``: the plant, baseline and augmenter executables in real time with the
   shipped parameters and a temporary scenario (the rate, a long duration,
   hover at 1 m, no disturbance);
 * ``relay``: bench/relay_node.py plant/baseline/augmenter, the same three hops
@@ -172,10 +172,10 @@ def commands(kind: str, rate: float, scenario: str) -> Dict[str, List[str]]:
                 'baseline': py + [relay, 'baseline'],
                 'augmenter': py + [relay, 'augmenter']}
     params = ['--ros-args', '--params-file', str(REPO / 'config' / 'mrac_altitude.yaml')]
-    return {'plant': py + ['-m', 'mrac_altitude.plant_node'] + params
+    return {'plant': py + ['-m', 'mrac_altitude', 'plant'] + params
             + ['-p', f'scenario:={scenario}', '-p', 'lockstep:=false'],
-            'baseline': py + ['-m', 'mrac_altitude.baseline_node'] + params,
-            'augmenter': py + ['-m', 'mrac_altitude.augmenter_node'] + params}
+            'baseline': py + ['-m', 'mrac_altitude', 'baseline'] + params,
+            'augmenter': py + ['-m', 'mrac_altitude', 'augmenter'] + params}
 
 
 def write_scenario(path: Path, rate: float, seconds: float) -> None:

@@ -96,7 +96,7 @@ def fly(repo: Path, domain: int, rate: float, seconds: float, storage: Optional[
     scenario.write_text(SCENARIO.format(seconds=seconds, rate=rate))
     params = str(repo / 'config' / 'mrac_altitude.yaml')
     env = _env(repo, domain)
-    py = [sys.executable, '-m']
+    py = [sys.executable, '-m', 'mrac_altitude']
     logs = {}
 
     def start(name: str, cmd: List[str]) -> subprocess.Popen:
@@ -118,16 +118,16 @@ def fly(repo: Path, domain: int, rate: float, seconds: float, storage: Optional[
     out = {'storage': storage or 'none', 'rate': rate}
     try:
         common = ['--ros-args', '--params-file', params, '-p', 'use_sim_time:=true']
-        procs.append(start('baseline', ['mrac_altitude.baseline_node'] + common))
-        procs.append(start('augmenter', ['mrac_altitude.augmenter_node'] + common))
+        procs.append(start('baseline', ['baseline'] + common))
+        procs.append(start('augmenter', ['augmenter'] + common))
         rec = None
         if storage:
             bag = work / f'bag_{storage}_{rate:g}_{time.monotonic_ns()}'
-            rec = start('recorder', ['mrac_altitude.recorder_node', '--ros-args', '-p',
+            rec = start('recorder', ['recorder', '--ros-args', '-p',
                                      f'output:={bag}', '-p', f'storage:={storage}',
                                      '-p', 'use_sim_time:=true'])
             procs.append(rec)
-        plant_args = ['mrac_altitude.plant_node', '--ros-args', '--params-file', params,
+        plant_args = ['plant', '--ros-args', '--params-file', params,
                       '-p', f'scenario:={scenario}', '-p', 'lockstep:=true',
                       '-p', 'exit_at_end:=true', '-p', 'start_delay:=2.0',
                       '-p', f'wait_subscribers:={4 if storage else 3}']

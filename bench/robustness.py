@@ -254,7 +254,7 @@ def markdown(name: str, table: dict) -> str:
         lines[-1] += (' One cell of the baseline-alone column with the simulator: append to '
                       'a copy of `config/scenarios/thesis.yaml`')
         lines += ['', '```yaml', table['cell'], '```', '',
-                  'and run `python -m mrac_altitude.simulate COPY.yaml --csv out.csv '
+                  'and run `python -m mrac_altitude simulate COPY.yaml --csv out.csv '
                   "--adaptation off` (`--adaptation on`: the augmenter's defaults, the new "
                   'default column where the thrust limits are not reached).']
     lines.append('')

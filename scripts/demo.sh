@@ -6,4 +6,4 @@ repo="$(cd "$(dirname "$0")/.." && pwd)"
 cd "$repo"
 source scripts/env.sh
 set -euo pipefail
-python -m mrac_altitude.demo --out "${1:-demo_output}"
+python -m mrac_altitude demo --out "${1:-demo_output}"

@@ -79,12 +79,12 @@ class Flight:
         self.dir.mkdir(parents=True, exist_ok=True)
         self.bag = self.dir / 'bag'
 
-    def start(self, name: str, module: str, *ros_args: str, params: bool = True,
+    def start(self, name: str, executable: str, *ros_args: str, params: bool = True,
               code: Optional[str] = None) -> subprocess.Popen:
-        """Start a node (or ``code``) as its own session, in its network namespace."""
+        """Start an executable (or ``code``) as its own session, in its network namespace."""
         env = ros_env(self.domain)
         env.update(self.env_extra)
-        cmd = [sys.executable] + (['-c', code] if code else ['-m', module])
+        cmd = [sys.executable] + (['-c', code] if code else ['-m', 'mrac_altitude', executable])
         if not code:
             cmd += ['--ros-args'] + (['--params-file', PARAMS] if params else []) + list(ros_args)
         if name in self.netns:
@@ -103,17 +103,17 @@ class Flight:
 
     def start_augmenter(self, *ros_args: str) -> subprocess.Popen:
         """Start the augmenter (again, after a kill)."""
-        return self.start('augmenter', 'mrac_altitude.nodes.augmenter', *ros_args)
+        return self.start('augmenter', 'augmenter', *ros_args)
 
     def start_loop(self, scenario_path: str, augmenter_args=(), plant_args=()) -> None:
         """Start recorder, flight-time watch, plant (waits for the recorder), controllers."""
-        self.start('recorder', 'mrac_altitude.nodes.recorder', '-p', f'output:={self.bag}',
+        self.start('recorder', 'recorder', '-p', f'output:={self.bag}',
                    params=False)
         self.start('watch', '', code=WATCH)
-        self.start('plant', 'mrac_altitude.nodes.plant', '-p', f'scenario:={scenario_path}',
+        self.start('plant', 'plant', '-p', f'scenario:={scenario_path}',
                    '-p', 'exit_at_end:=true', '-p', 'wait_subscribers:=4',
                    '-p', 'wait_for_recorder:=true', '-p', 'start_delay:=0.5', *plant_args)
-        self.start('baseline', 'mrac_altitude.nodes.baseline')
+        self.start('baseline', 'baseline')
         self.start_augmenter(*augmenter_args)
 
     def flight_time(self) -> float:

@@ -76,14 +76,20 @@ class Processes:
         self.logs: Dict[str, Path] = {}
         self.labels: List[str] = []
 
-    def start(self, module: str, *ros_args: str, name: Optional[str] = None,
+    def start(self, executable: str, *ros_args: str, name: Optional[str] = None,
               params_file: bool = True, args: tuple = ()) -> subprocess.Popen:
-        """Start ``python -m mrac_altitude.<module> ARGS --ros-args ...``."""
-        cmd = [sys.executable, '-m', f'mrac_altitude.{module}', *args, '--ros-args']
+        """
+        Start ``python -m mrac_altitude EXECUTABLE ARGS --ros-args ...``.
+
+        ``executable`` is a name of ``ros2 run`` (plant, baseline, augmenter,
+        recorder, loop, ...); its log is labelled ``name`` (default: the executable).
+        """
+        cmd = [sys.executable, '-m', 'mrac_altitude', executable, *args, '--ros-args']
         if params_file:
             cmd += ['--params-file', PARAMS]
         cmd += list(ros_args)
-        label = name or module
+        label = name or executable
+        assert label not in self.logs, f'two processes labelled {label!r}: give one a name='
         log = self.log_dir / f'{label}.log'
         fh = log.open('w')
         proc = subprocess.Popen(cmd, env=ros_env(self.domain), stdout=fh,

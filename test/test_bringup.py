@@ -36,7 +36,7 @@ def children(pid: int) -> dict:
 def test_bringup_names_the_node_that_died_and_exits_non_zero(tmp_path):
     scenario = tmp_path / 'long.yaml'
     scenario.write_text(LONG)
-    proc = subprocess.Popen([sys.executable, '-m', 'mrac_altitude.bringup', '--lockstep',
+    proc = subprocess.Popen([sys.executable, '-m', 'mrac_altitude', 'bringup', '--lockstep',
                              '--scenario', str(scenario), '--exit-at-end', '--timeout', '120'],
                             env=ros_env(new_domain()), stderr=subprocess.PIPE, text=True,
                             start_new_session=True, cwd=tmp_path)
@@ -45,7 +45,7 @@ def test_bringup_names_the_node_that_died_and_exits_non_zero(tmp_path):
         augmenter = None
         while augmenter is None and time.monotonic() < deadline:
             augmenter = next((pid for pid, cmd in children(proc.pid).items()
-                              if 'mrac_altitude.nodes.augmenter' in cmd), None)
+                              if '-m mrac_altitude augmenter ' in cmd), None)
             time.sleep(0.2)
         assert augmenter is not None, 'bringup started no augmenter'
         time.sleep(5.0)                 # flying (or still starting): either way, kill it
@@ -61,7 +61,7 @@ def test_bringup_names_the_node_that_died_and_exits_non_zero(tmp_path):
 def test_bringup_says_when_the_timeout_fired(tmp_path):
     scenario = tmp_path / 'long.yaml'
     scenario.write_text(LONG)
-    proc = subprocess.run([sys.executable, '-m', 'mrac_altitude.bringup', '--lockstep',
+    proc = subprocess.run([sys.executable, '-m', 'mrac_altitude', 'bringup', '--lockstep',
                            '--composed', '--scenario', str(scenario), '--exit-at-end',
                            '--timeout', '8'], env=ros_env(new_domain()), capture_output=True,
                           text=True, timeout=90, cwd=tmp_path)
@@ -70,11 +70,11 @@ def test_bringup_says_when_the_timeout_fired(tmp_path):
 
 
 @pytest.mark.parametrize('module, args, text', [
-    ('baseline_node', ['-p', 'poles:=[-5.0, -5.0, -5.0]'], 'baseline_poles must be distinct'),
-    ('augmenter_node', ['-p', 'gamma:=[1.0]'], 'bad parameter: gamma'),
-    ('plant_node', ['-p', 'thrust_min:=10.0', '-p', 'thrust_max:=5.0'], 'thrust_min'),
-    ('plant_node', ['-p', 'scenario:=/nonexistent.yaml'], 'bad scenario'),
-    ('nodes.loop', ['-p', 'poles:=[-5.0, -5.0, -5.0]'], 'baseline_poles must be distinct'),
+    ('baseline', ['-p', 'poles:=[-5.0, -5.0, -5.0]'], 'baseline_poles must be distinct'),
+    ('augmenter', ['-p', 'gamma:=[1.0]'], 'bad parameter: gamma'),
+    ('plant', ['-p', 'thrust_min:=10.0', '-p', 'thrust_max:=5.0'], 'thrust_min'),
+    ('plant', ['-p', 'scenario:=/nonexistent.yaml'], 'bad scenario'),
+    ('loop', ['-p', 'poles:=[-5.0, -5.0, -5.0]'], 'baseline_poles must be distinct'),
 ])
 def test_a_node_refused_at_start_says_why_in_one_line_and_exits_2(tmp_path, module, args, text):
     procs = Processes(new_domain(), tmp_path)
@@ -91,7 +91,7 @@ def test_a_node_refused_at_start_says_why_in_one_line_and_exits_2(tmp_path, modu
 def test_lockstep_plant_ignores_use_sim_time_and_says_why_it_waits(tmp_path):
     procs = Processes(new_domain(), tmp_path)
     try:
-        proc = procs.start('plant_node', '-p', 'lockstep:=true', '-p', 'use_sim_time:=true',
+        proc = procs.start('plant', '-p', 'lockstep:=true', '-p', 'use_sim_time:=true',
                            name='plant')
         deadline = time.monotonic() + 40.0
         while time.monotonic() < deadline and 'waiting' not in procs.log('plant'):

@@ -116,7 +116,7 @@ def test_a_real_dask_cluster_gives_the_same_table_as_the_local_default(
 
 def test_resume_after_a_kill_gives_the_same_table(spec_file, local_run, tmp_path):
     out = tmp_path / 'killed'
-    proc = subprocess.Popen([sys.executable, '-m', 'mrac_altitude.campaign', str(spec_file),
+    proc = subprocess.Popen([sys.executable, '-m', 'mrac_altitude', 'campaign', str(spec_file),
                              '--out', str(out), '--workers', '1', '--no-progress'],
                             env=env(), start_new_session=True, stdout=subprocess.DEVNULL,
                             stderr=subprocess.DEVNULL)

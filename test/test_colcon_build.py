@@ -6,10 +6,10 @@ import shutil
 import subprocess
 import sys
 
+from mrac_altitude.executables import EXECUTABLES
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-EXECUTABLES = ('plant', 'baseline', 'augmenter', 'recorder', 'analyze', 'simulate', 'bringup')
 
 
 def colcon() -> str:

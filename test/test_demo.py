@@ -22,7 +22,7 @@ def test_main_job_writes_report_figures_and_bags(tmp_path):
     scenario = tmp_path / 'short.yaml'
     scenario.write_text(SHORT)
     out = tmp_path / 'demo_output'
-    proc = subprocess.run([sys.executable, '-m', 'mrac_altitude.demo', '--out', str(out),
+    proc = subprocess.run([sys.executable, '-m', 'mrac_altitude', 'demo', '--out', str(out),
                            '--scenario', str(scenario)], env=ros_env(new_domain()),
                           capture_output=True, text=True, timeout=240, cwd=tmp_path)
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]

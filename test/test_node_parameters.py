@@ -17,27 +17,27 @@ from ros_harness import new_domain, PARAMS, Probe, Processes, ros_env
 
 
 @pytest.mark.parametrize('module, override, words', [
-    ('augmenter_node', 'gamma:=[-1.0, 1.0, 1.0, 1.0, 1.0]', 'gamma values must lie'),
-    ('augmenter_node', 'gamma:=[1.0e+308, 1.0, 1.0, 1.0, 1.0]', 'gamma values must lie'),
-    ('augmenter_node', 'observer_poles:=[.nan, .nan]', 'observer_poles must be finite'),
-    ('augmenter_node', 'max_future:=-1.0', "parameter 'max_future'"),
-    ('baseline_node', 'gains:=[1.0]', 'gains must have 3 values'),
-    ('baseline_node', 'poles:=[-100000.0, -200000.0, -300000.0]', 'too fast'),
-    ('baseline_node', 'state_timeout:=abc', "parameter 'state_timeout'"),
-    ('baseline_node', 'controller:=pid', 'controller must be one of thesis, cascade'),
-    ('baseline_node', 'cascade.speed_max_up:=0.0', 'cascade.speed_max_up: must be > 0'),
-    ('augmenter_node', 'reference_model:=nominal', 'k1 must be [0.0, 0.0]'),
-    ('augmenter_node', 'land_detector.land_thrust_share:=2.0',
+    ('augmenter', 'gamma:=[-1.0, 1.0, 1.0, 1.0, 1.0]', 'gamma values must lie'),
+    ('augmenter', 'gamma:=[1.0e+308, 1.0, 1.0, 1.0, 1.0]', 'gamma values must lie'),
+    ('augmenter', 'observer_poles:=[.nan, .nan]', 'observer_poles must be finite'),
+    ('augmenter', 'max_future:=-1.0', "parameter 'max_future'"),
+    ('baseline', 'gains:=[1.0]', 'gains must have 3 values'),
+    ('baseline', 'poles:=[-100000.0, -200000.0, -300000.0]', 'too fast'),
+    ('baseline', 'state_timeout:=abc', "parameter 'state_timeout'"),
+    ('baseline', 'controller:=pid', 'controller must be one of thesis, cascade'),
+    ('baseline', 'cascade.speed_max_up:=0.0', 'cascade.speed_max_up: must be > 0'),
+    ('augmenter', 'reference_model:=nominal', 'k1 must be [0.0, 0.0]'),
+    ('augmenter', 'land_detector.land_thrust_share:=2.0',
      'land_thrust_share must not exceed takeoff_thrust_share'),
-    ('plant_node', 'rate_hz:=0.0', "parameter 'rate_hz'"),
-    ('plant_node', 'scenario:=NOT_UTF8', 'not UTF-8'),
+    ('plant', 'rate_hz:=0.0', "parameter 'rate_hz'"),
+    ('plant', 'scenario:=NOT_UTF8', 'not UTF-8'),
 ])
 def test_a_bad_start_up_override_gives_one_line_and_exit_2(tmp_path, module, override,
                                                            words):
     bad = tmp_path / 'latin1.yaml'
     bad.write_bytes(b'duration: 1.0  # \xe9\n')
     override = override.replace('NOT_UTF8', str(bad))
-    done = subprocess.run([sys.executable, '-m', f'mrac_altitude.{module}', '--ros-args',
+    done = subprocess.run([sys.executable, '-m', 'mrac_altitude', module, '--ros-args',
                            '--params-file', PARAMS, '-p', override],
                           env=ros_env(new_domain()), capture_output=True, text=True,
                           timeout=60, start_new_session=True)
@@ -53,8 +53,8 @@ def nodes(tmp_path):
     domain = new_domain()
     procs = Processes(domain, tmp_path)
     probe = Probe(domain)
-    procs.start('baseline_node')
-    procs.start('augmenter_node')
+    procs.start('baseline')
+    procs.start('augmenter')
     yield procs, probe
     probe.close()
     procs.close()

@@ -65,12 +65,12 @@ def rotor_limits(vehicle) -> list:
 
 def start_loop(procs, scenario: str, *, ns: str = '', extra_plant=(), extra_aug=()):
     remap = ['-r', f'__ns:={ns}'] if ns else []
-    procs.start('plant_node', '-p', f'scenario:={scenario}', *remap, *extra_plant,
+    procs.start('plant', '-p', f'scenario:={scenario}', *remap, *extra_plant,
                 name=f'plant{ns.replace("/", "_")}')
     sim = [a for a in extra_aug if 'use_sim_time' in a]
-    procs.start('baseline_node', *remap, *(['-p', sim[0]] if sim else []),
+    procs.start('baseline', *remap, *(['-p', sim[0]] if sim else []),
                 name=f'baseline{ns.replace("/", "_")}')
-    procs.start('augmenter_node', *remap, *extra_aug, name=f'augmenter{ns.replace("/", "_")}')
+    procs.start('augmenter', *remap, *extra_aug, name=f'augmenter{ns.replace("/", "_")}')
 
 
 def test_loop_reaches_setpoint_and_adaptation_switches_at_runtime(loop):
@@ -128,8 +128,8 @@ def test_loop_reaches_setpoint_and_adaptation_switches_at_runtime(loop):
 
 def test_invalid_gains_are_refused_with_a_reason_and_nothing_changes(loop):
     procs, probe, tmp = loop
-    procs.start('augmenter_node')
-    procs.start('baseline_node')
+    procs.start('augmenter')
+    procs.start('baseline')
     bad_l = [-100.0, 0.0, 0.0, 0.0]      # Ar - L C not Hurwitz
     res = probe.set_parameters('/augmenter', {'observer_gain': bad_l})
     assert not res[0].successful and 'Hurwitz' in res[0].reason
@@ -161,15 +161,15 @@ def test_lockstep_reproduces_the_offline_simulator(loop, layout, executor):
     states = probe.record(Odometry, topics.STATE, qos.LOOP_QOS)
     exe = ('--executor', executor)
     if layout == 'composed':
-        procs.start('nodes.loop', '-p', 'wait_subscribers:=3', '-p', 'start_delay:=1.0',
+        procs.start('loop', '-p', 'wait_subscribers:=3', '-p', 'start_delay:=1.0',
                     name='plant',
                     args=exe + ('--lockstep', '--exit-at-end', '--scenario', scenario))
     else:
-        procs.start('plant_node', '-p', f'scenario:={scenario}', '-p', 'lockstep:=true',
+        procs.start('plant', '-p', f'scenario:={scenario}', '-p', 'lockstep:=true',
                     '-p', 'wait_subscribers:=3', '-p', 'exit_at_end:=true',
                     '-p', 'start_delay:=1.0', name='plant', args=exe)   # the probe matches
-        procs.start('baseline_node', '-p', 'use_sim_time:=true', args=exe)
-        procs.start('augmenter_node', '-p', 'use_sim_time:=true', args=exe)
+        procs.start('baseline', '-p', 'use_sim_time:=true', args=exe)
+        procs.start('augmenter', '-p', 'use_sim_time:=true', args=exe)
     offline = simulate(load_scenario(scenario))
     n = len(offline.t)
     assert probe.spin_until(lambda: procs.procs[0].poll() is not None, 60.0), \
@@ -197,12 +197,12 @@ def test_lockstep_flies_the_nonlinear_vehicle_as_the_offline_simulator(loop):
     vehicle = load_scenario(scenario).models.vehicle
     states = probe.record(Odometry, topics.STATE, qos.LOOP_QOS)
     totals = probe.record(WrenchStamped, topics.THRUST_TOTAL, qos.LOOP_QOS)
-    procs.start('plant_node', '-p', f'scenario:={scenario}', '-p', 'lockstep:=true',
+    procs.start('plant', '-p', f'scenario:={scenario}', '-p', 'lockstep:=true',
                 '-p', 'wait_subscribers:=3', '-p', 'exit_at_end:=true',
                 '-p', 'start_delay:=1.0', name='plant')
-    procs.start('baseline_node', '-p', 'use_sim_time:=true', '-p', 'thrust_limits_enabled:=true',
+    procs.start('baseline', '-p', 'use_sim_time:=true', '-p', 'thrust_limits_enabled:=true',
                 *rotor_limits(vehicle))
-    procs.start('augmenter_node', '-p', 'use_sim_time:=true', *rotor_limits(vehicle))
+    procs.start('augmenter', '-p', 'use_sim_time:=true', *rotor_limits(vehicle))
     offline = simulate(load_scenario(scenario))
     assert probe.spin_until(lambda: procs.procs[0].poll() is not None, 60.0), \
         procs.log('plant')
@@ -243,11 +243,11 @@ def test_real_time_plant_flies_the_nonlinear_vehicle(loop):
     states = probe.record(Odometry, topics.STATE, qos.LOOP_QOS)
     totals = probe.record(WrenchStamped, topics.THRUST_TOTAL, qos.LOOP_QOS)
     diagnostics = probe.record(DiagnosticArray, topics.DIAGNOSTICS, qos.DIAGNOSTICS_QOS)
-    procs.start('plant_node', '-p', f'scenario:={scenario}', '-p', 'wait_subscribers:=3',
+    procs.start('plant', '-p', f'scenario:={scenario}', '-p', 'wait_subscribers:=3',
                 '-p', 'exit_at_end:=true', '-p', 'start_delay:=1.0',
                 '-p', 'diagnostics_period:=0.2', name='plant')
-    procs.start('baseline_node', '-p', 'thrust_limits_enabled:=true', *rotor_limits(vehicle))
-    procs.start('augmenter_node', '-p', 'gamma:=[300.0, 300.0, 300.0, 300.0, 300.0]',
+    procs.start('baseline', '-p', 'thrust_limits_enabled:=true', *rotor_limits(vehicle))
+    procs.start('augmenter', '-p', 'gamma:=[300.0, 300.0, 300.0, 300.0, 300.0]',
                 *rotor_limits(vehicle))
     assert probe.spin_until(lambda: procs.procs[0].poll() is not None, 60.0), \
         procs.log('plant')
@@ -282,11 +282,11 @@ def test_lockstep_with_faults_and_a_rogue_answer_reproduces_the_offline_simulato
     diagnostics = probe.record(DiagnosticArray, topics.DIAGNOSTICS, qos.DIAGNOSTICS_QOS)
     rogue = {name: probe.node.create_publisher(WrenchStamped, name, qos.LOOP_QOS)
              for name in (topics.THRUST_BASELINE, topics.THRUST_ADAPTIVE)}
-    procs.start('plant_node', '-p', f'scenario:={scenario}', '-p', 'lockstep:=true',
+    procs.start('plant', '-p', f'scenario:={scenario}', '-p', 'lockstep:=true',
                 '-p', 'wait_subscribers:=3', '-p', 'exit_at_end:=true',
                 '-p', 'diagnostics_period:=0.2', name='plant')
-    procs.start('baseline_node', '-p', 'use_sim_time:=true')
-    procs.start('augmenter_node', '-p', 'use_sim_time:=true', '-p', 'adaptation_enabled:=false')
+    procs.start('baseline', '-p', 'use_sim_time:=true')
+    procs.start('augmenter', '-p', 'use_sim_time:=true', '-p', 'adaptation_enabled:=false')
     offline = simulate(load_scenario(scenario))
     assert probe.spin_until(lambda: len(states) > 10, 60.0), procs.log('plant')
     for pub in rogue.values():
@@ -353,7 +353,7 @@ def test_real_time_plant_applies_the_scenario_faults(loop):
 def test_plant_refuses_a_bad_scenario_key_with_exit_2(loop, extra, params, named):
     procs, probe, tmp = loop
     bad = write(tmp, 'bad.yaml', LOCKSTEP_SCENARIO + extra)
-    procs.start('plant_node', '-p', f'scenario:={bad}', *params, name='plant')
+    procs.start('plant', '-p', f'scenario:={bad}', *params, name='plant')
     assert probe.spin_until(lambda: procs.procs[0].poll() is not None, 30.0)
     assert procs.procs[0].returncode == 2, procs.log('plant')
     assert named in procs.log('plant')
@@ -398,15 +398,15 @@ def test_namespaced_loop_runs_beside_the_default_one(loop):
               for ns in files}
     for ns in files:
         label, remap = ns.replace('/', '_'), remaps[ns]
-        procs.start('baseline_node', *remap, '-p', 'use_sim_time:=true', name=f'baseline{label}')
-        procs.start('augmenter_node', *remap, '-p', 'use_sim_time:=true',
+        procs.start('baseline', *remap, '-p', 'use_sim_time:=true', name=f'baseline{label}')
+        procs.start('augmenter', *remap, '-p', 'use_sim_time:=true',
                     name=f'augmenter{label}')
     # The probe must hear every sample and answer from the first on: it sees both
     # augmenters before any plant starts, and each plant gives the probe's readers a
     # second after its subscribers are there (KEEP_LAST 10 would not cover a late match).
     assert probe.spin_until(lambda: all(
         probe.node.count_publishers(f'{ns}/thrust/adaptive') >= 1 for ns in files), 30.0)
-    plants = [procs.start('plant_node', '-p', f'scenario:={scenario}', '-p', 'lockstep:=true',
+    plants = [procs.start('plant', '-p', f'scenario:={scenario}', '-p', 'lockstep:=true',
                           '-p', 'wait_subscribers:=3', '-p', 'exit_at_end:=true',
                           '-p', 'start_delay:=1.0', *remaps[ns],
                           name=f'plant{ns.replace("/", "_")}')
@@ -432,8 +432,8 @@ def test_namespaced_loop_runs_beside_the_default_one(loop):
 
 def test_nan_on_state_never_reaches_a_thrust_topic(loop):
     procs, probe, tmp = loop
-    procs.start('baseline_node')
-    procs.start('augmenter_node')
+    procs.start('baseline')
+    procs.start('augmenter')
     pub = probe.node.create_publisher(Odometry, topics.STATE, qos.LOOP_QOS)
     base = probe.record(WrenchStamped, topics.THRUST_BASELINE, qos.LOOP_QOS)
     adaptive = probe.record(WrenchStamped, topics.THRUST_ADAPTIVE, qos.LOOP_QOS)
@@ -455,13 +455,13 @@ def test_nan_on_state_never_reaches_a_thrust_topic(loop):
     stale = msgs.make_state(t0 + 2 * 4_000_000 - 1, 0.0, 0.0)     # out of order
     pub.publish(stale)
     assert probe.spin_until(lambda: len(adaptive) >= len(sent_good), 10.0), \
-        procs.log('augmenter_node')
+        procs.log('augmenter')
     probe.spin_for(0.5)
     for store in (base, adaptive):
         assert all(math.isfinite(m.wrench.force.z) for m in store)
         assert sorted(msgs.stamp_to_ns(m.header.stamp) for m in store) == sent_good
-    assert 'rejected state' in procs.log('baseline_node')
-    assert 'non-finite' in procs.log('augmenter_node')
+    assert 'rejected state' in procs.log('baseline')
+    assert 'non-finite' in procs.log('augmenter')
 
 
 def test_a_late_answer_after_a_re_anchor_restarts_the_observer_not_the_node(loop):
@@ -470,7 +470,7 @@ def test_a_late_answer_after_a_re_anchor_restarts_the_observer_not_the_node(loop
     # sample with nothing processed since the re-anchor (dt 0), and the core's
     # ValueError killed the augmenter.  Now the observer restarts and the node answers on.
     procs, probe, tmp = loop
-    procs.start('augmenter_node')
+    procs.start('augmenter')
     state = probe.node.create_publisher(Odometry, topics.STATE, qos.LOOP_QOS)
     baseline = probe.node.create_publisher(WrenchStamped, topics.THRUST_BASELINE, qos.LOOP_QOS)
     adaptive = probe.record(WrenchStamped, topics.THRUST_ADAPTIVE, qos.LOOP_QOS)
@@ -503,8 +503,8 @@ def test_a_late_answer_after_a_re_anchor_restarts_the_observer_not_the_node(loop
     sample(after)
     stamps = lambda: {msgs.stamp_to_ns(m.header.stamp) for m in adaptive}  # noqa: E731
     assert probe.spin_until(lambda: after in stamps(), 10.0), \
-        'the augmenter stopped answering after the re-anchor\n' + procs.log('augmenter_node')
-    log = procs.log('augmenter_node')
+        'the augmenter stopped answering after the re-anchor\n' + procs.log('augmenter')
+    log = procs.log('augmenter')
     assert 're-anchored' in log, log
     assert 'Traceback' not in log and 'FATAL' not in log, log
     assert all(math.isfinite(m.wrench.force.z) for m in adaptive)

@@ -60,15 +60,15 @@ def test_lockstep_cascade_with_mrac_reproduces_simulate_and_cancels_mass_and_pus
     states = probe.record(Odometry, topics.STATE, qos.LOOP_QOS)
     baseline = probe.record(WrenchStamped, topics.THRUST_BASELINE, qos.LOOP_QOS)
     adaptive = probe.record(WrenchStamped, topics.THRUST_ADAPTIVE, qos.LOOP_QOS)
-    procs.start('baseline_node', '-p', 'use_sim_time:=true', '-p', 'controller:=cascade')
-    procs.start('augmenter_node', '-p', 'use_sim_time:=true', '-p', 'reference_model:=nominal',
+    procs.start('baseline', '-p', 'use_sim_time:=true', '-p', 'controller:=cascade')
+    procs.start('augmenter', '-p', 'use_sim_time:=true', '-p', 'reference_model:=nominal',
                 '-p', 'k1:=[0.0, 0.0]')
     # The probe must hear every answer from the first sample on: it sees both
     # controllers before the plant starts, and the plant waits a second more.
     assert probe.spin_until(lambda: all(
         probe.node.count_publishers(topic) >= 1
         for topic in (topics.THRUST_BASELINE, topics.THRUST_ADAPTIVE)), 60.0)
-    procs.start('plant_node', '-p', f'scenario:={scenario}', '-p', 'lockstep:=true',
+    procs.start('plant', '-p', f'scenario:={scenario}', '-p', 'lockstep:=true',
                 '-p', 'initial_altitude:=1.0', '-p', 'wait_subscribers:=3',
                 '-p', 'exit_at_end:=true', '-p', 'start_delay:=1.0', name='plant')
     sc = load_scenario(scenario)
@@ -80,7 +80,7 @@ def test_lockstep_cascade_with_mrac_reproduces_simulate_and_cancels_mass_and_pus
     assert probe.spin_until(lambda: plant.poll() is not None, 90.0), procs.log('plant')
     probe.spin_for(0.5)
     assert plant.returncode == 0, procs.log('plant')
-    assert 'cascade' in procs.log('baseline_node')
+    assert 'cascade' in procs.log('baseline')
 
     def by_stamp(store, value):
         return {msgs.stamp_to_ns(m.header.stamp): value(m) for m in store}
@@ -197,12 +197,12 @@ def test_augmenter_land_detector_freezes_weights_on_the_ground_and_takes_off_smo
     diagnostics = probe.record(DiagnosticArray, topics.DIAGNOSTICS, qos.DIAGNOSTICS_QOS)
     # The cascade (the thesis's second experiment: a baseline the augmenter did not design).
     vehicle = sc.models.vehicle
-    procs.start('augmenter_node', '-p', 'use_sim_time:=true', '-p', 'land_detector.enabled:=true',
+    procs.start('augmenter', '-p', 'use_sim_time:=true', '-p', 'land_detector.enabled:=true',
                 '-p', 'diagnostics_period:=0.5', '-p', 'reference_model:=nominal',
                 '-p', 'k1:=[0.0, 0.0]', '-p', f'thrust_min:={vehicle.thrust_min_up!r}',
                 '-p', f'thrust_max:={vehicle.thrust_max_up!r}')
     driver = LockstepDriver(probe, sc)
-    assert driver.wait_for_augmenter(), procs.log('augmenter_node')
+    assert driver.wait_for_augmenter(), procs.log('augmenter')
     driver.fly()
     n = sc.num_samples
     assert probe.spin_until(lambda: len(weights) >= n, 10.0), f'{len(weights)} weights of {n}'
@@ -248,4 +248,4 @@ def test_augmenter_land_detector_freezes_weights_on_the_ground_and_takes_off_smo
               if r['stamp'] > driver.T0_NS + int((GROUND_S + 1.0) * NS_PER_S)]
     assert on_ground and set(on_ground) == {'landed'}, on_ground
     assert in_air and set(in_air) == {'in air'}, in_air
-    assert 'land detector: in air' in procs.log('augmenter_node')
+    assert 'land detector: in air' in procs.log('augmenter')

@@ -114,12 +114,12 @@ def fly(tmp_path: Path, storage: str, recorders: int, kill_at=(), scenario: str 
     kills = {}
     end_rx = None
     try:
-        procs.start('baseline_node', '-p', 'use_sim_time:=true')
-        procs.start('augmenter_node', '-p', 'use_sim_time:=true')
-        recs = [procs.start('recorder_node', '-p', f'output:={bag}', '-p', f'storage:={storage}',
+        procs.start('baseline', '-p', 'use_sim_time:=true')
+        procs.start('augmenter', '-p', 'use_sim_time:=true')
+        recs = [procs.start('recorder', '-p', f'output:={bag}', '-p', f'storage:={storage}',
                             '-p', 'use_sim_time:=true', name=f'rec{k}', params_file=False)
                 for k, bag in enumerate(bags)]
-        plant = procs.start('plant_node', '-p', f'scenario:={scenario_file}',
+        plant = procs.start('plant', '-p', f'scenario:={scenario_file}',
                             '-p', 'lockstep:=true', '-p', f'wait_subscribers:={3 + recorders}',
                             '-p', 'wait_for_recorder:=true', '-p', 'start_delay:=2.0')
         pending = list(enumerate(kill_at))
@@ -289,7 +289,7 @@ def test_disk_full_closes_the_bag_with_what_fits(tmp_path, storage):
     bag = tmp_path / 'full'
     log = (tmp_path / 'recorder.log').open('w')
     rec = subprocess.Popen(
-        [sys.executable, '-m', 'mrac_altitude.recorder_node', '--ros-args', '-p',
+        [sys.executable, '-m', 'mrac_altitude', 'recorder', '--ros-args', '-p',
          f'output:={bag}', '-p', f'storage:={storage}', '-p', 'topics:=[state]', '-p',
          'flush_period:=0.1'], env=ros_env(domain), stdout=log, stderr=subprocess.STDOUT,
         start_new_session=True, preexec_fn=_limit_file_size(400_000))
@@ -334,7 +334,7 @@ def test_unwritable_output_unknown_storage_and_bad_topics_are_one_line_errors(tm
              'topics: names no topic'),
             (['-p', f'output:={tmp_path / "x"}', '-p', 'topics:=5'], 2,
              "bad parameter: Trying to set parameter 'topics'")):
-        p = subprocess.run([sys.executable, '-m', 'mrac_altitude.recorder_node', '--ros-args',
+        p = subprocess.run([sys.executable, '-m', 'mrac_altitude', 'recorder', '--ros-args',
                             *args], env=ros_env(domain), capture_output=True, text=True,
                            timeout=60, start_new_session=True)
         out = p.stdout + p.stderr

@@ -36,7 +36,7 @@ def procs():
 def start_recorder(procs, domain: int, tmp_path: Path, *ros_args: str):
     """Start the recorder process with --ros-args; stderr to a log file."""
     log = (tmp_path / f'recorder{len(procs)}.log').open('w')
-    p = subprocess.Popen([sys.executable, '-m', 'mrac_altitude.recorder_node', '--ros-args',
+    p = subprocess.Popen([sys.executable, '-m', 'mrac_altitude', 'recorder', '--ros-args',
                           *ros_args], env=ros_env(domain), cwd=tmp_path, stdout=log,
                          stderr=subprocess.STDOUT, start_new_session=True)
     procs.append(p)

@@ -100,12 +100,12 @@ def start(procs: Processes, scenario: str, lockstep: bool, ns: str = '',
     # Lockstep climbs from 0 m as test_nodes.py does: starting at the setpoint, the first
     # samples ask for less than 0 N, and the offline augmenter sees the clipped thrust.
     altitude = [] if lockstep else ['-p', 'initial_altitude:=1.0']
-    plant = procs.start('plant_node', '-p', f'scenario:={scenario}', '-p',
+    plant = procs.start('plant', '-p', f'scenario:={scenario}', '-p',
                         f'lockstep:={str(lockstep).lower()}', '-p', 'wait_subscribers:=3',
                         '-p', 'exit_at_end:=true', *altitude, *go, *remap,
                         name=f'plant_{label}')
-    procs.start('baseline_node', *sim, *remap, name=f'baseline_{label}')
-    procs.start('augmenter_node', *sim, *gamma, *remap, name=f'augmenter_{label}')
+    procs.start('baseline', *sim, *remap, name=f'baseline_{label}')
+    procs.start('augmenter', *sim, *gamma, *remap, name=f'augmenter_{label}')
     return plant
 
 

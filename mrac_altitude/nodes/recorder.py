@@ -1,7 +1,7 @@
 """
 Recorder node: the loop's topics into a rosbag2 bag (MCAP or SQLite3).
 
-    python -m mrac_altitude.recorder_node --ros-args -p output:=BAG -p storage:=mcap
+    python -m mrac_altitude recorder --ros-args -p output:=BAG -p storage:=mcap
 
 Subscribes to every interface topic (relative names, so a namespace moves
 them; ``/diagnostics`` stays global) as serialized messages and writes them

@@ -1,7 +1,7 @@
 """
 Analyse recorded flights: metrics per flight and segment, report and figures.
 
-    python -m mrac_altitude.analyze BAG_OR_CSV [BAG_OR_CSV ...] [--out DIR]
+    python -m mrac_altitude analyze BAG_OR_CSV [BAG_OR_CSV ...] [--out DIR]
         [--disturbance-times T [T ...]] [--labels L [L ...]]
 
 Reads rosbag2 bags (folders or single .mcap/.db3 files) and the simulator's

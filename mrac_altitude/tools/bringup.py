@@ -8,7 +8,7 @@ in one process instead (``nodes/loop.py``: fast, for simulation campaigns).
 Ctrl-C or SIGTERM stops them all; with ``--exit-at-end`` the run ends with the
 scenario.
 
-    python -m mrac_altitude.bringup [--lockstep] [--composed] [--namespace /uav1]
+    python -m mrac_altitude bringup [--lockstep] [--composed] [--namespace /uav1]
         [--scenario FILE] [--adaptation on|off] [--record BAG] [--exit-at-end]
         [--executor events|single] [--timeout S]
 
@@ -46,14 +46,14 @@ def node_commands(ns: argparse.Namespace) -> Dict[str, List[str]]:
     if ns.namespace:
         common += ['-r', f'__ns:={ns.namespace}']
     executor = ['--executor', ns.executor] if ns.executor else []
-    py = [sys.executable, '-m']
+    py = [sys.executable, '-m', 'mrac_altitude']
     if ns.composed:
         flags = [f for f, on in (('--lockstep', ns.lockstep), ('--exit-at-end', ns.exit_at_end))
                  if on]
         flags += ['--scenario', ns.scenario] if ns.scenario else []
         flags += ['--adaptation', ns.adaptation] if ns.adaptation else []
         flags += ['--record', ns.record, '--storage', ns.storage] if ns.record else []
-        return {'loop': py + ['mrac_altitude.nodes.loop'] + executor + flags + common}
+        return {'loop': py + ['loop'] + executor + flags + common}
     sim_time = ['-p', f'use_sim_time:={"true" if ns.lockstep else "false"}']
     plant = ['-p', f'lockstep:={"true" if ns.lockstep else "false"}',
              '-p', f'exit_at_end:={"true" if ns.exit_at_end else "false"}']
@@ -71,10 +71,10 @@ def node_commands(ns: argparse.Namespace) -> Dict[str, List[str]]:
         'baseline': sim_time,
         'augmenter': augmenter,
     }
-    out = {name: py + [f'mrac_altitude.nodes.{name}'] + executor + common + extra
+    out = {name: py + [name] + executor + common + extra
            for name, extra in cmds.items()}
     if ns.record:
-        rec = py + ['mrac_altitude.nodes.recorder'] + executor + [
+        rec = py + ['recorder'] + executor + [
             '--ros-args', '-p', f'output:={ns.record}', '-p', f'storage:={ns.storage}'] + sim_time
         if ns.namespace:
             rec += ['-r', f'__ns:={ns.namespace}']

@@ -18,7 +18,7 @@ ETA.  DIR receives:
 - ``campaign.json``: the spec's digest, so a rerun into DIR resumes: draws
   whose two runs are in runs.csv (keyed by id and seed) are not run again.
 
-A bad spec exits with code 2 and names the key; also ``python -m mrac_altitude.campaign``.
+A bad spec exits with code 2 and names the key; also ``python -m mrac_altitude campaign``.
 """
 
 import argparse

@@ -8,7 +8,7 @@ analyser on both bags.  A flight that fails, or a bag that misses samples, stops
 the demo with exit code 1 before any analysis.  Writes OUT/ (default demo_output/):
 bags, figures, metrics.json and report.md with a side-by-side table.
 
-    python -m mrac_altitude.demo [--out demo_output] [--scenario FILE] [--separate]
+    python -m mrac_altitude demo [--out demo_output] [--scenario FILE] [--separate]
 
 Two runs rather than one run with a live switch: the thesis compares the two
 responses to the same mass change and 50 N step, which a mid-flight switch

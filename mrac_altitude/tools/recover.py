@@ -1,7 +1,7 @@
 """
 Rebuild a readable bag from one whose recording was never closed.
 
-    python -m mrac_altitude.recover BAG [--out DIR]
+    python -m mrac_altitude recover BAG [--out DIR]
     ros2 run mrac_altitude recover BAG [--out DIR]
 
 MCAP: the summary and indexes are rebuilt from the chunks that are intact

@@ -1,7 +1,7 @@
 """
 Offline simulator command: a scenario in closed loop, to CSV and an optional plot.
 
-    python -m mrac_altitude.simulate SCENARIO.yaml --csv OUT.csv \
+    python -m mrac_altitude simulate SCENARIO.yaml --csv OUT.csv \
         [--adaptation on|off] [--plot OUT.png]
 
 Also ``ros2 run mrac_altitude simulate ...``.  Exit code 2 on bad input (a bad
