@@ -8,7 +8,9 @@ By default one process per node (isolation; what a real vehicle uses).
 ``composed:=true`` runs the three nodes in one process instead (the ``loop``
 executable, one executor: faster, for simulation campaigns); the node names,
 topics and parameters are the same.  Machines without ros2 launch:
-``ros2 run mrac_altitude bringup [--composed]`` does the same.
+``ros2 run mrac_altitude bringup [--composed]`` does the same.  The nodes, the
+arguments and their defaults come from ``mrac_altitude.ros.startup``, which
+bringup and the loop executable read too.
 """
 
 import os
@@ -19,35 +21,27 @@ from launch.actions import DeclareLaunchArgument
 from launch.conditions import IfCondition, UnlessCondition
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
+from mrac_altitude.ros.startup import (clock_parameters, COMPOSED_EXECUTABLE, LAUNCH_ARGUMENTS,
+                                       LOOP_NODES, PARAMS_FILE)
 
 
 def generate_launch_description():
     """Return the three nodes (or the composed loop) with the shipped parameters."""
-    params = os.path.join(get_package_share_directory('mrac_altitude'), 'config',
-                          'mrac_altitude.yaml')
+    params = os.path.join(get_package_share_directory('mrac_altitude'), *PARAMS_FILE)
     lockstep = LaunchConfiguration('lockstep')
     namespace = LaunchConfiguration('namespace')
     composed = LaunchConfiguration('composed')
-    separate = UnlessCondition(composed)
-    return LaunchDescription([
-        DeclareLaunchArgument('lockstep', default_value='false',
-                              description='plant publishes /clock and waits for every answer'),
-        DeclareLaunchArgument('namespace', default_value='',
-                              description='namespace of the whole loop'),
-        DeclareLaunchArgument('composed', default_value='false',
-                              description='all nodes in one process (the loop executable)'),
-        Node(package='mrac_altitude', executable='plant', name='plant', namespace=namespace,
-             parameters=[params, {'lockstep': lockstep}], output='screen',
-             condition=separate),
-        Node(package='mrac_altitude', executable='baseline', name='baseline',
-             namespace=namespace, parameters=[params, {'use_sim_time': lockstep}],
-             output='screen', condition=separate),
-        Node(package='mrac_altitude', executable='augmenter', name='augmenter',
-             namespace=namespace, parameters=[params, {'use_sim_time': lockstep}],
-             output='screen', condition=separate),
-        # No name=: it would rename every node of the process.  The parameters apply
-        # to all three nodes; the lockstep plant ignores use_sim_time (it is the clock).
-        Node(package='mrac_altitude', executable='loop', namespace=namespace,
-             parameters=[params, {'lockstep': lockstep, 'use_sim_time': lockstep}],
-             output='screen', condition=IfCondition(composed)),
-    ])
+    clock = clock_parameters(lockstep)
+    arguments = [DeclareLaunchArgument(name, default_value=default, description=text)
+                 for name, (default, text) in LAUNCH_ARGUMENTS.items()]
+    separate = [Node(package='mrac_altitude', executable=name, name=name, namespace=namespace,
+                     parameters=[params, clock[name]], output='screen',
+                     condition=UnlessCondition(composed))
+                for name in LOOP_NODES]
+    # No name=: it would rename every node of the process.  The parameters apply
+    # to all three nodes; the lockstep plant ignores use_sim_time (it is the clock).
+    together = Node(package='mrac_altitude', executable=COMPOSED_EXECUTABLE,
+                    namespace=namespace,
+                    parameters=[params, {**clock['plant'], **clock['baseline']}],
+                    output='screen', condition=IfCondition(composed))
+    return LaunchDescription(arguments + separate + [together])

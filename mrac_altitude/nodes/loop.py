@@ -23,19 +23,13 @@ from .augmenter import AugmenterNode
 from .baseline import BaselineNode
 from .main import run, split_executor_option
 from .plant import PlantNode
+from ..ros.startup import add_flight_options, flag_parameters
 
 
 def build_parser() -> argparse.ArgumentParser:
     """Command-line interface (before --ros-args)."""
     p = argparse.ArgumentParser(prog='loop', description='The MRAC-OBA loop in one process.')
-    p.add_argument('--lockstep', action='store_true',
-                   help='plant publishes /clock and waits for every answer')
-    p.add_argument('--scenario', help='scenario YAML for the plant')
-    p.add_argument('--adaptation', choices=('on', 'off'),
-                   help='initial adaptation_enabled of the augmenter')
-    p.add_argument('--record', help='also record a bag to this (new) folder, in-process')
-    p.add_argument('--storage', choices=('mcap', 'sqlite3'), default='mcap')
-    p.add_argument('--exit-at-end', action='store_true', help='stop with the scenario')
+    add_flight_options(p, 'also record a bag to this (new) folder, in-process')
     return p
 
 
@@ -43,24 +37,8 @@ def overrides(ns: argparse.Namespace) -> dict:
     """Return the parameter overrides each flag sets, per node (name -> list of Parameter)."""
     # Only what a flag asks for: the rest comes from --ros-args (params file, -p), as
     # for the separate executables (overrides given here would win over those).
-    sim = [Parameter('use_sim_time', value=True)] if ns.lockstep else []
-    plant = [Parameter('lockstep', value=True)] if ns.lockstep else []
-    if ns.exit_at_end:
-        plant.append(Parameter('exit_at_end', value=True))
-    if ns.scenario:
-        plant.append(Parameter('scenario', value=str(ns.scenario)))
-    if ns.record:
-        plant += [Parameter('wait_subscribers', value=3),
-                  Parameter('wait_for_recorder', value=True),
-                  Parameter('start_delay', value=0.2)]
-    augmenter = list(sim)
-    if ns.adaptation:
-        augmenter.append(Parameter('adaptation_enabled', value=ns.adaptation == 'on'))
-    out = {'baseline': sim, 'augmenter': augmenter, 'plant': plant}
-    if ns.record:
-        out = {'recorder': sim + [Parameter('output', value=str(ns.record)),
-                                  Parameter('storage', value=ns.storage)], **out}
-    return out
+    return {name: [Parameter(key, value=value) for key, value in values.items()]
+            for name, values in flag_parameters(ns).items()}
 
 
 def make_nodes(ns: argparse.Namespace) -> List[Node]:
@@ -69,10 +47,11 @@ def make_nodes(ns: argparse.Namespace) -> List[Node]:
     if ns.record:
         from .recorder import RecorderNode
         classes = {'recorder': RecorderNode, **classes}
+    params = overrides(ns)
     nodes: List[Node] = []
     try:
-        for name, params in overrides(ns).items():
-            nodes.append(classes[name](parameter_overrides=params))
+        for name, cls in classes.items():
+            nodes.append(cls(parameter_overrides=params[name]))
     except BaseException:
         for node in reversed(nodes):
             node.destroy_node()

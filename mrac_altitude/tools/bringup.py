@@ -27,8 +27,10 @@ import time
 from typing import Dict, List, Optional
 
 from ..ros.paths import share_file
+from ..ros.startup import (add_flight_options, clock_parameters, COMPOSED_EXECUTABLE,
+                           flag_parameters, LAUNCH_ARGUMENTS, PARAMS_FILE, RECORDER,
+                           ros_arg)
 
-NODES = ('plant', 'baseline', 'augmenter')
 EXIT_NODE_DIED = 1
 """A node exited (or failed to stop cleanly) before the plant finished."""
 EXIT_TIMEOUT = 3
@@ -37,14 +39,18 @@ EXIT_TIMEOUT = 3
 
 def default_params_file() -> str:
     """Return the shipped parameter file."""
-    return share_file('config', 'mrac_altitude.yaml')
+    return share_file(*PARAMS_FILE)
+
+
+def _ros_args(values: dict) -> List[str]:
+    """Return ``-p name:=value`` for every parameter of ``values``."""
+    return [arg for name, value in values.items() for arg in ('-p', ros_arg(name, value))]
 
 
 def node_commands(ns: argparse.Namespace) -> Dict[str, List[str]]:
-    """Return the command line of every process to start."""
+    """Return the command line of every process to start (the recorder first)."""
     common = ['--ros-args', '--params-file', ns.params_file]
-    if ns.namespace:
-        common += ['-r', f'__ns:={ns.namespace}']
+    remap = ['-r', f'__ns:={ns.namespace}'] if ns.namespace else []
     executor = ['--executor', ns.executor] if ns.executor else []
     py = [sys.executable, '-m', 'mrac_altitude']
     if ns.composed:
@@ -53,32 +59,15 @@ def node_commands(ns: argparse.Namespace) -> Dict[str, List[str]]:
         flags += ['--scenario', ns.scenario] if ns.scenario else []
         flags += ['--adaptation', ns.adaptation] if ns.adaptation else []
         flags += ['--record', ns.record, '--storage', ns.storage] if ns.record else []
-        return {'loop': py + ['loop'] + executor + flags + common}
-    sim_time = ['-p', f'use_sim_time:={"true" if ns.lockstep else "false"}']
-    plant = ['-p', f'lockstep:={"true" if ns.lockstep else "false"}',
-             '-p', f'exit_at_end:={"true" if ns.exit_at_end else "false"}']
-    if ns.scenario:
-        plant += ['-p', f'scenario:={ns.scenario}']
-    if ns.record:
-        # Start once the recorder has matched every publisher it records.
-        plant += ['-p', 'wait_subscribers:=3', '-p', 'wait_for_recorder:=true',
-                  '-p', 'start_delay:=0.5']
-    augmenter = sim_time[:]
-    if ns.adaptation:
-        augmenter += ['-p', f'adaptation_enabled:={"true" if ns.adaptation == "on" else "false"}']
-    cmds = {
-        'plant': plant,
-        'baseline': sim_time,
-        'augmenter': augmenter,
-    }
-    out = {name: py + [name] + executor + common + extra
-           for name, extra in cmds.items()}
-    if ns.record:
-        rec = py + ['recorder'] + executor + [
-            '--ros-args', '-p', f'output:={ns.record}', '-p', f'storage:={ns.storage}'] + sim_time
-        if ns.namespace:
-            rec += ['-r', f'__ns:={ns.namespace}']
-        out = {'recorder': rec, **out}
+        return {COMPOSED_EXECUTABLE: py + [COMPOSED_EXECUTABLE] + executor + flags + common
+                + remap}
+    # As the launch file: the lockstep choice always given, the rest as the flags ask.
+    clock = clock_parameters(ns.lockstep)
+    out = {}
+    for name, values in flag_parameters(ns).items():
+        params = [] if name == RECORDER else common[1:]
+        out[name] = (py + [name] + executor + ['--ros-args'] + params + remap
+                     + _ros_args({**clock[name], **values}))
     return out
 
 
@@ -102,20 +91,14 @@ def stop(procs: Dict[str, subprocess.Popen], timeout: float = 20.0) -> List[str]
 def build_parser() -> argparse.ArgumentParser:
     """Command-line interface."""
     p = argparse.ArgumentParser(prog='bringup', description='Start the MRAC-OBA loop.')
-    p.add_argument('--lockstep', action='store_true',
-                   help='plant publishes /clock and waits for every answer')
     p.add_argument('--composed', action='store_true',
-                   help='all nodes in one process (fast); default: one process per node')
+                   help=LAUNCH_ARGUMENTS['composed'][1] + '; default: one process per node')
     p.add_argument('--executor', choices=('events', 'single'),
                    help="rclpy executor of every node (default: the nodes' own, events)")
-    p.add_argument('--namespace', default='', help='namespace of the whole loop')
+    p.add_argument('--namespace', default=LAUNCH_ARGUMENTS['namespace'][0],
+                   help=LAUNCH_ARGUMENTS['namespace'][1])
     p.add_argument('--params-file', default=default_params_file())
-    p.add_argument('--scenario', help='scenario YAML for the plant')
-    p.add_argument('--adaptation', choices=('on', 'off'),
-                   help='initial adaptation_enabled of the augmenter')
-    p.add_argument('--record', help='also record a bag to this (new) folder')
-    p.add_argument('--storage', choices=('mcap', 'sqlite3'), default='mcap')
-    p.add_argument('--exit-at-end', action='store_true', help='stop with the scenario')
+    add_flight_options(p, 'also record a bag to this (new) folder')
     p.add_argument('--timeout', type=float, default=0.0,
                    help='stop after this many seconds of wall time (0: never)')
     return p
@@ -137,7 +120,7 @@ def main(args: Optional[List[str]] = None) -> int:
     try:
         for name, cmd in node_commands(ns).items():
             procs[name] = subprocess.Popen(cmd, env=os.environ.copy())
-        flying = 'loop' if ns.composed else 'plant'
+        flying = COMPOSED_EXECUTABLE if ns.composed else 'plant'
         while not stopping:
             dead = {n: p.returncode for n, p in procs.items() if p.poll() is not None}
             if dead.get(flying) == 0:
