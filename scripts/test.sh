@@ -5,4 +5,4 @@ repo="$(cd "$(dirname "$0")/.." && pwd)"
 cd "$repo"
 source scripts/env.sh
 set -euo pipefail
-python -m pytest -q -p no:cacheprovider test "$@"
+python -m pytest -q -p no:cacheprovider --durations=15 test "$@"

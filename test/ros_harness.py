@@ -7,6 +7,7 @@ it starts is ended by its pid; every wait is bounded.
 
 import os
 from pathlib import Path
+import re
 import signal
 import subprocess
 import sys
@@ -186,6 +187,17 @@ class Probe:
             self.executor.spin_once(timeout_sec=0.05)
         return condition()
 
+    def drain(self, messages: list, count: int, timeout: float = 10.0) -> bool:
+        """
+        Spin until ``messages`` holds ``count`` distinct stamps, or ``timeout`` (s) passes.
+
+        After a flight ended: the probe may still be behind the last samples.
+        Returns whether they all came (the test's own assertion says what is missing).
+        """
+        def stamps() -> int:
+            return len({(m.header.stamp.sec, m.header.stamp.nanosec) for m in messages})
+        return self.spin_until(lambda: stamps() >= count, timeout)
+
     def spin_for(self, seconds: float) -> None:
         """Spin for a while."""
         self.spin_until(lambda: False, seconds)
@@ -233,6 +245,12 @@ class Probe:
         self.executor.shutdown()
         self.node.destroy_node()
         self.context.try_shutdown()
+
+
+def published_samples(plant_log: str) -> int:
+    """Return how many samples a plant published, from its 'scenario finished' line (0: none)."""
+    found = re.search(r'scenario finished after (\d+) samples', plant_log)
+    return int(found.group(1)) if found else 0
 
 
 def write(tmp_path: Path, name: str, text: str) -> str:

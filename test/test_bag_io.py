@@ -14,6 +14,13 @@ from rosbags.typesys import get_typestore, Stores
 
 REALBAGS = Path(__file__).resolve().parents[1].parent / 'shared' / 'realbags'
 REAL = sorted(p for p in REALBAGS.iterdir() if p.is_dir()) if REALBAGS.is_dir() else []
+REAL_COUNTS = {
+    'challenge_handin_rosbag': 712, 'ros-demo_rosbag': 645, 'ros2_jazzy_tutorial_subset': 2519,
+    'rosbag2_mcap_bag_with_topics_and_service_events': 10, 'rosbag2_mcap_cdr_test': 7,
+    'rosbag2_mcap_talker': 20, 'rosbag2_sqlite3_cdr_test': 7, 'rosbag2_sqlite3_talker': 20,
+    'rosbag2parquet_base_msgs': 3, 'stinger-software_test_bag': 104,
+}
+"""Messages every real bag yields (its README's counts; the talkers' folders through the file)."""
 TS = get_typestore(Stores.ROS2_JAZZY)
 T0_NS = 1_700_000_000_123_456_789
 LATENCY_NS = 700_000
@@ -256,12 +263,11 @@ def test_broken_inputs_give_clean_errors(tmp_path):
 @pytest.mark.skipif(not REAL, reason='../shared/realbags not present')
 @pytest.mark.parametrize('bag', REAL, ids=[p.name for p in REAL])
 def test_real_bags_summarise_and_lack_the_state(bag):
+    assert bag.name in REAL_COUNTS, f'{bag.name}: add its message count to REAL_COUNTS'
     s = summarise(bag)
-    if s.ok:
-        assert s.topics and all(t.msgtype.count('/') == 2 for t in s.topics.values())
-        assert sum(t.iterated for t in s.topics.values()) > 0
-    else:
-        assert s.error and not s.topics
+    assert s.ok and s.error is None, s.error
+    assert s.topics and all(t.msgtype.count('/') == 2 for t in s.topics.values())
+    assert sum(t.iterated for t in s.topics.values()) == REAL_COUNTS[bag.name]
     with pytest.raises(BagContentError) as info:
         load_flight(bag)
     for topic in s.topics:

@@ -5,10 +5,13 @@ from pathlib import Path
 import signal
 import subprocess
 import sys
+import threading
 import time
 
 import pytest
 from ros_harness import new_domain, Processes, ros_env, stop_processes
+
+pytestmark = pytest.mark.dds
 
 ROOT = Path(__file__).resolve().parents[1]
 LONG = """\
@@ -40,6 +43,9 @@ def test_bringup_names_the_node_that_died_and_exits_non_zero(tmp_path):
                              '--scenario', str(scenario), '--exit-at-end', '--timeout', '120'],
                             env=ros_env(new_domain()), stderr=subprocess.PIPE, text=True,
                             start_new_session=True, cwd=tmp_path)
+    lines = []          # bringup's and its nodes' stderr (the nodes' logs), read as it comes
+    reader = threading.Thread(target=lambda: lines.extend(proc.stderr), daemon=True)
+    reader.start()
     try:
         deadline = time.monotonic() + 60.0
         augmenter = None
@@ -48,11 +54,17 @@ def test_bringup_names_the_node_that_died_and_exits_non_zero(tmp_path):
                               if '-m mrac_altitude augmenter ' in cmd), None)
             time.sleep(0.2)
         assert augmenter is not None, 'bringup started no augmenter'
-        time.sleep(5.0)                 # flying (or still starting): either way, kill it
+        # Killed in flight: once the plant flies its first sample.
+        deadline = time.monotonic() + 60.0
+        while time.monotonic() < deadline and not any('first sample' in ln for ln in lines):
+            time.sleep(0.1)
+        assert any('first sample' in ln for ln in lines), ''.join(lines)[-2000:]
         os.kill(augmenter, signal.SIGKILL)
-        _, err = proc.communicate(timeout=60)
+        proc.wait(60)
+        reader.join(10)
     finally:
         stop_processes([proc])
+    err = ''.join(lines)
     assert proc.returncode != 0
     assert 'augmenter exited with code -9' in err, err[-2000:]
     assert not children(proc.pid)
@@ -69,17 +81,18 @@ def test_bringup_says_when_the_timeout_fired(tmp_path):
     assert '--timeout 8 s fired' in proc.stderr
 
 
-@pytest.mark.parametrize('module, args, text', [
+@pytest.mark.parametrize('executable, args, text', [
     ('baseline', ['-p', 'poles:=[-5.0, -5.0, -5.0]'], 'baseline_poles must be distinct'),
     ('augmenter', ['-p', 'gamma:=[1.0]'], 'bad parameter: gamma'),
     ('plant', ['-p', 'thrust_min:=10.0', '-p', 'thrust_max:=5.0'], 'thrust_min'),
     ('plant', ['-p', 'scenario:=/nonexistent.yaml'], 'bad scenario'),
     ('loop', ['-p', 'poles:=[-5.0, -5.0, -5.0]'], 'baseline_poles must be distinct'),
 ])
-def test_a_node_refused_at_start_says_why_in_one_line_and_exits_2(tmp_path, module, args, text):
+def test_a_node_refused_at_start_says_why_in_one_line_and_exits_2(tmp_path, executable,
+                                                                  args, text):
     procs = Processes(new_domain(), tmp_path)
     try:
-        proc = procs.start(module, *args, name='node')
+        proc = procs.start(executable, *args, name='node')
         proc.wait(60)
     finally:
         procs.close()

@@ -9,6 +9,8 @@ import sys
 from mrac_altitude.executables import EXECUTABLES
 import pytest
 
+pytestmark = pytest.mark.slow
+
 ROOT = Path(__file__).resolve().parents[1]
 
 

@@ -6,7 +6,10 @@ from pathlib import Path
 import subprocess
 import sys
 
+import pytest
 from ros_harness import new_domain, ros_env
+
+pytestmark = [pytest.mark.dds, pytest.mark.slow]
 
 ROOT = Path(__file__).resolve().parents[1]
 SHORT = """\

@@ -13,6 +13,8 @@ import numpy as np
 import pytest
 from ros_harness import new_domain, stop_processes
 
+pytestmark = [pytest.mark.dds, pytest.mark.slow]
+
 FLIGHT_TIMEOUT = 60.0
 KILL_AT, RESTART_AT = 8.0, 12.0
 CUT_AT, CUT_FOR = 9.0, 2.0

@@ -8,6 +8,8 @@ import rclpy
 from rclpy.node import Node
 from ros_harness import new_domain
 
+pytestmark = pytest.mark.dds
+
 
 @pytest.fixture(autouse=True)
 def isolated(monkeypatch):

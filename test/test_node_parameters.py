@@ -15,8 +15,10 @@ from nav_msgs.msg import Odometry
 import pytest
 from ros_harness import new_domain, PARAMS, Probe, Processes, ros_env
 
+pytestmark = pytest.mark.dds
 
-@pytest.mark.parametrize('module, override, words', [
+
+@pytest.mark.parametrize('executable, override, words', [
     ('augmenter', 'gamma:=[-1.0, 1.0, 1.0, 1.0, 1.0]', 'gamma values must lie'),
     ('augmenter', 'gamma:=[1.0e+308, 1.0, 1.0, 1.0, 1.0]', 'gamma values must lie'),
     ('augmenter', 'observer_poles:=[.nan, .nan]', 'observer_poles must be finite'),
@@ -32,12 +34,12 @@ from ros_harness import new_domain, PARAMS, Probe, Processes, ros_env
     ('plant', 'rate_hz:=0.0', "parameter 'rate_hz'"),
     ('plant', 'scenario:=NOT_UTF8', 'not UTF-8'),
 ])
-def test_a_bad_start_up_override_gives_one_line_and_exit_2(tmp_path, module, override,
+def test_a_bad_start_up_override_gives_one_line_and_exit_2(tmp_path, executable, override,
                                                            words):
     bad = tmp_path / 'latin1.yaml'
     bad.write_bytes(b'duration: 1.0  # \xe9\n')
     override = override.replace('NOT_UTF8', str(bad))
-    done = subprocess.run([sys.executable, '-m', 'mrac_altitude', module, '--ros-args',
+    done = subprocess.run([sys.executable, '-m', 'mrac_altitude', executable, '--ros-args',
                            '--params-file', PARAMS, '-p', override],
                           env=ros_env(new_domain()), capture_output=True, text=True,
                           timeout=60, start_new_session=True)

@@ -19,9 +19,11 @@ from mrac_altitude.ros import messages as msgs, qos, topics
 from nav_msgs.msg import Odometry
 import numpy as np
 import pytest
-from ros_harness import write
+from ros_harness import published_samples, write
 from sensor_msgs.msg import TimeReference
 from std_msgs.msg import Bool
+
+pytestmark = pytest.mark.dds
 
 HOLD_SCENARIO = """\
 duration: 600.0
@@ -73,18 +75,47 @@ def start_loop(procs, scenario: str, *, ns: str = '', extra_plant=(), extra_aug=
     procs.start('augmenter', *remap, *extra_aug, name=f'augmenter{ns.replace("/", "_")}')
 
 
+SERVICE_TIMEOUT_S = 30.0
+"""A parameter service call beside a real-time loop on a loaded machine may take this long (s)."""
+SWITCH_MARGIN_NS = 500_000_000
+"""Bound (ns) on how far the plant's stamps may run ahead of wall time (its first tick's lag)."""
+
+
+def u_a_after(messages: list, t_ns: int) -> list:
+    """Return (stamp ns, u_a N) of the messages stamped after ``t_ns``, in stamp order."""
+    by_stamp = {msgs.stamp_to_ns(m.header.stamp): m.wrench.force.z for m in messages}
+    return [(t, by_stamp[t]) for t in sorted(by_stamp) if t > t_ns]
+
+
+def from_first(samples: list, switched) -> list:
+    """Return the samples from the first one whose u_a satisfies ``switched`` on."""
+    k = next((i for i, (_, v) in enumerate(samples) if switched(v)), len(samples))
+    return samples[k:]
+
+
+def newest_stamp(messages: list) -> int:
+    """Return the newest stamp (ns) among the messages received so far."""
+    return max(msgs.stamp_to_ns(m.header.stamp) for m in messages)
+
+
 def test_loop_reaches_setpoint_and_adaptation_switches_at_runtime(loop):
     procs, probe, tmp = loop
     # Real time in Python on a shared 2-core machine adds samples of delay; the thesis's
-    # Gamma = 1e4 I tolerates one sample at 250 Hz, 3e2 I six (README), so this test
-    # flies 3e2 I: it checks the loop and the switch, not the tuning (nor the timing
-    # guard, tested in test_faults_dds.py: here it is kept out of the way), and
-    # transition_time 0 keeps the instant switch.
-    start_loop(procs, write(tmp, 's.yaml', HOLD_SCENARIO.format(rate=250.0, alt=1.0)),
+    # Gamma = 1e4 I tolerates one sample at 250 Hz, 3e2 I six (docs/METHOD.md), so this
+    # test flies 3e2 I: it checks the loop and the switch, not the tuning, at 100 Hz
+    # (at 250 Hz a loaded machine left the augmenter too far behind the plant to answer
+    # a parameter request within 30 s), and transition_time 0 keeps the instant
+    # switch.  Nor the timing guard (test_faults_dds.py tests it): under load the
+    # augmenter answers late, and the guard then holds u_a at 0 (answers the plant
+    # counted as never applied trip it; a stall longer than state_timeout cuts it),
+    # once for 100 samples after the switch.  Here it is kept out of the way: a delay
+    # margin of 10 s, 1000 late answers of the last 1000 to trip, a 2 s stall to cut.
+    start_loop(procs, write(tmp, 's.yaml', HOLD_SCENARIO.format(rate=100.0, alt=1.0)),
                extra_plant=['-p', 'initial_altitude:=0.8', '-p', 'wait_subscribers:=3'],
                extra_aug=['-p', 'gamma:=[300.0, 300.0, 300.0, 300.0, 300.0]',
                           '-p', 'delay_margin:=10.0', '-p', 'guard_resume_after:=0.0',
-                          '-p', 'transition_time:=0.0'])
+                          '-p', 'guard_trip_count:=1000', '-p', 'guard_window:=1000',
+                          '-p', 'state_timeout:=2.0', '-p', 'transition_time:=0.0'])
     states = probe.record(Odometry, topics.STATE, qos.LOOP_QOS)
     adaptive = probe.record(WrenchStamped, topics.THRUST_ADAPTIVE, qos.LOOP_QOS)
     enabled = probe.record(Bool, topics.ADAPTATION_ENABLED, qos.LATCHED_QOS)
@@ -92,37 +123,43 @@ def test_loop_reaches_setpoint_and_adaptation_switches_at_runtime(loop):
     # The loop climbs to 1 m and holds it through the mass change and the push.
     assert probe.spin_until(
         lambda: len(states) > 1100 and abs(states[-1].pose.pose.position.z - 1.0) < 0.01,
-        30.0), f'altitude {states[-1].pose.pose.position.z if states else None}'
+        60.0), f'altitude {states[-1].pose.pose.position.z if states else None}'
     assert enabled and enabled[-1].data is True
     assert all(math.isfinite(m.wrench.force.z) for m in adaptive)
     assert any(abs(m.wrench.force.z) > 1.0 for m in adaptive[-100:])
 
-    results = probe.set_parameters('/augmenter', {'adaptation_enabled': False})
+    # Judged by stamps, not by how many messages the probe had (it may lag the loop
+    # by hundreds of samples): the augmenter took the switch before it answered the
+    # request, so the first sample it answered after the switch is stamped at most
+    # one period after what the plant had published by then, which is no later than
+    # the wall time of the answer (plus SWITCH_MARGIN_NS).
+    before = newest_stamp(adaptive)
+    results = probe.set_parameters('/augmenter', {'adaptation_enabled': False},
+                                   timeout=SERVICE_TIMEOUT_S)
     assert results[0].successful, results[0].reason
-    n_off = len(adaptive)
-    assert probe.spin_until(lambda: len(adaptive) > n_off + 100, 10.0)
-    # Samples in flight when the switch landed (the probe may lag the loop under load)
-    # still carry u_a, and before it the timing guard may have cut u_a to 0 for a
-    # moment (a stalled process) and faded it back in; from the switch on, u_a is
-    # exactly zero: the last non-zero value comes within the first 50 samples.
-    after = [m.wrench.force.z for m in adaptive[n_off:]]
-    nonzero = [i for i, v in enumerate(after) if v != 0.0]
-    switched = nonzero[-1] + 1 if nonzero else 0
-    assert switched <= 50, after[:switched + 1]
-    assert len(after) - switched >= 50
+    t_off = probe.node.get_clock().now().nanoseconds + SWITCH_MARGIN_NS
+
+    def off() -> list:
+        return from_first(u_a_after(adaptive, before), lambda v: v == 0.0)
+    assert probe.spin_until(lambda: len(off()) >= 100, 60.0), procs.log('augmenter')
+    assert off()[0][0] <= t_off, 'the switch took effect late'
+    assert all(v == 0.0 for _, v in off()), off()       # exactly zero from the switch on
     assert probe.spin_until(lambda: enabled[-1].data is False, 5.0)
 
-    results = probe.set_parameters('/augmenter', {'adaptation_enabled': True})
+    before = newest_stamp(adaptive)
+    results = probe.set_parameters('/augmenter', {'adaptation_enabled': True},
+                                   timeout=SERVICE_TIMEOUT_S)
     assert results[0].successful
-    n_on = len(adaptive)
-    assert probe.spin_until(lambda: len(adaptive) > n_on + 100, 10.0)
-    again = [m.wrench.force.z for m in adaptive[n_on:]]
-    engaged = next(i for i, v in enumerate(again) if v != 0.0)
-    # Engaged within 50 samples; after that only a guard cut (a stalled process, a few
-    # samples each) may zero u_a.
-    assert engaged < 50
-    assert sum(v != 0.0 for v in again[engaged:]) >= 0.9 * len(again[engaged:])
-    assert probe.get_parameters('/augmenter', ['adaptation_enabled']) == [True]
+    t_on = probe.node.get_clock().now().nanoseconds + SWITCH_MARGIN_NS
+
+    def on() -> list:
+        return from_first(u_a_after(adaptive, before), lambda v: v != 0.0)
+    assert probe.spin_until(lambda: len(on()) >= 100, 60.0), procs.log('augmenter')
+    # Engaged at once (the frozen weights' u_a), and it stays engaged.
+    assert on()[0][0] <= t_on, 'adaptation re-engaged late'
+    assert sum(v != 0.0 for _, v in on()) >= 0.9 * len(on()), on()
+    assert probe.get_parameters('/augmenter', ['adaptation_enabled'],
+                                timeout=SERVICE_TIMEOUT_S) == [True]
     assert abs(states[-1].pose.pose.position.z - 1.0) < 0.1
 
 
@@ -174,7 +211,7 @@ def test_lockstep_reproduces_the_offline_simulator(loop, layout, executor):
     n = len(offline.t)
     assert probe.spin_until(lambda: procs.procs[0].poll() is not None, 60.0), \
         procs.log('plant')
-    probe.spin_for(0.5)
+    probe.drain(states, n)
     by_stamp = {}
     for m in states:
         by_stamp[msgs.stamp_to_ns(m.header.stamp)] = m.pose.pose.position.z
@@ -206,7 +243,7 @@ def test_lockstep_flies_the_nonlinear_vehicle_as_the_offline_simulator(loop):
     offline = simulate(load_scenario(scenario))
     assert probe.spin_until(lambda: procs.procs[0].poll() is not None, 60.0), \
         procs.log('plant')
-    probe.spin_for(0.5)
+    probe.drain(states, len(offline.t))
     assert procs.procs[0].returncode == 0, procs.log('plant')
     log = procs.log('plant')
     assert 'model nonlinear' in log and 'thrust_limits_enabled:=true' in log, log
@@ -251,7 +288,7 @@ def test_real_time_plant_flies_the_nonlinear_vehicle(loop):
                 *rotor_limits(vehicle))
     assert probe.spin_until(lambda: procs.procs[0].poll() is not None, 60.0), \
         procs.log('plant')
-    probe.spin_for(0.5)
+    probe.drain(states, published_samples(procs.log('plant')))
     assert procs.procs[0].returncode == 0, procs.log('plant')
     assert states, procs.log('plant')
     first = min(states, key=lambda m: msgs.stamp_to_ns(m.header.stamp))
@@ -293,7 +330,7 @@ def test_lockstep_with_faults_and_a_rogue_answer_reproduces_the_offline_simulato
         pub.publish(msgs.make_force(2_147_483_647 * NS_PER_S, 500.0, topics.BODY_FRAME))
     assert probe.spin_until(lambda: procs.procs[0].poll() is not None, 60.0), \
         procs.log('plant')
-    probe.spin_for(0.5)
+    probe.drain(states, len(offline.t))
     assert procs.procs[0].returncode == 0, procs.log('plant')
     by_stamp = {msgs.stamp_to_ns(m.header.stamp): m.pose.pose.position.z for m in states}
     stamps = sorted(by_stamp)
@@ -412,9 +449,9 @@ def test_namespaced_loop_runs_beside_the_default_one(loop):
                           name=f'plant{ns.replace("/", "_")}')
               for ns, scenario in files.items()]
     assert probe.spin_until(lambda: all(p.poll() is not None for p in plants), 90.0)
-    probe.spin_for(0.5)
     for ns, scenario in files.items():
         run = simulate(load_scenario(scenario))
+        probe.drain(states[ns], len(run.t))
         offline = ned_z_to_altitude(run.x[:, 0])
         by_stamp = {msgs.stamp_to_ns(m.header.stamp): m.pose.pose.position.z
                     for m in states[ns]}

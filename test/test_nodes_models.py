@@ -28,6 +28,8 @@ from ros_harness import Probe, write
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64MultiArray
 
+pytestmark = [pytest.mark.dds, pytest.mark.slow]
+
 CASCADE_SCENARIO = """\
 duration: 4.0
 rate_hz: 250.0

@@ -30,6 +30,8 @@ from rosbags.highlevel import AnyReader
 from rosbags.typesys import get_typestore, Stores
 from std_msgs.msg import Bool, Float64, Float64MultiArray
 
+pytestmark = [pytest.mark.dds, pytest.mark.slow]
+
 TS = get_typestore(Stores.ROS2_JAZZY)
 SCENARIO = """\
 duration: 8.0

@@ -14,6 +14,8 @@ from rosbags.typesys import get_typestore, Stores
 from std_msgs.msg import String
 import yaml
 
+pytestmark = pytest.mark.dds
+
 ROOT = Path(__file__).resolve().parents[1]
 TS = get_typestore(Stores.ROS2_JAZZY)
 N = 40

@@ -21,6 +21,8 @@ import pytest
 from ros_harness import new_domain, Probe, Processes
 from std_msgs.msg import Bool
 
+pytestmark = [pytest.mark.dds, pytest.mark.slow]
+
 SCENARIO = """\
 duration: {duration}
 rate_hz: {rate}
@@ -203,7 +205,7 @@ def test_real_time_flight_with_a_rogue_keeps_its_peak_deviation(graph):
     assert peak_clean > 0.02, peak_clean        # the step did push the vehicle
     if peak_clean > 0.2:
         # The clean loop itself lost the vehicle: Python nodes on an overloaded machine
-        # answer too late for real time (README, Timing modes).  Nothing to compare.
+        # answer too late for real time (docs/ROS.md, Timing modes).  Nothing to compare.
         pytest.skip(f'machine too loaded for real time: the clean run peaked at '
                     f'{peak_clean:.3f} m (load average {os.getloadavg()[0]:.1f})')
     assert abs(peak_rogue - peak_clean) <= 0.1 * peak_clean, (peak_clean, peak_rogue)

@@ -12,8 +12,11 @@ import subprocess
 import sys
 import time
 
+import pytest
 from ros_harness import new_domain, Probe, ros_env, stop_processes
 from std_msgs.msg import Float64
+
+pytestmark = pytest.mark.dds
 
 LISTENER = r"""
 import os, sys, time
