@@ -1,6 +1,5 @@
-"""README's topic and parameter tables match the code."""
+"""README's topic and key-parameter tables, and docs/PARAMETERS.md, match the code."""
 
-import os
 from pathlib import Path
 import re
 
@@ -8,8 +7,12 @@ from mrac_altitude.ros.topics import TOPIC_TYPES
 import pytest
 from ros_harness import new_domain
 
+pytestmark = pytest.mark.dds
+
 ROOT = Path(__file__).resolve().parents[1]
 README = (ROOT / 'README.md').read_text()
+PARAMETERS_PAGE = ROOT / 'docs' / 'PARAMETERS.md'
+REGENERATE = 'python -m mrac_altitude.tools.paramdoc > docs/PARAMETERS.md'
 
 
 def table_after(heading: str) -> list:
@@ -33,36 +36,49 @@ def test_topic_table_lists_every_interface_topic_with_its_type():
 
 
 @pytest.fixture(scope='module')
-def declared(tmp_path_factory):
-    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-    import rclpy
-    from rclpy.parameter import Parameter
-    from mrac_altitude.nodes.augmenter import AugmenterNode
-    from mrac_altitude.nodes.baseline import BaselineNode
-    from mrac_altitude.nodes.plant import PlantNode
-    from mrac_altitude.nodes.recorder import RecorderNode
-    rclpy.init(domain_id=new_domain())
-    out = {}
-    try:
-        for cls in (PlantNode, BaselineNode, AugmenterNode):
-            node = cls()
-            out[node.get_name()] = set(node._parameters)
-            node.destroy_node()
-        bag = str(tmp_path_factory.mktemp('bag') / 'b')
-        node = RecorderNode(parameter_overrides=[Parameter('output', value=bag)])
-        out['recorder'] = set(node._parameters)
-        node.close()
-        node.destroy_node()
-    finally:
-        rclpy.try_shutdown()
-    builtin = {'use_sim_time', 'start_type_description_service'}
-    return {k: v - builtin for k, v in out.items()}
+def generated():
+    """Return the parameter page generated from the nodes' descriptors (own domain)."""
+    from mrac_altitude.tools.paramdoc import parameter_page
+    return parameter_page(new_domain())
 
 
-@pytest.mark.parametrize('node', ['plant', 'baseline', 'augmenter', 'recorder'])
-def test_parameter_tables_match_the_declared_parameters(declared, node):
-    documented = {r[0].strip('`') for r in table_after(f'#### `{node}`')}
-    assert documented == declared[node]
+def node_rows(page: str) -> dict:
+    """Return {node: {parameter: row cells}} of the page's '## `node`' tables."""
+    out, node = {}, None
+    for line in page.splitlines():
+        if line.startswith('## `'):
+            node = line.strip('#` ')
+            out[node] = {}
+        elif node and line.startswith('| `'):
+            cells = [c.strip() for c in line.strip('|').split(' | ')]
+            out[node][cells[0].strip('`')] = cells
+    return out
+
+
+@pytest.fixture(scope='module')
+def declared(generated):
+    return {node: set(rows) for node, rows in node_rows(generated).items()}
+
+
+def test_the_parameter_page_is_what_the_descriptors_generate(generated):
+    assert PARAMETERS_PAGE.read_text() == generated, f'regenerate it: {REGENERATE}'
+
+
+def test_every_node_has_its_parameter_table(declared):
+    assert set(declared) == {'plant', 'baseline', 'augmenter', 'recorder'}
+    assert all(declared.values())
+
+
+def test_key_parameters_are_declared_with_the_defaults_the_readme_gives(generated):
+    rows = node_rows(generated)
+    start = README.index('### Key parameters')
+    key = [[c.strip() for c in line.strip('|').split(' | ')]
+           for line in README[start:].split('\n## ')[0].splitlines()
+           if line.startswith('| ') and not line.startswith('| node')]
+    assert len(key) >= 10
+    for node, name, default, _ in key:
+        assert name.strip('`') in rows[node], (node, name)
+        assert rows[node][name.strip('`')][1] == default, (node, name)
 
 
 def test_config_file_sets_only_declared_parameters(declared):
@@ -71,3 +87,10 @@ def test_config_file_sets_only_declared_parameters(declared):
         name = block.split(':')[0]
         keys = set(re.findall(r'^    (\w+):', block, flags=re.M))
         assert keys <= declared[name], keys - declared[name]
+
+
+def test_the_two_commands_are_the_main_job_and_the_tests_and_ci_runs_the_tests():
+    block = README.split('## The two commands', 1)[1].split('```bash\n', 1)[1].split('```')[0]
+    commands = [line.split('#')[0].strip() for line in block.splitlines() if line.strip()]
+    assert commands == ['bash scripts/demo.sh', 'bash scripts/test.sh']
+    assert 'bash scripts/test.sh' in (ROOT / '.ci' / 'run').read_text()
