@@ -6,10 +6,12 @@ import shutil
 import subprocess
 import sys
 
+from mrac_altitude.executables import EXECUTABLES
 import pytest
 
+pytestmark = pytest.mark.slow
+
 ROOT = Path(__file__).resolve().parents[1]
-EXECUTABLES = ('plant', 'baseline', 'augmenter', 'recorder', 'analyze', 'simulate', 'bringup')
 
 
 def colcon() -> str:

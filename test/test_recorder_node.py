@@ -14,6 +14,8 @@ from rosbags.typesys import get_typestore, Stores
 from std_msgs.msg import String
 import yaml
 
+pytestmark = pytest.mark.dds
+
 ROOT = Path(__file__).resolve().parents[1]
 TS = get_typestore(Stores.ROS2_JAZZY)
 N = 40
@@ -36,7 +38,7 @@ def procs():
 def start_recorder(procs, domain: int, tmp_path: Path, *ros_args: str):
     """Start the recorder process with --ros-args; stderr to a log file."""
     log = (tmp_path / f'recorder{len(procs)}.log').open('w')
-    p = subprocess.Popen([sys.executable, '-m', 'mrac_altitude.recorder_node', '--ros-args',
+    p = subprocess.Popen([sys.executable, '-m', 'mrac_altitude', 'recorder', '--ros-args',
                           *ros_args], env=ros_env(domain), cwd=tmp_path, stdout=log,
                          stderr=subprocess.STDOUT, start_new_session=True)
     procs.append(p)
