@@ -68,11 +68,13 @@ disturbances; each has a parameter.
 """
 
 from dataclasses import dataclass
-from typing import Optional, Tuple
+import math
+from typing import NamedTuple, Optional, Tuple
 
 import numpy as np
 
 from .design import Design, DesignError, ideal_weight_norm_bound
+from .elementwise import any_, dot, isfinite, maximum, minimum, sign, sqrt, where
 
 LEAKAGE_MODES = ('none', 'sigma', 'e')
 OBSERVER_INPUTS = ('applied', 'commanded')
@@ -183,12 +185,97 @@ class RobustConfig:
                                                       pbo[1] * self.dead_zone_noise[1]))
 
 
+class LawParameters(NamedTuple):
+    """What ``law_step`` needs besides the sample: floats, or arrays over runs."""
+
+    gamma: tuple
+    """Diagonal of Gamma, five components."""
+    pbo: tuple
+    """P Bo, two components."""
+    pbo_g_e: object
+    """(P Bo)^T G_e: the per-sample loop gain per unit of f^T Gamma f dt."""
+    target: tuple
+    """W0, the weights leakage pulls towards (five components)."""
+    dead_zone: object = 0.0
+    """Half-width of the dead-zone on s = e^T P Bo (0: none)."""
+    leakage_sigma: object = 0.0
+    """sigma of the sigma-modification (0: off)."""
+    leakage_e: object = 0.0
+    """sigma of the e-modification, per unit of |e^T P Bo| (0: off)."""
+    weight_bound: object = math.inf
+    """W_max of the projection (inf: no projection)."""
+    projection_epsilon: object = 0.1
+
+
+def law_step(p: LawParameters, weights: tuple, f: tuple, error: tuple, dt: float, push=0.0,
+             norm2=None) -> tuple:
+    """
+    One step of What from sample k-1 to k (module docstring), floats or arrays per run.
+
+    ``weights`` and ``f`` are five components, ``error`` two; ``push`` the sign
+    of a u_a change that drives a saturated output deeper (0: none); ``norm2``
+    |What|^2 if the caller has it.  Every robust modification is applied here,
+    in the order of the module docstring.  Returns (new weights, kappa, |new|^2).
+    """
+    gf = tuple(g * fi for g, fi in zip(p.gamma, f))
+    fgf = dot(f, gf)
+    kappa = dt * fgf * p.pbo_g_e
+    s_raw = error[0] * p.pbo[0] + error[1] * p.pbo[1]
+    s = s_raw
+    if any_(p.dead_zone > 0.0):
+        s = sign(s) * maximum(abs(s) - p.dead_zone, 0.0)
+    scale = dt / (1.0 + kappa)
+    step = scale * s
+    new = tuple(w + step * g for w, g in zip(weights, gf))
+    if any_(p.leakage_sigma > 0.0) or any_(p.leakage_e > 0.0):
+        sigma = p.leakage_sigma + p.leakage_e * abs(s_raw)
+        new = tuple((n + c * t) / (1.0 + c) for n, t, c in
+                    zip(new, p.target, (scale * sigma * g for g in p.gamma)))
+    hedge = (push != 0.0) & (fgf > 0.0)
+    if any_(hedge):
+        # No step that drives a saturated output deeper: remove its part along Gamma f.
+        change = dot(f, tuple(n - w for n, w in zip(new, weights)))
+        hedge = hedge & (-change * push > 0.0)
+        if any_(hedge):
+            ratio = change / where(hedge, fgf, 1.0)
+            new = tuple(where(hedge, n - g * ratio, n) for n, g in zip(new, gf))
+    w_max = p.weight_bound
+    if not any_(isfinite(w_max)):
+        return new, kappa, None
+    # Smooth projection of the step (Lavretsky & Wise), then a radial clamp.
+    step = tuple(n - w for n, w in zip(new, weights))
+    if norm2 is None:
+        norm2 = dot(weights, weights)
+    eps = p.projection_epsilon
+    w_max2 = w_max * w_max
+    proj = ((1.0 + eps) * norm2 - w_max2) / (eps * w_max2)
+    outer = proj > 0.0
+    if any_(outer):
+        outward = dot(weights, step)
+        outer = outer & (outward > 0.0)
+        if any_(outer):
+            g_grad = tuple(g * w for g, w in zip(p.gamma, weights))
+            share = minimum(proj, 1.0)
+            ratio = outward / where(outer, dot(weights, g_grad), 1.0)
+            step = tuple(where(outer, d - (share * g) * ratio, d) for d, g in zip(step, g_grad))
+    new = tuple(w + d for w, d in zip(weights, step))
+    new_norm2 = dot(new, new)
+    norm = sqrt(new_norm2)
+    clamp = norm > w_max
+    if any_(clamp):
+        ratio = w_max / where(clamp, norm, 1.0)
+        new = tuple(where(clamp, n * ratio, n) for n in new)
+        new_norm2 = where(clamp, dot(new, new), new_norm2)
+    return new, kappa, new_norm2
+
+
 class NormalisedGradientLaw:
     """
     The package's update law: semi-implicit, normalised gradient with the robust terms.
 
-    ``update`` returns the new weights and kappa.  ``push`` is the sign of a change
-    of u_a (NED) that would drive a saturated output deeper (0: not saturated).
+    ``update`` returns the new weights and kappa (``law_step`` on one run).  ``push``
+    is the sign of a change of u_a (NED) that would drive a saturated output
+    deeper (0: not saturated).
     """
 
     def __init__(self, robust: RobustConfig = RobustConfig()) -> None:
@@ -202,45 +289,25 @@ class NormalisedGradientLaw:
         self.weight_bound = self.robust.weight_bound(design)
         self.dead_zone = self.robust.dead_zone_width(design)
 
+    def parameters(self, gamma, pbo, g_e, target) -> LawParameters:
+        """``LawParameters`` of this law for Gamma, P Bo, G_e and W0 (arrays of one run)."""
+        rb = self.robust
+        pbo = np.asarray(pbo, dtype=float).ravel()
+        gain = float(rb.leakage_gain)
+        return LawParameters(tuple(float(g) for g in gamma), (float(pbo[0]), float(pbo[1])),
+                             float(pbo @ np.asarray(g_e, dtype=float).ravel()),
+                             tuple(float(t) for t in target), float(self.dead_zone),
+                             gain if rb.leakage == 'sigma' else 0.0,
+                             gain if rb.leakage == 'e' else 0.0, float(self.weight_bound),
+                             float(rb.projection_epsilon))
+
     def update(self, weights: np.ndarray, f: np.ndarray, error: np.ndarray, dt: float,
                gamma: np.ndarray, pbo: np.ndarray, g_e: np.ndarray, target: np.ndarray,
                push: int = 0) -> Tuple[np.ndarray, float]:
         """One step of What from sample k-1 to k (see the module docstring)."""
-        rb = self.robust
-        gf = gamma * f
-        fgf = float(f @ gf)
-        kappa = float(dt * fgf * (pbo @ g_e))
-        s = float(error @ pbo)
-        if self.dead_zone > 0.0:
-            s = float(np.sign(s) * max(abs(s) - self.dead_zone, 0.0))
-        scale = dt / (1.0 + kappa)
-        new = weights + (scale * s) * gf
-        if rb.leakage != 'none' and rb.leakage_gain > 0.0:
-            sigma = rb.leakage_gain * (abs(float(error @ pbo)) if rb.leakage == 'e' else 1.0)
-            c = scale * sigma * gamma
-            new = (new + c * target) / (1.0 + c)
-        if push and fgf > 0.0:
-            du_a = -float(f @ (new - weights))
-            if du_a * push > 0.0:
-                new = new - gf * (float(f @ (new - weights)) / fgf)
-        if np.isfinite(self.weight_bound):
-            new = self._project(weights, new, gamma)
-        return new, kappa
-
-    def _project(self, weights: np.ndarray, new: np.ndarray, gamma: np.ndarray) -> np.ndarray:
-        """Lavretsky-Wise smooth projection of the step, then a radial clamp."""
-        w_max, eps = self.weight_bound, self.robust.projection_epsilon
-        step = new - weights
-        norm2 = float(weights @ weights)
-        p = ((1.0 + eps) * norm2 - w_max ** 2) / (eps * w_max ** 2)
-        if p > 0.0:
-            grad = weights                       # direction of grad p (scale cancels)
-            outward = float(grad @ step)
-            if outward > 0.0:
-                g_grad = gamma * grad
-                step = step - min(p, 1.0) * g_grad * (outward / float(grad @ g_grad))
-        new = weights + step
-        norm = float(np.sqrt(new @ new))
-        if norm > w_max:
-            new = new * (w_max / norm)
-        return new
+        new, kappa, _ = law_step(self.parameters(gamma, pbo, g_e, target),
+                                 tuple(np.asarray(weights, dtype=float).tolist()),
+                                 tuple(np.asarray(f, dtype=float).tolist()),
+                                 tuple(np.asarray(error, dtype=float).tolist()), float(dt),
+                                 float(push))
+        return np.array(new, dtype=float), float(kappa)

@@ -67,13 +67,15 @@ and returns a non-empty ``fault``.  Then nothing adapts until ``set_enabled``.
 """
 
 from dataclasses import dataclass
+from functools import partial
 import math
-from typing import Optional, Sequence, Tuple
+from typing import NamedTuple, Optional, Sequence, Tuple
 
 import numpy as np
 
-from .adaptive_law import NormalisedGradientLaw, RobustConfig
-from .design import Design, regressor
+from .adaptive_law import law_step, NormalisedGradientLaw, RobustConfig
+from .design import Design, GRAVITY
+from .elementwise import all_, any_, clip, dot, isfinite, sqrt, where
 from .observer import discretise_observer, ReferenceObserver
 
 __all__ = ['AugmenterOutput', 'check_gamma', 'DEFAULT_GAMMA', 'DEFAULT_TRANSITION_TIME',
@@ -138,6 +140,155 @@ def thrust_limits_ned(robust: RobustConfig) -> Tuple[Tuple[float, float], Tuple[
     return (-hi_up, -lo_up), (-hi_up - margin, -lo_up + margin)
 
 
+class AugmenterLimits(NamedTuple):
+    """The augmenter's output limits and fault bounds: floats, or arrays over runs (NED)."""
+
+    limits_ned: tuple
+    """Total thrust limits (lo, hi) in NED: beyond them the output is saturated."""
+    clip_ned: tuple
+    """Band (lo, hi) that u_b + u_a is clipped to."""
+    adaptive_limit: object
+    """|u_a| <= this (N)."""
+    error_limit: tuple
+    """|e| beyond (m, m/s) is a fault (inf: no bound)."""
+    weight_limit: object
+    """|What| beyond this is a fault (inf: no bound)."""
+    bounded: bool
+    """Every bound above is finite (then the bounds alone catch non-finite values)."""
+
+
+def augmenter_limits(robust: RobustConfig, weight_bound: float) -> AugmenterLimits:
+    """``AugmenterLimits`` of one run's robust config and projection bound."""
+    limits, band = thrust_limits_ned(robust)
+    if robust.fault_checks:
+        error_limit = (float(robust.error_limit[0]), float(robust.error_limit[1]))
+        weight_limit = float(weight_bound) * (1.0 + 1e-9)
+    else:
+        error_limit, weight_limit = (math.inf, math.inf), math.inf
+    bounded = all(math.isfinite(v) for v in error_limit + (weight_limit,))
+    return AugmenterLimits(limits, band, float(robust.adaptive_thrust_limit), error_limit,
+                           weight_limit, bounded)
+
+
+FAULT_REASONS = ('', 'non-finite estimation error, weights or u_a', 'estimation error',
+                 'weights')
+"""Fault codes of ``fault_code``: 0 none, 1 non-finite, 2 |e| beyond, 3 |What| beyond."""
+
+
+def saturation_push(u_b, raw, lim: AugmenterLimits):
+    """Sign (1.0, -1.0; 0.0: none) of a u_a change that drives a saturated output deeper."""
+    lo, hi = lim.limits_ned
+    total = u_b + raw
+    limit = lim.adaptive_limit
+    return where((total > hi) | (raw > limit), 1.0,
+                 where((total < lo) | (raw < -limit), -1.0, 0.0))
+
+
+def limit_adaptive(u_b, u_a, lim: AugmenterLimits):
+    """Clip u_a: u_b + u_a within the limits plus margin, then |u_a| <= its limit."""
+    lo, hi = lim.clip_ned
+    total = u_b + u_a
+    u_a = where(total > hi, hi - u_b, where(total < lo, lo - u_b, u_a))
+    return clip(u_a, -lim.adaptive_limit, lim.adaptive_limit)
+
+
+def fault_code(e_z, e_w, norm2, raw, lim: AugmenterLimits):
+    """The fault rule: 0 where e, |What| and u_a are finite and in bounds, else the reason."""
+    l_z, l_w = lim.error_limit
+    ok = ((abs(e_z) <= l_z) & (abs(e_w) <= l_w) & (sqrt(norm2) <= lim.weight_limit)
+          & isfinite(raw))
+    if not lim.bounded:
+        ok = ok & isfinite(e_z) & isfinite(e_w) & isfinite(norm2)
+    if all_(ok):
+        return 0
+    finite = isfinite(e_z) & isfinite(e_w) & isfinite(norm2) & isfinite(raw)
+    beyond = (abs(e_z) > l_z) | (abs(e_w) > l_w)
+    return where(finite, where(ok, 0, where(beyond, 2, 3)), 1)
+
+
+def observer_matched_input(share, applied_adaptive, last_matched):
+    """
+    The matched input v the observer holds over the last interval (module docstring).
+
+    ``applied_adaptive`` is the u_a the plant applied (its total thrust minus the
+    last u_b), ``last_matched`` the last What^T f; ``share`` the applied_share
+    (0 for the thesis's commanded observer).
+    """
+    return share * (applied_adaptive + last_matched)
+
+
+class AugmenterAnswer(NamedTuple):
+    """What ``augmenter_answer`` returns (floats, or arrays over runs)."""
+
+    weights: tuple
+    norm2: object
+    """|What|^2 of the weights returned."""
+    thrust_adaptive: object
+    matched: object
+    raw: object
+    """-What^T f before authority and limits."""
+    push: object
+    loop_gain: object
+    fault: object
+    """``fault_code``: 0 where none."""
+    error: tuple
+    regressor: tuple
+
+
+def augmenter_answer(weights: tuple, norm2, y: tuple, x_ref: tuple, u_b, adapting,
+                     authority, lim: AugmenterLimits, law, dt: float) -> AugmenterAnswer:
+    """
+    One sample of the augmenter after its observer; floats or arrays over runs.
+
+    y, x_ref: measured and observer state (z, w); u_b the baseline's answer in
+    the augmenter's input frame; ``adapting`` where the weights may move this
+    sample; ``authority`` the fade factor on -What^T f; ``law`` the update law
+    ``law(weights, f, e, dt, push, norm2) -> (new, kappa, |new|^2 or None)``
+    (``core.adaptive_law.law_step`` with its parameters).  ``norm2`` is |What|^2
+    (None: computed).  The weights adapt (saturation-aware), u_a = -What^T f
+    is faded and limited, and the fault rule is evaluated; the caller applies
+    its consequence (``after_fault``).
+    """
+    e = (y[0] - x_ref[0], y[1] - x_ref[1])
+    f = (GRAVITY, y[0], y[1], u_b, 1.0)
+    matched = dot(weights, f)
+    raw = -matched
+    push = saturation_push(u_b, raw, lim)
+    kappa = 0.0
+    if any_(adapting):
+        new, kappa, new_norm2 = law(weights, f, e, dt, push, norm2)
+        if all_(adapting):
+            weights, norm2 = new, new_norm2
+            matched = dot(weights, f)
+        else:
+            weights = tuple(where(adapting, n, w) for n, w in zip(new, weights))
+            norm2 = None if new_norm2 is None or norm2 is None else where(adapting, new_norm2,
+                                                                         norm2)
+            kappa = where(adapting, kappa, 0.0)
+            matched = where(adapting, dot(weights, f), matched)
+        raw = -matched
+    if norm2 is None:
+        norm2 = dot(weights, weights)
+    u_a = raw if isinstance(authority, float) and authority == 1.0 else authority * raw
+    # Disabled means u_a == 0 exactly: the limits only ever shrink an active u_a.
+    u_a = where(authority > 0.0, limit_adaptive(u_b, u_a, lim), 0.0)
+    return AugmenterAnswer(weights, norm2, u_a, matched, raw, push, kappa,
+                           fault_code(e[0], e[1], norm2, raw, lim), e, f)
+
+
+def after_fault(fault, answer: AugmenterAnswer, initial_weights: tuple) -> tuple:
+    """
+    Apply the fault rule's consequence where it fired: (weights, |W|^2, u_a, matched).
+
+    The weights go back to the initial ones and u_a to 0 (the caller also
+    disables adaptation and restarts the observer there).
+    """
+    weights = tuple(where(fault, w0, w) for w0, w in zip(initial_weights, answer.weights))
+    norm2 = where(fault, dot(initial_weights, initial_weights), answer.norm2)
+    matched = where(fault, dot(weights, answer.regressor), answer.matched)
+    return weights, norm2, where(fault, 0.0, answer.thrust_adaptive), matched
+
+
 class MracObaAugmenter:
     """Sampled MRAC-OBA augmenter: observer, update law, u_a, fade, limits, faults (NED)."""
 
@@ -183,7 +334,8 @@ class MracObaAugmenter:
     def _configure(self, design: Design) -> None:
         self._pbo = (design.P @ design.Bo).ravel()
         self.law.configure(design)
-        self._limits_ned, self._clip_ned = thrust_limits_ned(self.robust)
+        self._lim = augmenter_limits(self.robust, self.law.weight_bound)
+        self._law_cache = None
 
     @property
     def weight_bound(self) -> float:
@@ -268,6 +420,27 @@ class MracObaAugmenter:
         self.observer.reset()
 
     # --- the sample --------------------------------------------------------------
+    def _law(self, dt: float):
+        """The update law as ``augmenter_answer`` calls it (the kernel, or a swapped law)."""
+        if type(self.law).update is not NormalisedGradientLaw.update:
+            return self._swapped_law
+        d = self.observer.discrete(dt)
+        key = (self.gamma, d, self.initial_weights, self.law.weight_bound, self.law.dead_zone)
+        cached = self._law_cache
+        if cached is None or any(a is not b for a, b in zip(cached[0], key)):
+            params = self.law.parameters(self.gamma, self._pbo, d.g_e, self.initial_weights)
+            cached = (key, partial(law_step, params))
+            self._law_cache = cached
+        return cached[1]
+
+    def _swapped_law(self, weights, f, error, dt, push, norm2):
+        """A law given to the constructor, called with its public contract (arrays)."""
+        d = self.observer.discrete(dt)
+        new, kappa = self.law.update(np.array(weights, dtype=float), np.array(f, dtype=float),
+                                     np.array(error, dtype=float), dt, self.gamma, self._pbo,
+                                     d.g_e, self.initial_weights, int(push))
+        return tuple(np.asarray(new, dtype=float).tolist()), float(kappa), None
+
     def step(self, y_ned: np.ndarray, thrust_baseline_ned: float, dt: float,
              thrust_applied_ned: Optional[float] = None) -> AugmenterOutput:
         """
@@ -279,8 +452,9 @@ class MracObaAugmenter:
         starts at y and dt is ignored.  Raises ValueError for non-finite inputs.
         """
         y = np.asarray(y_ned, dtype=float).reshape(2)
+        y0, y1 = float(y[0]), float(y[1])
         u_b = float(thrust_baseline_ned)
-        if not (math.isfinite(y[0]) and math.isfinite(y[1]) and math.isfinite(u_b)):
+        if not (math.isfinite(y0) and math.isfinite(y1) and math.isfinite(u_b)):
             raise ValueError('augmenter inputs must be finite')
         if thrust_applied_ned is not None and not math.isfinite(thrust_applied_ned):
             raise ValueError('thrust_applied_ned must be finite')
@@ -290,61 +464,37 @@ class MracObaAugmenter:
         if started and self.robust.observer_input == 'applied':
             applied = (self._last_u_a if thrust_applied_ned is None
                        else float(thrust_applied_ned) - self._last_u_b)
-            matched_input = self.robust.applied_share * (applied + self._last_matched)
+            matched_input = observer_matched_input(self.robust.applied_share, applied,
+                                                   self._last_matched)
         x_ref = observer.advance(y, dt, matched_input)
-        error = y - x_ref
-        f = regressor(y, u_b)
-        kappa = 0.0
         self._fade(dt if started else 0.0)
-        weights = self.weights
-        matched = float(weights @ f)
         adapting = (started and self.enabled and self._enabled_last_sample
                     and not self.frozen)
-        raw = -matched
-        push = self._push(u_b, raw)
-        if adapting:
-            d = observer.discrete(dt)
-            weights, kappa = self.law.update(weights, f, error, dt, self.gamma, self._pbo,
-                                             d.g_e, self.initial_weights, push)
-            self.weights = weights
-            matched = float(weights @ f)
-            raw = -matched
-        saturated = push != 0 or self._push(u_b, raw) != 0
-        u_a = raw if self.authority == 1.0 else self.authority * raw
-        # Disabled means u_a == 0 exactly: the limits only ever shrink an active u_a.
-        u_a = self._limit(u_b, u_a) if self.authority > 0.0 else 0.0
-        fault = self._fault(error, weights, raw)
+        out = augmenter_answer(tuple(self.weights.tolist()), None, (y0, y1),
+                               (float(x_ref[0]), float(x_ref[1])), u_b, adapting,
+                               self.authority, self._lim, self._law(dt), dt)
+        saturated = out.push != 0.0 or saturation_push(u_b, out.raw, self._lim) != 0.0
+        weights, u_a, matched = out.weights, out.thrust_adaptive, out.matched
+        fault = self._fault_reason(out)
         if fault:
-            self.weights = self.initial_weights.copy()
+            weights, _, u_a, matched = after_fault(True, out, tuple(self.initial_weights))
             self.enabled = False
             self.authority = 0.0
             self._reset_pending = False
             observer.reset()
-            u_a = 0.0
-            matched = float(self.weights @ f)
-            weights = self.weights
         else:
             observer.hold(y, u_b)
+        self.weights = np.array(weights)
         self._last_u_b = u_b
         self._last_u_a = u_a
         self._last_matched = matched
         self._enabled_last_sample = self.enabled
         return AugmenterOutput(
-            x_ref=x_ref, error=error, weights=weights.copy(), thrust_adaptive=u_a,
-            matched_uncertainty=matched, enabled=self.enabled, loop_gain=kappa,
-            fault=fault, saturated=saturated, authority=self.authority,
+            x_ref=x_ref, error=np.array(out.error), weights=self.weights.copy(),
+            thrust_adaptive=u_a, matched_uncertainty=matched, enabled=self.enabled,
+            loop_gain=float(out.loop_gain), fault=fault, saturated=saturated,
+            authority=self.authority,
             frozen=not adapting and (self.frozen or not self.enabled))
-
-    def _push(self, u_b: float, raw: float) -> int:
-        """Sign of a u_a change that drives a saturated output deeper (0: none)."""
-        lo, hi = self._limits_ned
-        total = u_b + raw
-        limit = self.robust.adaptive_thrust_limit
-        if total > hi or raw > limit:
-            return 1
-        if total < lo or raw < -limit:
-            return -1
-        return 0
 
     def _fade(self, dt: float) -> None:
         """Move the authority towards 1 (enabled) or 0 over transition_time."""
@@ -360,35 +510,17 @@ class MracObaAugmenter:
             self.weights = self.initial_weights.copy()
             self._reset_pending = False
 
-    def _limit(self, u_b: float, u_a: float) -> float:
-        """Clip u_a: u_b + u_a within the limits plus margin, then |u_a| <= its limit."""
-        lo, hi = self._clip_ned
-        total = u_b + u_a
-        if total > hi:
-            u_a = hi - u_b
-        elif total < lo:
-            u_a = lo - u_b
-        limit = self.robust.adaptive_thrust_limit
-        if u_a > limit:
-            return limit
-        if u_a < -limit:
-            return -limit
-        return u_a
-
-    def _fault(self, error: np.ndarray, weights: np.ndarray, raw: float) -> str:
-        """Return the fault rule's reason, '' when e, What and u_a are finite and in bounds."""
-        e_z, e_w = float(error[0]), float(error[1])
-        norm2 = float(weights @ weights)
-        if not (math.isfinite(e_z) and math.isfinite(e_w) and math.isfinite(norm2)
-                and math.isfinite(raw)):
-            return 'non-finite estimation error, weights or u_a'
-        if not self.robust.fault_checks:
+    def _fault_reason(self, out: AugmenterAnswer) -> str:
+        """The fault rule's reason for ``out.fault`` ('' when it did not fire)."""
+        code = int(out.fault)
+        if code == 0:
             return ''
-        limit = self.robust.error_limit
-        if abs(e_z) > limit[0] or abs(e_w) > limit[1]:
+        if code == 1:
+            return FAULT_REASONS[1]
+        if code == 2:
+            e_z, e_w = out.error
+            limit = self.robust.error_limit
             return (f'estimation error e = [{e_z:.4g} m, {e_w:.4g} m/s] beyond '
                     f'[{limit[0]:g} m, {limit[1]:g} m/s]')
-        norm = math.sqrt(norm2)
-        if norm > self.weight_bound * (1.0 + 1e-9):
-            return f'|What| = {norm:.4g} beyond the projection bound {self.weight_bound:.4g}'
-        return ''
+        return (f'|What| = {math.sqrt(out.norm2):.4g} beyond the projection bound '
+                f'{self.weight_bound:.4g}')

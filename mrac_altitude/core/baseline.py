@@ -11,11 +11,13 @@ the loop starts without a drop.
 """
 
 from dataclasses import dataclass
+import math
 from typing import Optional
 
 import numpy as np
 
 from .design import Design, GRAVITY
+from .elementwise import any_, clip, maximum, minimum, where
 
 
 @dataclass
@@ -26,8 +28,37 @@ class BaselineState:
     initialised: bool = False
 
 
+def thesis_baseline_step(integral, z, w, setpoint_z, dt: float, gains, hover_thrust_up,
+                         lo_ned, hi_ned, first: bool):
+    """
+    One sample of the thesis baseline (NED); floats or arrays.  Returns (u_b, integral).
+
+    ``gains`` is Kt = (k_z, k_w, k_r); ``lo_ned``/``hi_ned`` the NED thrust limits
+    (-inf/inf: unclamped).  On the first sample the integral starts at the hover
+    trim (u_b = -m_nom g at rest at the setpoint; dt ignored); afterwards it is
+    advanced by forward Euler with clamping anti-windup: when the new output
+    would pass a limit, it integrates only up to the value that puts u_b on
+    that limit, and never deeper.
+    """
+    kz, kw, kr = gains
+    if first:
+        # -kz z - kw w - kr r = -m_nom g  ->  r = (m_nom g - kz z - kw w) / kr
+        integral = (hover_thrust_up - kz * z - kw * w) / kr
+    else:
+        candidate = integral + dt * (z - setpoint_z)
+        raw = -(kz * z + kw * w + kr * candidate)
+        for limit, beyond in ((lo_ned, raw < lo_ned), (hi_ned, raw > hi_ned)):
+            if any_(beyond):
+                at_limit = (-limit - kz * z - kw * w) / kr
+                clipped = clip(at_limit, minimum(integral, candidate),
+                               maximum(integral, candidate))
+                candidate = where(beyond, clipped, candidate)
+        integral = candidate
+    return clip(-(kz * z + kw * w + kr * integral), lo_ned, hi_ned), integral
+
+
 class BaselineController:
-    """Discrete-time integral state-feedback controller (NED)."""
+    """Discrete-time integral state-feedback controller (NED): ``thesis_baseline_step``."""
 
     def __init__(self, design: Design, thrust_min_up: Optional[float] = None,
                  thrust_max_up: Optional[float] = None) -> None:
@@ -42,27 +73,32 @@ class BaselineController:
         """Kt = [k_z, k_w, k_r]."""
         return self.design.Kt
 
+    def _gains(self) -> tuple:
+        return tuple(float(k) for k in self.design.Kt)
+
+    def _hover_up(self) -> float:
+        return float(self.design.nominal_mass * GRAVITY)
+
     def reset(self, x_ned: np.ndarray) -> None:
         """Set the integrator so that u_b equals the nominal hover trim at x."""
-        kz, kw, kr = self.design.Kt
-        hover_ned = -self.design.nominal_mass * GRAVITY
-        # -kz z - kw w - kr r = hover  ->  r = (-hover - kz z - kw w) / kr
-        self.state = BaselineState(
-            integral=float((-hover_ned - kz * x_ned[0] - kw * x_ned[1]) / kr),
-            initialised=True)
+        lo, hi = self._limits_ned()
+        _, integral = thesis_baseline_step(0.0, float(x_ned[0]), float(x_ned[1]), 0.0, 0.0,
+                                           self._gains(), self._hover_up(), lo, hi, True)
+        self.state = BaselineState(integral=float(integral), initialised=True)
 
     def _limits_ned(self) -> tuple:
-        lo = -np.inf if self.thrust_max_up is None else -self.thrust_max_up
-        hi = np.inf if self.thrust_min_up is None else -self.thrust_min_up
+        lo = -math.inf if self.thrust_max_up is None else -float(self.thrust_max_up)
+        hi = math.inf if self.thrust_min_up is None else -float(self.thrust_min_up)
         return lo, hi
 
     def output(self, x_ned: np.ndarray) -> float:
         """u_b (N, NED) for state x with the current integral, limits applied."""
         if not self.state.initialised:
             raise RuntimeError('BaselineController.output before reset/step')
-        raw = float(-self.design.Kt @ np.array([x_ned[0], x_ned[1], self.state.integral]))
+        kz, kw, kr = self._gains()
         lo, hi = self._limits_ned()
-        return float(np.clip(raw, lo, hi))
+        return float(clip(-(kz * float(x_ned[0]) + kw * float(x_ned[1])
+                            + kr * self.state.integral), lo, hi))
 
     def step(self, x_ned: np.ndarray, setpoint_z_ned: float, dt: float) -> float:
         """
@@ -70,20 +106,11 @@ class BaselineController:
 
         On the first call the integrator is initialised to hover trim and dt is ignored.
         """
-        if not self.state.initialised:
-            self.reset(x_ned)
-            return self.output(x_ned)
-        error = float(x_ned[0] - setpoint_z_ned)
-        candidate = self.state.integral + dt * error
-        kz, kw, kr = self.design.Kt
-        raw = -(kz * x_ned[0] + kw * x_ned[1] + kr * candidate)
         lo, hi = self._limits_ned()
-        # Clamping anti-windup: when the new output would pass a limit, integrate
-        # only up to the value that puts u_b on that limit, and never deeper.
-        for limit, beyond in ((lo, raw < lo), (hi, raw > hi)):
-            if beyond:
-                at_limit = (-limit - kz * x_ned[0] - kw * x_ned[1]) / kr
-                old = self.state.integral
-                candidate = float(np.clip(at_limit, min(old, candidate), max(old, candidate)))
-        self.state.integral = float(candidate)
-        return self.output(x_ned)
+        first = not self.state.initialised
+        u_b, integral = thesis_baseline_step(
+            self.state.integral, float(x_ned[0]), float(x_ned[1]), float(setpoint_z_ned),
+            float(dt), self._gains(), self._hover_up(), lo, hi, first)
+        self.state.integral = float(integral)
+        self.state.initialised = True
+        return float(u_b)

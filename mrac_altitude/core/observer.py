@@ -27,12 +27,13 @@ also the gain of the adaptive loop per sample (core/adaptive_law.py).
 """
 
 from dataclasses import dataclass
-from typing import Optional
+from typing import NamedTuple, Optional
 
 import numpy as np
 from scipy.linalg import expm
 
 from .design import Design
+from .elementwise import any_, per_run
 
 
 def discretise_observer(design: Design, dt: float) -> tuple:
@@ -74,6 +75,61 @@ class DiscreteObserver:
     g_e: np.ndarray
     """(2,) response to one newton of held matched input v."""
 
+    @property
+    def coefficients(self) -> 'ObserverCoefficients':
+        """The matrices as floats, for ``observer_advance``."""
+        return observer_coefficients(self.phi, self.g_u, self.g_y0, self.g_y1, self.g_e)
+
+
+class ObserverCoefficients(NamedTuple):
+    """Phi, G_u, G_y0, G_y1, G_e as nested tuples: floats, or arrays over runs."""
+
+    phi: tuple
+    g_u: tuple
+    g_y0: tuple
+    g_y1: tuple
+    g_e: tuple
+
+
+def observer_coefficients(phi, g_u, g_y0, g_y1, g_e) -> ObserverCoefficients:
+    """
+    Return the observer's matrices as ``ObserverCoefficients``.
+
+    Each argument is one run's matrix (2 x 2, or 2 for G_u and G_e) or a stack
+    over runs (runs x 2 x 2, runs x 2); an entry shared by all runs becomes a float.
+    """
+    def entries(a, vector: bool):
+        a = np.asarray(a, dtype=float)
+        if vector:
+            a = a.reshape(a.shape[:-2] + (2,)) if a.ndim >= 2 and a.shape[-1] == 1 else a
+            return tuple(per_run(a[..., r].ravel()) for r in range(2))
+        return tuple(tuple(per_run(a[..., r, c].ravel()) for c in range(2)) for r in range(2))
+
+    return ObserverCoefficients(entries(phi, False), entries(g_u, True), entries(g_y0, False),
+                                entries(g_y1, False), entries(g_e, True))
+
+
+def observer_advance(c: ObserverCoefficients, x_ref: tuple, last_y: tuple, last_u_b,
+                     y: tuple, matched_input):
+    """
+    Advance xhat from the previous sample to this one (NED); floats or arrays per run.
+
+    xhat[k] = Phi xhat[k-1] + G_u u_b[k-1] + G_y0 y[k-1] + G_y1 (y[k] - y[k-1])
+    + G_e v[k-1], with v = ``matched_input`` (N) held over the interval.  Returns
+    the new (z, w).
+    """
+    x0, x1 = x_ref
+    l0, l1 = last_y
+    d0, d1 = y[0] - l0, y[1] - l1
+    out = []
+    for r in (0, 1):
+        phi, g_y0, g_y1 = c.phi[r], c.g_y0[r], c.g_y1[r]
+        out.append((((phi[0] * x0 + phi[1] * x1) + c.g_u[r] * last_u_b)
+                    + (g_y0[0] * l0 + g_y0[1] * l1)) + (g_y1[0] * d0 + g_y1[1] * d1))
+    if any_(matched_input != 0.0):
+        out = [a + c.g_e[r] * matched_input for r, a in enumerate(out)]
+    return out[0], out[1]
+
 
 class ReferenceObserver:
     """
@@ -92,6 +148,7 @@ class ReferenceObserver:
         self._last_y: Optional[np.ndarray] = None
         self._last_u_b = 0.0
         self._cache: Optional[DiscreteObserver] = None
+        self._coefficients: Optional[tuple] = None
 
     def set_design(self, design: Design) -> None:
         """Swap the design from the next sample; the state stays."""
@@ -122,14 +179,20 @@ class ReferenceObserver:
         if self.x_ref is None:
             self.x_ref = y.copy()
             return self.x_ref
-        d = self.discrete(dt)
+        c = self.coefficients(dt)
         last_y = self._last_y
-        x_ref = (d.phi @ self.x_ref + d.g_u * self._last_u_b + d.g_y0 @ last_y
-                 + d.g_y1 @ (y - last_y))
-        if matched_input != 0.0:
-            x_ref = x_ref + d.g_e * matched_input
-        self.x_ref = x_ref
-        return x_ref
+        x0, x1 = observer_advance(c, (float(self.x_ref[0]), float(self.x_ref[1])),
+                                  (float(last_y[0]), float(last_y[1])), float(self._last_u_b),
+                                  (float(y[0]), float(y[1])), float(matched_input))
+        self.x_ref = np.array([x0, x1])
+        return self.x_ref
+
+    def coefficients(self, dt: float) -> ObserverCoefficients:
+        """``discrete(dt)`` as floats for ``observer_advance``, cached with it."""
+        d = self.discrete(dt)
+        if self._coefficients is None or self._coefficients[0] is not d:
+            self._coefficients = (d, d.coefficients)
+        return self._coefficients[1]
 
     def hold(self, y: np.ndarray, thrust_baseline_ned: float) -> None:
         """Store this sample's y and u_b, held (u_b) or ramped from (y) next interval."""

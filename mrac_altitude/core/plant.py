@@ -21,6 +21,28 @@ DEFAULT_THRUST_LIMITS = (0.0, 1000.0)
 """Total thrust limits [min, max] (N, up) of the simulator and the plant node by default."""
 
 
+def linear_acceleration(thrust_ned, mass, disturbance_ned):
+    """w' of the point mass (m/s^2, NED) for a thrust, mass and disturbance; floats or arrays."""
+    return GRAVITY + (thrust_ned + disturbance_ned) / mass
+
+
+def linear_substeps(z, w, h: float, stage_accelerations):
+    """
+    RK4 substeps of z' = w, w' = a(t) (NED); floats or arrays per run.
+
+    ``stage_accelerations`` gives, per substep of length h (s), the acceleration
+    at its start, middle and end (the acceleration does not depend on the state).
+    Returns the new (z, w).
+    """
+    for a1, a_mid, a4 in stage_accelerations:
+        k2z = w + 0.5 * h * a1
+        k3z = k2z if a_mid is a1 else w + 0.5 * h * a_mid
+        k4z = w + h * a_mid
+        z = z + (h / 6.0) * (w + 2.0 * k2z + 2.0 * k3z + k4z)
+        w = w + (h / 6.0) * (a1 + 2.0 * a_mid + 2.0 * a_mid + a4)
+    return z, w
+
+
 def step_plant(x_ned: np.ndarray, t: float, dt: float, thrust_ned: float,
                mass: Profile, disturbance_ned: Profile, substeps: int = 4) -> np.ndarray:
     """
@@ -32,23 +54,16 @@ def step_plant(x_ned: np.ndarray, t: float, dt: float, thrust_ned: float,
     if substeps < 1:
         raise ValueError(f'substeps must be >= 1, got {substeps}')
     h = dt / substeps
-    z, w = float(x_ned[0]), float(x_ned[1])
+    thrust_ned = float(thrust_ned)
 
     def accel(ts: float) -> float:
-        return GRAVITY + (thrust_ned + disturbance_ned(ts)) / mass(ts)
+        return linear_acceleration(thrust_ned, mass(ts), disturbance_ned(ts))
 
+    stages = []
     for i in range(substeps):
         ts = t + i * h
-        a1 = accel(ts)
-        a_mid = accel(ts + 0.5 * h)
-        a4 = accel(ts + h)
-        # RK4 on z' = w, w' = a(t): the acceleration does not depend on the state.
-        k1z, k1w = w, a1
-        k2z, k2w = w + 0.5 * h * k1w, a_mid
-        k3z, k3w = w + 0.5 * h * k2w, a_mid
-        k4z, k4w = w + h * k3w, a4
-        z += (h / 6.0) * (k1z + 2.0 * k2z + 2.0 * k3z + k4z)
-        w += (h / 6.0) * (k1w + 2.0 * k2w + 2.0 * k3w + k4w)
+        stages.append((accel(ts), accel(ts + 0.5 * h), accel(ts + h)))
+    z, w = linear_substeps(float(x_ned[0]), float(x_ned[1]), h, stages)
     return np.array([z, w])
 
 
