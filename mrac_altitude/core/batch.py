@@ -5,19 +5,19 @@ One numpy pass over time serves all N runs.
 
 Every run follows exactly the per-sample order of ``core.simulation.simulate``
 (measure, state filter, baseline, land detector, augmenter, answer rule,
-thrust limits, plant) and agrees with it to 1e-9 m (test/core/test_batch.py
-checks random draws).  The vehicle, cascade, state filter, land detector and
-the answer rule's choice (``core.answers.choose_answers``: pairing, hold,
-timeout, delays; drops drawn from the run's ``faults.seed`` as the scalar
-rule draws them) are the very functions of their core modules, called with
-arrays; the thesis baseline, the MRAC-OBA step and the linear plant are
-written out here on arrays (their scalar classes hold per-run state in
-Python floats) and the equality test guards them.  Their products are
-rounded as the scalar path's numpy ``@`` rounds them (BLAS fused
-multiply-adds: ``_dot``, ``_mv``, ``_bdot``), so that a saturating run does
-not drift away from ``simulate`` by the last bits.  Whatever no run of the
-batch needs (noise, filter, detector, cascade, vehicle, projection, hedging,
-answer search) is skipped for the whole batch at that sample.
+thrust limits, plant) with the very step functions of the core modules,
+called with arrays (one element per run) where ``simulate`` calls them with
+floats: the vehicle (``core.vehicle``) and the linear plant
+(``core.plant.linear_substeps``), the baselines (``core.baseline``,
+``core.cascade``), the state filter, the land detector, the augmenter
+(``core.observer.observer_advance``, ``core.augmenter.augmenter_answer`` with
+``core.adaptive_law.law_step`` and every robust modification) and the answer
+rule's choice (``core.answers.choose_answers``: pairing, hold, timeout,
+delays; drops drawn from the run's ``faults.seed`` as the scalar rule draws
+them).  test/core/test_batch.py checks random draws against ``simulate`` to
+1e-9 m.  Whatever no run of the batch needs (noise, filter, detector,
+cascade, vehicle, projection, hedging, answer search) is skipped for the
+whole batch at that sample, and a parameter every run shares is one float.
 
 Runs in one batch share duration, rate_hz and substeps; anything else (mass,
 disturbance and setpoint profiles, Gamma, adaptation, model, baseline,
@@ -34,18 +34,23 @@ computed online; ``scalar_metrics`` computes the same from a
 """
 
 from dataclasses import dataclass
+from functools import partial
 from typing import Dict, List, Optional, Sequence
 
 import numpy as np
-from scipy.linalg.blas import daxpy as _daxpy
 
+from .adaptive_law import law_step, NormalisedGradientLaw
 from .answers import choose_answers, DEFAULT_ANSWER_LIMIT, DEFAULT_COMMAND_TIMEOUT, plausible
-from .augmenter import DEFAULT_GAMMA, discretise_observer, MracObaAugmenter, thrust_limits_ned
+from .augmenter import (after_fault, augmenter_answer, augmenter_limits, DEFAULT_GAMMA,
+                        discretise_observer, observer_matched_input)
+from .baseline import thesis_baseline_step
 from .cascade import cascade_step, CascadeGains
 from .design import GRAVITY
+from .elementwise import any_, per_run
 from .land_detector import land_detector_step, LandDetectorParams
-from .models import augmenter_robust, scenario_robust
-from .plant import DEFAULT_THRUST_LIMITS
+from .models import baseline_limits, scenario_robust
+from .observer import observer_advance, observer_coefficients
+from .plant import DEFAULT_THRUST_LIMITS, linear_acceleration, linear_substeps
 from .scenario import Scenario
 from .simulation import sample_period_ns
 from .state_filter import filter_step, kalman_gain
@@ -76,17 +81,6 @@ class BatchRun:
 
     scenario: Scenario
     adaptation: Optional[bool] = None
-
-
-def batch_supported(scenario: Scenario) -> str:
-    """
-    Return why the batch cannot run a scenario ('' when it can).
-
-    Every valid scenario runs, answer faults included; callers (core.campaign)
-    keep the check so that a future scenario key the batch does not model
-    falls back to ``simulate`` instead of giving wrong metrics.
-    """
-    return ''
 
 
 @dataclass
@@ -208,86 +202,20 @@ class _Profiles:
         return np.where(hold_first, self.values[:, 0], self.values[rows, lo]) + 0.0
 
 
-def _vecdot_numpy1(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Row-wise dot products over the last axis, for numpy < 2 (no ``np.vecdot``)."""
-    return np.einsum('...i,...i->...', a, b)
-
-
-_vecdot = getattr(np, 'vecdot', _vecdot_numpy1)
-"""numpy >= 2's ``vecdot`` (rows as ``a[i] @ b[i]``); numpy 1.26 (Ubuntu 24.04's
-python3-numpy, what rosdep installs for Jazzy) gets einsum, equal to 1e-15
-relative rather than bit for bit."""
-
-
-def _fma(a, x: np.ndarray, y: np.ndarray) -> np.ndarray:
-    """
-    Return a * x + y per element rounded once, as BLAS rounds each term of a dot product.
-
-    ``a`` is a float (one BLAS axpy over all runs; ``y`` is overwritten, pass
-    a temporary) or an array per run (row-wise ddot of [y, a] and [1, x]).
-    """
-    if isinstance(a, float):
-        return _daxpy(x, y, a=a)
-    return _vecdot(np.stack((y, a), axis=-1), np.stack((np.ones_like(x), x), axis=-1))
-
-
-def _dot(c: Sequence, xs: Sequence[np.ndarray]) -> np.ndarray:
-    """Return c @ [x0, x1, ...] per run, bit for bit the scalar 1-D ``c @ x`` (ddot)."""
-    if not _FAST_PRODUCTS:
-        return _vecdot(np.stack(np.broadcast_arrays(*c, xs[0])[:-1], axis=-1),
-                       np.stack(xs, axis=-1))
-    s = c[0] * xs[0]
-    for ci, xi in zip(c[1:], xs[1:]):
-        s = _fma(ci, xi, s)
-    return s
-
-
-def _mv(m: Sequence, x0: np.ndarray, x1: np.ndarray) -> tuple:
-    """Return both rows of 2x2 m times [x0, x1], bit for bit the scalar ``m @ x`` (gemv)."""
-    if not _FAST_PRODUCTS:
-        rows = [np.stack(np.broadcast_arrays(*row, x0)[:-1], axis=-1) for row in m]
-        out = np.matmul(np.stack(rows, axis=-2), np.stack((x0, x1), axis=-1)[..., None])
-        return out[..., 0, 0], out[..., 1, 0]
-    return tuple(_fma(row[0], x0, row[1] * x1) for row in m)
-
-
-def _fast_products_match() -> bool:
-    """
-    Whether the axpy form of ``_dot`` and ``_mv`` rounds as numpy's ``@`` does here.
-
-    The scalar path's ``@`` on 1-D vectors goes through BLAS (ddot, gemv),
-    which with OpenBLAS accumulates in fused multiply-adds, ddot from the
-    first term on, the 2x2 gemv from the last; ``_fma`` reproduces that.
-    Another BLAS may round otherwise: then the batch takes the slower
-    row-by-row products (``np.vecdot``, ``np.matmul``), exact by construction.
-    """
-    global _FAST_PRODUCTS
-    rng = np.random.default_rng(1)
-    x = rng.standard_normal((3, 64)) * np.array([[1.0], [30.0], [1e3]])
-    c = (float(rng.standard_normal()), rng.standard_normal(64), -0.37)
-    m = ((0.93, rng.standard_normal(64)), (-2.1e-3, 1.7))
-    want_dot = np.array([np.array([c[0], c[1][i], c[2]]) @ x[:, i] for i in range(64)])
-    want_mv = np.array([np.array([[m[0][0], m[0][1][i]], [m[1][0], m[1][1]]]) @ x[:2, i]
-                        for i in range(64)])
-    _FAST_PRODUCTS = True
-    fast = (np.array_equal(_dot(c, tuple(x)), want_dot)
-            and np.array_equal(np.array(_mv(m, x[0], x[1])).T, want_mv))
-    _FAST_PRODUCTS = fast
-    return fast
-
-
-_FAST_PRODUCTS = True
-_fast_products_match()
-
-
-def _bdot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Row-wise dot products, bit for bit what ``a[i] @ b[i]`` gives for 1-D rows."""
-    return _vecdot(a, b)
-
-
-def _per_run(values: np.ndarray):
-    """One float when every run has the same value, else the array (for ``_fma``)."""
-    return float(values[0]) if np.all(values == values[0]) else values
+def _stack_runs(items: Sequence):
+    """Stack per-run NamedTuples field by field (tuples component-wise) with ``per_run``."""
+    first = items[0]
+    fields = {}
+    for name in first._fields:
+        values = [getattr(item, name) for item in items]
+        if isinstance(values[0], tuple):
+            fields[name] = tuple(per_run([v[c] for v in values])
+                                 for c in range(len(values[0])))
+        elif isinstance(values[0], bool):
+            fields[name] = all(values)
+        else:
+            fields[name] = per_run(values)
+    return type(first)(**fields)
 
 
 def _stack(items: Sequence, cls) -> object:
@@ -306,9 +234,6 @@ def simulate_batch(runs: Sequence[BatchRun], substeps: int = 4, record: bool = F
     for r in runs:
         if (r.scenario.rate_hz, r.scenario.duration) != (first.rate_hz, first.duration):
             raise ValueError('runs of one batch must share rate_hz and duration')
-        why = batch_supported(r.scenario)
-        if why:
-            raise ValueError(f'simulate_batch: {why}')
     with np.errstate(all='ignore'):
         return _simulate(list(runs), substeps, record, metrics_start)
 
@@ -327,62 +252,41 @@ def _simulate(runs: List[BatchRun], substeps: int, record: bool,
     for m in models:
         if m.reference_model not in designs:
             d = m.design()
-            # The augmenter simulate builds: its limits and projection bound.
-            aug = MracObaAugmenter(d, robust=augmenter_robust(m.augmenter_input_offset(d)))
-            designs[m.reference_model] = (d, discretise_observer(d, dt), aug)
+            designs[m.reference_model] = (d, discretise_observer(d, dt))
     des = [designs[m.reference_model] for m in models]
-    # per run: the vehicle's thrust limits, as simulate tells its augmenter (core.models)
-    bands = []
-    band_of = {}
+    # Per run: the augmenter simulate builds (core.simulation._augmenter): the robust law
+    # told the vehicle's thrust limits (core.models.scenario_robust), its update law's
+    # parameters and its output limits; cached per distinct (model options, limits, gamma).
+    law_params, limits, shares = [], [], []
+    built = {}
     for m, d, r in zip(models, des, runs):
-        key = (m, r.scenario.thrust_limits)
+        gamma = tuple(float(g) for g in (r.scenario.gamma or DEFAULT_GAMMA))
+        key = (m, r.scenario.thrust_limits, gamma)
         try:
-            band = band_of.get(key)
+            entry = built.get(key)
         except TypeError:                    # an unhashable option: no cache
-            key, band = None, None
-        if band is None:
-            band = thrust_limits_ned(scenario_robust(m, d[0], r.scenario.thrust_limits))
+            key, entry = None, None
+        if entry is None:
+            robust = scenario_robust(m, d[0], r.scenario.thrust_limits)
+            law = NormalisedGradientLaw(robust)
+            law.configure(d[0])
+            entry = (law.parameters(gamma, (d[0].P @ d[0].Bo).ravel(), d[1][4], np.zeros(5)),
+                     augmenter_limits(robust, law.weight_bound),
+                     robust.applied_share if robust.observer_input == 'applied' else 0.0)
             if key is not None:
-                band_of[key] = band
-        bands.append(band)
-    aug_lo = np.array([b[0][0] for b in bands])
-    aug_hi = np.array([b[0][1] for b in bands])
-    clip_lo = np.array([b[1][0] for b in bands])
-    clip_hi = np.array([b[1][1] for b in bands])
-    ua_limit = np.array([d[2].robust.adaptive_thrust_limit for d in des])
-    w_max = np.array([d[2].weight_bound for d in des])
-    proj_eps = np.array([d[2].robust.projection_epsilon for d in des])
-    err_lim = np.array([d[2].robust.error_limit for d in des])
-    applied_share = np.array([d[2].robust.applied_share for d in des])
-    for d in des:
-        rb = d[2].robust
-        if (rb.leakage != 'none' or rb.dead_zone_noise is not None
-                or rb.observer_input != 'applied' or not rb.fault_checks):
-            raise ValueError('simulate_batch: the default RobustConfig changed; update core.batch')
-    if not np.all(np.isfinite(w_max)):
-        raise ValueError('simulate_batch: the projection bound must be finite; update core.batch')
-    # The observer's and the update law's matrices (floats when the runs share a design).
-    phi = np.array([d[1][0] for d in des])
-    g_y0 = np.array([d[1][2] for d in des])
-    g_y1 = np.array([d[1][3] for d in des])
-    g_u = np.array([d[1][1].ravel() for d in des])
-    g_e = np.array([d[1][4].ravel() for d in des])
-
-    def matrix(a: np.ndarray) -> tuple:
-        return tuple(tuple(_per_run(a[:, r, c]) for c in range(2)) for r in range(2))
-
-    phi_m, g_y0_m, g_y1_m = matrix(phi), matrix(g_y0), matrix(g_y1)
-    g_u_v = tuple(_per_run(g_u[:, r]) for r in range(2))
-    g_e_v = tuple(_per_run(g_e[:, r]) for r in range(2))
-    pbo = np.array([(d[0].P @ d[0].Bo).ravel() for d in des])
-    pbo_v = (_per_run(pbo[:, 0]), _per_run(pbo[:, 1]))
-    pbo_ge = np.array([float(p @ g) for p, g in zip(pbo, g_e)])
+                built[key] = entry
+        law_params.append(entry[0])
+        limits.append(entry[1])
+        shares.append(entry[2])
+    law = partial(law_step, _stack_runs(law_params))
+    lim = _stack_runs(limits)
+    share = per_run(shares)
+    # The observer's matrices (floats where the runs share a design).
+    coef = observer_coefficients(*(np.array([d[1][c] for d in des]) for c in range(5)))
     kt = np.array([d[0].Kt for d in des])
-    kz, kw, kr = kt[:, 0], kt[:, 1], kt[:, 2]
-    neg_kt = tuple(_per_run(-kt[:, i]) for i in range(3))
+    kt = tuple(per_run(kt[:, c]) for c in range(3))
     m_nom = np.array([d[0].nominal_mass for d in des])
-    offset = np.array([m.augmenter_input_offset(d[0]) for m, d in zip(models, des)])
-    gamma = np.array([r.scenario.gamma or DEFAULT_GAMMA for r in runs], dtype=float)
+    offset = per_run([m.augmenter_input_offset(d[0]) for m, d in zip(models, des)])
     enabled = np.array([r.scenario.adaptation if r.adaptation is None else bool(r.adaptation)
                         for r in runs])
     nonlinear = np.array([m.model == 'nonlinear' for m in models])
@@ -392,10 +296,6 @@ def _simulate(runs: List[BatchRun], substeps: int, record: bool,
     any_nl, any_lin = nonlinear.any(), (~nonlinear).any()
     any_thesis, any_cascade = (~cascade).any(), cascade.any()
     any_filter, any_detector = filtered.any(), detected.any()
-    # The update law's projection, p = ((1 + eps)|W|^2 - Wmax^2) / (eps Wmax^2), in parts.
-    proj_a, proj_b, proj_c = 1.0 + proj_eps, w_max ** 2, proj_eps * w_max ** 2
-    fault_norm = w_max * (1.0 + 1e-9)
-    err_finite = bool(np.all(np.isfinite(err_lim)))
 
     vehicle = _stack([m.vehicle for m in models], VehicleParams)
     gains = _stack([m.cascade for m in models], CascadeGains)
@@ -406,9 +306,12 @@ def _simulate(runs: List[BatchRun], substeps: int, record: bool,
                           dtype=float)
     plant_lo = np.where(nonlinear, vehicle.thrust_min_up, lin_limits[:, 0])
     plant_hi = np.where(nonlinear, vehicle.thrust_max_up, lin_limits[:, 1])
-    base_lo = np.where(nonlinear, vehicle.thrust_min_up, -np.inf)     # None -> unbounded
-    base_hi = np.where(nonlinear, vehicle.thrust_max_up, np.inf)
-    base_bounded = bool(np.isfinite(base_lo).any() or np.isfinite(base_hi).any())
+    # The baselines' limits (up; None: unbounded), as simulate resolves them (core.models).
+    base = np.array([[np.nan if v is None else v for v in baseline_limits(m, None)]
+                     for m in models], dtype=float).reshape(N, 2)
+    base_lo = np.where(np.isnan(base[:, 0]), -np.inf, base[:, 0])
+    base_hi = np.where(np.isnan(base[:, 1]), np.inf, base[:, 1])
+    base_lo_ned, base_hi_ned = per_run(-base_hi), per_run(-base_lo)
 
     filt_gain = np.zeros((N, 2))
     accel_rngs = []
@@ -475,15 +378,14 @@ def _simulate(runs: List[BatchRun], substeps: int, record: bool,
     landed = np.ones(N, dtype=bool)
     low_time = np.zeros(N)
     last_thrust_up = np.zeros(N)
-    xr0, xr1 = np.zeros(N), np.zeros(N)              # observer x_ref (NED z, w)
-    last_y0, last_y1 = np.zeros(N), np.zeros(N)
+    x_ref = (np.zeros(N), np.zeros(N))               # observer x_ref (NED z, w)
+    last_y = (np.zeros(N), np.zeros(N))
     last_ub = np.zeros(N)
-    weights = np.zeros((N, 5))
-    w_sq = np.zeros(N)                 # weights @ weights of the current weights
-    f = np.empty((N, 5))               # regressor [g, z, w, u_b, 1]
-    f[:, 0] = GRAVITY
-    f[:, 4] = 1.0
+    initial_weights = (0.0,) * 5
+    weights = tuple(np.zeros(N) for _ in range(5))
+    w_sq = np.zeros(N)                 # |weights|^2 of the current weights
     started = np.zeros(N, dtype=bool)
+    authority = 1.0 if enabled.all() else np.where(enabled, 1.0, 0.0)
     last_matched = np.zeros(N)
     last_u = np.zeros(N)
     hover_up = m_nom * GRAVITY
@@ -572,25 +474,8 @@ def _simulate(runs: List[BatchRun], substeps: int, record: bool,
         # Baselines (NED out).
         u_b = np.zeros(N)
         if any_thesis:
-            if first:
-                integral = (hover_up - kz * y0 - kw * y1) / kr
-            else:
-                err = y0 - z_sp
-                cand = integral + dt * err
-                if base_bounded:
-                    # The integrator's anti-windup (core.baseline), only where a limit is.
-                    raw = -(kz * y0 + kw * y1 + kr * cand)
-                    old = integral
-                    lo_n, hi_n = -base_hi, -base_lo
-                    for limit, beyond in ((lo_n, raw < lo_n), (hi_n, raw > hi_n)):
-                        at_limit = (-limit - kz * y0 - kw * y1) / kr
-                        clipped = np.clip(at_limit, np.minimum(old, cand),
-                                          np.maximum(old, cand))
-                        cand = np.where(beyond, clipped, cand)
-                integral = cand
-            u_b = _dot(neg_kt, (y0, y1, integral))
-            if base_bounded:
-                u_b = np.clip(u_b, -base_hi, -base_lo)
+            u_b, integral = thesis_baseline_step(integral, y0, y1, z_sp, dt, kt, hover_up,
+                                                 base_lo_ned, base_hi_ned, first)
         if any_cascade:
             speed = -y1
             thrust_c, c_int_new = cascade_step(c_integral, c_last_speed, -y0, speed, -z_sp, dt,
@@ -609,110 +494,36 @@ def _simulate(runs: List[BatchRun], substeps: int, record: bool,
             low_time = lt_new
             adapting &= ~(detected & landed)
 
-        # MRAC-OBA augmenter (core.augmenter with the default RobustConfig, no switching).
+        # MRAC-OBA augmenter (core.augmenter, as MracObaAugmenter.step with no switching),
+        # in its input frame u_b + offset.
         ub_in = u_b + offset
-        f[:, 1] = y0
-        f[:, 2] = y1
-        f[:, 3] = ub_in
+        y = (y0, y1)
         all_started = started.all()
         if first:
-            xr0, xr1 = y0.copy(), y1.copy()
+            x_ref = y
         else:
-            # Observer (core.observer.advance): x_ref = phi x_ref + g_u u_b + G_y0 y(k-1)
-            # + G_y1 (y - y(k-1)) [+ g_e v], with v the matched input over the interval.
-            applied_in = (last_u + offset) - last_ub
-            matched_input = applied_share * (applied_in + last_matched)
+            matched_input = observer_matched_input(share, (last_u + offset) - last_ub,
+                                                   last_matched)
             if not all_started:
                 matched_input = np.where(started, matched_input, 0.0)
-            a_phi = _mv(phi_m, xr0, xr1)
-            a_y0 = _mv(g_y0_m, last_y0, last_y1)
-            a_y1 = _mv(g_y1_m, y0 - last_y0, y1 - last_y1)
-            advanced = [((a_phi[r] + g_u_v[r] * last_ub) + a_y0[r]) + a_y1[r] for r in (0, 1)]
-            moved = matched_input != 0.0
-            if moved.all():
-                advanced = [a + g_e_v[r] * matched_input for r, a in enumerate(advanced)]
-            elif moved.any():
-                advanced = [np.where(moved, a + g_e_v[r] * matched_input, a)
-                            for r, a in enumerate(advanced)]
-            if all_started:
-                xr0, xr1 = advanced
-            else:
-                xr0 = np.where(started, advanced[0], y0)
-                xr1 = np.where(started, advanced[1], y1)
-        e0 = y0 - xr0
-        e1 = y1 - xr1
-        matched = _bdot(weights, f)
-        raw = -matched
-        any_adapting = adapting.any()
-        if any_adapting:
-            # The update law (core.adaptive_law.update, projection on, no leakage).
-            all_adapting = adapting.all()
-            total = ub_in + raw
-            push = np.where((total > aug_hi) | (raw > ua_limit), 1.0,
-                            np.where((total < aug_lo) | (raw < -ua_limit), -1.0, 0.0))
-            gf = gamma * f
-            fgf = _bdot(f, gf)
-            kappa = dt * fgf * pbo_ge
-            s_err = _dot(pbo_v, (e0, e1))
-            scale = dt / (1.0 + kappa)
-            new = weights + (scale * s_err)[:, None] * gf
-            if push.any():
-                # Hedging: no weight step that drives a saturated output deeper.
-                change = _bdot(f, new - weights)
-                hedge = (push != 0.0) & (fgf > 0.0) & (-change * push > 0.0)
-                new = np.where(hedge[:, None], new - gf * (change / fgf)[:, None], new)
-            step = new - weights
-            p_proj = (proj_a * w_sq - proj_b) / proj_c
-            if (p_proj > 0.0).any():
-                outward = _bdot(weights, step)
-                g_grad = gamma * weights
-                outer = (p_proj > 0.0) & (outward > 0.0)
-                step = np.where(outer[:, None], step - np.minimum(p_proj, 1.0)[:, None] * g_grad
-                                * (outward / _bdot(weights, g_grad))[:, None], step)
-            new = weights + step
-            new_sq = _bdot(new, new)
-            norm = np.sqrt(new_sq)
-            clamp = norm > w_max
-            if clamp.any():
-                new = np.where(clamp[:, None], new * (w_max / norm)[:, None], new)
-            if all_adapting:
-                weights = new
-            else:
-                weights = np.where(adapting[:, None], new, weights)
-            if all_adapting and not clamp.any():
-                w_sq = new_sq
-            else:
-                w_sq = _bdot(weights, weights)
-            matched = _bdot(weights, f) if all_adapting else np.where(adapting,
-                                                                      _bdot(weights, f), matched)
-            raw = -matched
-        total = ub_in + raw
-        above, below = total > clip_hi, total < clip_lo
-        if above.any() or below.any():
-            u_a = np.where(above, clip_hi - ub_in, np.where(below, clip_lo - ub_in, raw))
-        else:
-            u_a = raw
-        u_a = np.clip(u_a, -ua_limit, ua_limit)
-        if not enabled.all():
-            u_a = np.where(enabled, u_a, 0.0)
-        # The fault rule: e, |What| and u_a finite and within their bounds (NaN fails).
-        in_bounds = ((np.abs(e0) <= err_lim[:, 0]) & (np.abs(e1) <= err_lim[:, 1])
-                     & (np.sqrt(w_sq) <= fault_norm) & np.isfinite(raw))
-        if not err_finite:
-            in_bounds &= np.isfinite(e0) & np.isfinite(e1)
-        fault = ~in_bounds
-        if fault.any():
-            # Initial weights, adaptation off for good, observer restarted.
+            x_ref = observer_advance(coef, x_ref, last_y, last_ub, y, matched_input)
+            if not all_started:
+                x_ref = (np.where(started, x_ref[0], y0), np.where(started, x_ref[1], y1))
+        answer = augmenter_answer(weights, w_sq, y, x_ref, ub_in, adapting, authority, lim,
+                                  law, dt)
+        weights, w_sq = answer.weights, answer.norm2
+        u_a, matched = answer.thrust_adaptive, answer.matched
+        if any_(answer.fault):
+            # The fault rule: initial weights, adaptation off for good, observer restarted.
+            fault = answer.fault != 0
+            weights, w_sq, u_a, matched = after_fault(fault, answer, initial_weights)
             enabled = enabled & ~fault
-            weights = np.where(fault[:, None], 0.0, weights)
-            w_sq = _bdot(weights, weights)
-            u_a = np.where(fault, 0.0, u_a)
-            matched = np.where(fault, _bdot(weights, f), matched)
+            authority = np.where(enabled, 1.0, 0.0)
             faulted |= fault
             started = ~fault
-        else:
-            started = np.ones(N, dtype=bool) if not all_started else started
-        last_y0, last_y1 = y0, y1
+        elif not all_started:
+            started = np.ones(N, dtype=bool)
+        last_y = y
         last_ub = ub_in
         last_matched = matched
 
@@ -753,7 +564,7 @@ def _simulate(runs: List[BatchRun], substeps: int, record: bool,
         if t >= metrics_start - 1e-12:
             np.maximum(peak, dev, out=peak)
             sum_sq += dev * dev
-            r_err = z - xr0
+            r_err = z - x_ref[0]
             sum_ref += r_err * r_err
             count += 1
         if t >= after_from.max():
@@ -768,27 +579,15 @@ def _simulate(runs: List[BatchRun], substeps: int, record: bool,
 
         last = k + 1 == n
         if any_lin and not last:
-            # RK4 of z' = w, w' = g + (u + d)/m with held u (as core.plant.step_plant).
-            zl, wl = z, w
+            # The point mass (core.plant.linear_substeps) with held u.
             if plant_constant:
-                # Mass and disturbance do not change over the interval: one acceleration
-                # for all stages (a1 = a_mid = a4, so k2z = k3z).
-                a = GRAVITY + (u + d_c) / m_c
-                half, full = (0.5 * h) * a, h * a
-                dw = (h / 6.0) * (((a + 2.0 * a) + 2.0 * a) + a)
-                for i in range(substeps):
-                    two_k2z = 2.0 * (wl + half)
-                    zl = zl + (h / 6.0) * (((wl + two_k2z) + two_k2z) + (wl + full))
-                    wl = wl + dw
+                # Mass and disturbance do not change over the interval: one acceleration.
+                a = linear_acceleration(u, m_c, d_c)
+                stages = [(a, a, a)] * substeps
             else:
-                a = GRAVITY + (u[:, None, None] + d_chunk[:, j]) / m_chunk[:, j]
-                for i in range(substeps):
-                    a1, a_mid, a4 = a[:, i, 0], a[:, i, 1], a[:, i, 2]
-                    k2z = wl + 0.5 * h * a1
-                    k3z = wl + 0.5 * h * a_mid
-                    k4z = wl + h * a_mid
-                    zl = zl + (h / 6.0) * (wl + 2.0 * k2z + 2.0 * k3z + k4z)
-                    wl = wl + (h / 6.0) * (a1 + 2.0 * a_mid + 2.0 * a_mid + a4)
+                a = linear_acceleration(u[:, None, None], m_chunk[:, j], d_chunk[:, j])
+                stages = [(a[:, i, 0], a[:, i, 1], a[:, i, 2]) for i in range(substeps)]
+            zl, wl = linear_substeps(z, w, h, stages)
         delivered = u
         if any_nl:
             # as core.vehicle.NonlinearVehicle.step; the rotors' mean thrust is what was applied

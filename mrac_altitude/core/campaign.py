@@ -36,9 +36,8 @@ from typing import Any, Dict, List, Mapping, Sequence, Tuple, Union
 import numpy as np
 import yaml
 
-from .batch import batch_supported, BatchRun, METRICS, scalar_metrics, simulate_batch
+from .batch import BatchRun, METRICS, simulate_batch
 from .scenario import MAX_SEED, parse_scenario, ScenarioError
-from .simulation import simulate
 
 SPEC_KEYS = ('base', 'base_file', 'runs', 'seed', 'tolerance', 'metrics_start', 'batch_size',
              'distributions')
@@ -265,23 +264,17 @@ def run_task(draws: Sequence[Tuple[int, int, dict]], metrics_start: float) -> Li
     """
     Run draws [(id, seed, scenario mapping)], each with adaptation on and off.
 
-    Scenarios the batch simulator supports (all, answer faults included) go
-    through it in one pass; any that ``batch_supported`` refuses goes through
-    ``simulate``.  Returns one row per run:
-    id, seed, adaptation (1/0) and the metrics of ``core.batch``.
+    Every run goes through the batch simulator (one pass per duration and
+    rate).  Returns one row per run: id, seed, adaptation (1/0) and the metrics
+    of ``core.batch``.
     """
     rows: List[dict] = []
-    batch, batch_keys, scalar = [], [], []
+    batch, batch_keys = [], []
     for draw_id, seed, data in draws:
         scenario = parse_scenario(data)
         for on in (True, False):
-            key = (draw_id, seed, int(on))
-            sc = dataclasses.replace(scenario, adaptation=on)
-            if batch_supported(sc):
-                scalar.append((key, sc))
-            else:
-                batch.append(BatchRun(sc))
-                batch_keys.append(key)
+            batch.append(BatchRun(dataclasses.replace(scenario, adaptation=on)))
+            batch_keys.append((draw_id, seed, int(on)))
     groups: Dict[Tuple, List[int]] = {}
     for i, run in enumerate(batch):
         groups.setdefault((run.scenario.duration, run.scenario.rate_hz), []).append(i)
@@ -291,15 +284,6 @@ def run_task(draws: Sequence[Tuple[int, int, dict]], metrics_start: float) -> Li
             row = dict(zip(('id', 'seed', 'adaptation'), batch_keys[i]))
             row.update({m: float(result.metrics[m][j]) for m in METRICS})
             rows.append(row)
-    for key, sc in scalar:
-        row = dict(zip(('id', 'seed', 'adaptation'), key))
-        try:
-            row.update(scalar_metrics(simulate(sc), sc, metrics_start))
-        except ValueError:
-            # The scalar loop refuses non-finite states: a diverged run.
-            row.update({m: float('nan') for m in METRICS})
-            row['diverged'] = 1.0
-        rows.append(row)
     return rows
 
 

@@ -2,7 +2,7 @@
 
 import dataclasses
 
-from mrac_altitude.core.batch import batch_supported, BatchRun, scalar_metrics, simulate_batch
+from mrac_altitude.core.batch import BatchRun, scalar_metrics, simulate_batch
 from mrac_altitude.core.scenario import parse_scenario
 from mrac_altitude.core.simulation import simulate
 import numpy as np
@@ -55,7 +55,6 @@ def test_twenty_random_draws_equal_the_scalar_simulator():
     assert any(r.scenario.noise is not None and r.scenario.faults.active
                and r.scenario.models.model == 'nonlinear' for r in runs)
     assert sum(r.scenario.models.model == 'nonlinear' for r in runs) == 10
-    assert not any(batch_supported(r.scenario) for r in runs)
     batch = simulate_batch(runs, record=True)
     for i, run in enumerate(runs):
         scalar = simulate(dataclasses.replace(run.scenario, adaptation=run.adaptation))
@@ -110,12 +109,31 @@ def test_a_run_alone_equals_the_run_in_a_batch():
         assert np.array_equal(alone[:, 0], batch[:, i]), f'run {i}'
 
 
-def test_the_fast_products_equal_the_row_by_row_products(monkeypatch):
-    # core.batch rounds its products as numpy's @ (BLAS axpy form where it can); its
-    # fallback for another BLAS, row by row, must give the same runs bit for bit.
-    import mrac_altitude.core.batch as batch
-    runs = random_runs(6, seed=3, duration=1.0)
-    fast = simulate_batch(runs, record=True).x
-    monkeypatch.setattr(batch, '_FAST_PRODUCTS', False)
-    slow = simulate_batch(runs, record=True).x
-    assert np.array_equal(fast, slow)
+def test_every_robust_modification_runs_in_the_batch_as_in_simulate(monkeypatch):
+    # Leakage (sigma and e), dead-zone and the commanded-input observer: one law for
+    # simulate and the batch, so the batch takes whatever robust config the scenario
+    # resolves to (here two different ones within one batch).
+    import mrac_altitude.core.batch as batch_module
+    import mrac_altitude.core.simulation as simulation_module
+    from mrac_altitude.core.models import scenario_robust
+
+    def robust(options, design, thrust_limits=None):
+        rb = scenario_robust(options, design, thrust_limits)
+        if options.model == 'nonlinear':
+            return dataclasses.replace(rb, leakage='sigma', leakage_gain=0.5,
+                                       observer_input='commanded')
+        return dataclasses.replace(rb, leakage='e', leakage_gain=2.0,
+                                   dead_zone_noise=(0.002, 0.01))
+
+    monkeypatch.setattr(batch_module, 'scenario_robust', robust)
+    monkeypatch.setattr(simulation_module, 'scenario_robust', robust)
+    runs = random_runs(8, seed=21, duration=2.0)
+    batch = simulate_batch(runs, record=True)
+    plain = simulate(dataclasses.replace(runs[1].scenario, adaptation=runs[1].adaptation))
+    for i, run in enumerate(runs):
+        scalar = simulate(dataclasses.replace(run.scenario, adaptation=run.adaptation))
+        assert np.max(np.abs(scalar.x - batch.x[:, i, :])) <= 1e-9, f'run {i}'
+    monkeypatch.undo()
+    # The modifications acted: without them run 1 flies otherwise.
+    changed = simulate(dataclasses.replace(runs[1].scenario, adaptation=runs[1].adaptation))
+    assert np.max(np.abs(changed.weights - plain.weights)) > 1e-9
