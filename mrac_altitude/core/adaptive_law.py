@@ -69,6 +69,7 @@ disturbances; each has a parameter.
 
 from dataclasses import dataclass
 import math
+from operator import add, mul, sub
 from typing import NamedTuple, Optional, Tuple
 
 import numpy as np
@@ -217,7 +218,7 @@ def law_step(p: LawParameters, weights: tuple, f: tuple, error: tuple, dt: float
     |What|^2 if the caller has it.  Every robust modification is applied here,
     in the order of the module docstring.  Returns (new weights, kappa, |new|^2).
     """
-    gf = tuple(g * fi for g, fi in zip(p.gamma, f))
+    gf = tuple(map(mul, p.gamma, f))
     fgf = dot(f, gf)
     kappa = dt * fgf * p.pbo_g_e
     s_raw = error[0] * p.pbo[0] + error[1] * p.pbo[1]
@@ -234,7 +235,7 @@ def law_step(p: LawParameters, weights: tuple, f: tuple, error: tuple, dt: float
     hedge = (push != 0.0) & (fgf > 0.0)
     if any_(hedge):
         # No step that drives a saturated output deeper: remove its part along Gamma f.
-        change = dot(f, tuple(n - w for n, w in zip(new, weights)))
+        change = dot(f, tuple(map(sub, new, weights)))
         hedge = hedge & (-change * push > 0.0)
         if any_(hedge):
             ratio = change / where(hedge, fgf, 1.0)
@@ -243,7 +244,7 @@ def law_step(p: LawParameters, weights: tuple, f: tuple, error: tuple, dt: float
     if not any_(isfinite(w_max)):
         return new, kappa, None
     # Smooth projection of the step (Lavretsky & Wise), then a radial clamp.
-    step = tuple(n - w for n, w in zip(new, weights))
+    step = tuple(map(sub, new, weights))
     if norm2 is None:
         norm2 = dot(weights, weights)
     eps = p.projection_epsilon
@@ -254,11 +255,11 @@ def law_step(p: LawParameters, weights: tuple, f: tuple, error: tuple, dt: float
         outward = dot(weights, step)
         outer = outer & (outward > 0.0)
         if any_(outer):
-            g_grad = tuple(g * w for g, w in zip(p.gamma, weights))
+            g_grad = tuple(map(mul, p.gamma, weights))
             share = minimum(proj, 1.0)
             ratio = outward / where(outer, dot(weights, g_grad), 1.0)
             step = tuple(where(outer, d - (share * g) * ratio, d) for d, g in zip(step, g_grad))
-    new = tuple(w + d for w, d in zip(weights, step))
+    new = tuple(map(add, weights, step))
     new_norm2 = dot(new, new)
     norm = sqrt(new_norm2)
     clamp = norm > w_max

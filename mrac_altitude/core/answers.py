@@ -57,6 +57,7 @@ from typing import Deque, Dict, Optional, Set, Tuple
 
 import numpy as np
 
+from .elementwise import isfinite
 from .scenario import Faults
 from .units import seconds_to_ns
 
@@ -117,7 +118,7 @@ class AppliedAnswer:
 
 def plausible(thrust, answer_limit):
     """Return True (per element) for a finite answer within +-``answer_limit`` (N)."""
-    return np.isfinite(thrust) & (np.abs(thrust) <= answer_limit)
+    return isfinite(thrust) & (abs(thrust) <= answer_limit)
 
 
 _NEVER = np.iinfo(np.int64).max

@@ -67,6 +67,7 @@ class BaselineController:
         self.thrust_min_up = thrust_min_up
         self.thrust_max_up = thrust_max_up
         self.state = BaselineState(integral=0.0)
+        self._cache: Optional[tuple] = None
 
     @property
     def gains(self) -> np.ndarray:
@@ -74,10 +75,17 @@ class BaselineController:
         return self.design.Kt
 
     def _gains(self) -> tuple:
-        return tuple(float(k) for k in self.design.Kt)
+        cached = self._cache
+        if cached is None or cached[0] is not self.design:
+            design = self.design
+            cached = (design, tuple(float(k) for k in design.Kt),
+                      float(design.nominal_mass * GRAVITY))
+            self._cache = cached
+        return cached[1]
 
     def _hover_up(self) -> float:
-        return float(self.design.nominal_mass * GRAVITY)
+        self._gains()
+        return self._cache[2]
 
     def reset(self, x_ned: np.ndarray) -> None:
         """Set the integrator so that u_b equals the nominal hover trim at x."""

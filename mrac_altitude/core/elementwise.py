@@ -85,6 +85,8 @@ def sign(x):
 
 def dot(a, b):
     """Sum of a[i] * b[i] over the components, from the first on (same rounding per run)."""
+    if len(a) == 5:
+        return a[0] * b[0] + a[1] * b[1] + a[2] * b[2] + a[3] * b[3] + a[4] * b[4]
     total = a[0] * b[0]
     for ai, bi in zip(a[1:], b[1:]):
         total = total + ai * bi

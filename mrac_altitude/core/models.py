@@ -38,10 +38,10 @@ from .adaptive_law import RobustConfig
 from .baseline import BaselineController
 from .cascade import CascadeController, CascadeGains
 from .design import Design, GRAVITY, make_design
-from .frames import altitude_to_ned_z, force_up_to_ned
+from .frames import altitude_to_ned_z
 from .land_detector import LandDetector, LandDetectorParams
 from .options import OptionError, options_to_dict, parse_options
-from .plant import DEFAULT_THRUST_LIMITS, VerticalPlant
+from .plant import DEFAULT_THRUST_LIMITS, NedForce, VerticalPlant
 from .state_filter import accelerometer_noise, StateFilter, StateFilterParams
 from .vehicle import NonlinearVehicle, VehicleParams
 
@@ -199,7 +199,7 @@ def make_scenario_plant(options: ModelOptions, mass: Callable[[float], float],
         raise ValueError(f'initial_altitude: {initial_altitude:g} m cannot be flown with '
                          'model: nonlinear, whose vehicle starts landed at altitude 0')
     thrust_min_up, thrust_max_up = thrust_limits or DEFAULT_THRUST_LIMITS
-    return make_plant(options, mass, lambda t: force_up_to_ned(disturbance_up(t)),
+    return make_plant(options, mass, NedForce(disturbance_up),
                       x0_ned=(altitude_to_ned_z(initial_altitude), 0.0), substeps=substeps,
                       thrust_min_up=thrust_min_up, thrust_max_up=thrust_max_up)
 

@@ -121,14 +121,17 @@ def observer_advance(c: ObserverCoefficients, x_ref: tuple, last_y: tuple, last_
     x0, x1 = x_ref
     l0, l1 = last_y
     d0, d1 = y[0] - l0, y[1] - l1
-    out = []
-    for r in (0, 1):
-        phi, g_y0, g_y1 = c.phi[r], c.g_y0[r], c.g_y1[r]
-        out.append((((phi[0] * x0 + phi[1] * x1) + c.g_u[r] * last_u_b)
-                    + (g_y0[0] * l0 + g_y0[1] * l1)) + (g_y1[0] * d0 + g_y1[1] * d1))
+    (p00, p01), (p10, p11) = c.phi
+    (a00, a01), (a10, a11) = c.g_y0
+    (b00, b01), (b10, b11) = c.g_y1
+    z = (((p00 * x0 + p01 * x1) + c.g_u[0] * last_u_b) + (a00 * l0 + a01 * l1)) \
+        + (b00 * d0 + b01 * d1)
+    w = (((p10 * x0 + p11 * x1) + c.g_u[1] * last_u_b) + (a10 * l0 + a11 * l1)) \
+        + (b10 * d0 + b11 * d1)
     if any_(matched_input != 0.0):
-        out = [a + c.g_e[r] * matched_input for r, a in enumerate(out)]
-    return out[0], out[1]
+        z = z + c.g_e[0] * matched_input
+        w = w + c.g_e[1] * matched_input
+    return z, w
 
 
 class ReferenceObserver:

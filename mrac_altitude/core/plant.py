@@ -9,16 +9,46 @@ u1 is held over a step (zero-order hold) while m(t) and d(t) are evaluated
 inside the classic fixed-step RK4 substeps.
 """
 
-from typing import Callable
+from typing import Callable, Optional
 
 import numpy as np
 
 from .design import GRAVITY
+from .elementwise import clip
+from .frames import force_up_to_ned
 
 Profile = Callable[[float], float]
 
 DEFAULT_THRUST_LIMITS = (0.0, 1000.0)
 """Total thrust limits [min, max] (N, up) of the simulator and the plant node by default."""
+
+
+def constant_over(profile: Profile, t_first: float, t_last: float) -> Optional[float]:
+    """
+    A profile's value if it holds still from t_first to t_last (s), else None.
+
+    For profiles with a ``constant_over`` method (``core.scenario.Profile``,
+    ``NedForce``); any other callable is evaluated at every stage time.
+    """
+    method = getattr(profile, 'constant_over', None)
+    return None if method is None else method(t_first, t_last)
+
+
+class NedForce:
+    """An upward (ENU) force profile seen in NED: ``-profile(t)``."""
+
+    def __init__(self, profile_up: Profile) -> None:
+        """Wrap a profile of the force up (N)."""
+        self.profile_up = profile_up
+
+    def __call__(self, t):
+        """Return the NED force (N) at t (s)."""
+        return force_up_to_ned(self.profile_up(t))
+
+    def constant_over(self, t_first: float, t_last: float) -> Optional[float]:
+        """The NED force if it holds still over the interval, else None."""
+        value = constant_over(self.profile_up, t_first, t_last)
+        return None if value is None else force_up_to_ned(value)
 
 
 def linear_acceleration(thrust_ned, mass, disturbance_ned):
@@ -55,21 +85,28 @@ def step_plant(x_ned: np.ndarray, t: float, dt: float, thrust_ned: float,
         raise ValueError(f'substeps must be >= 1, got {substeps}')
     h = dt / substeps
     thrust_ned = float(thrust_ned)
+    # Profiles that hold still over the interval give one acceleration for every stage.
+    t_end = (t + (substeps - 1) * h) + h
+    m_c = constant_over(mass, t, t_end)
+    d_c = constant_over(disturbance_ned, t, t_end) if m_c is not None else None
+    if d_c is not None:
+        a = linear_acceleration(thrust_ned, m_c, d_c)
+        stages = [(a, a, a)] * substeps
+    else:
+        def accel(ts: float) -> float:
+            return linear_acceleration(thrust_ned, mass(ts), disturbance_ned(ts))
 
-    def accel(ts: float) -> float:
-        return linear_acceleration(thrust_ned, mass(ts), disturbance_ned(ts))
-
-    stages = []
-    for i in range(substeps):
-        ts = t + i * h
-        stages.append((accel(ts), accel(ts + 0.5 * h), accel(ts + h)))
+        stages = []
+        for i in range(substeps):
+            ts = t + i * h
+            stages.append((accel(ts), accel(ts + 0.5 * h), accel(ts + h)))
     z, w = linear_substeps(float(x_ned[0]), float(x_ned[1]), h, stages)
     return np.array([z, w])
 
 
 def clip_thrust_ned(thrust_ned: float, thrust_min_up: float, thrust_max_up: float) -> float:
     """Clip a NED thrust force to the upward-thrust limits [min, max] (N, ENU up)."""
-    return float(np.clip(thrust_ned, -thrust_max_up, -thrust_min_up))
+    return float(clip(thrust_ned, -thrust_max_up, -thrust_min_up))
 
 
 class VerticalPlant:
@@ -117,6 +154,7 @@ class SensorNoise:
 
     def measure(self, x_ned: np.ndarray) -> np.ndarray:
         """Measured state y = x + noise (NED); exact when both deviations are 0."""
-        if not np.any(self.std):
+        std = self.std
+        if std[0] == 0.0 and std[1] == 0.0:
             return np.asarray(x_ned, dtype=float).copy()
         return np.asarray(x_ned, dtype=float) + self.std * self.rng.standard_normal(2)

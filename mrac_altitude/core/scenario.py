@@ -99,6 +99,22 @@ class Profile:
         frac = (t - times[idx]) / (times[idx + 1] - times[idx])
         return values[idx] + frac * (values[idx + 1] - values[idx])
 
+    def constant_over(self, t_first: float, t_last: float) -> Optional[float]:
+        """
+        The value if the profile holds still from t_first to t_last (s), else None.
+
+        It is then exactly what the profile gives at every time in between.
+        """
+        times, values = self._times_list, self._values_list
+        idx = bisect.bisect_right(times, t_first) - 1
+        if idx != bisect.bisect_right(times, t_last) - 1:
+            return None
+        if idx < 0:
+            return values[0]
+        if idx >= len(times) - 1:
+            return values[-1]
+        return values[idx] if values[idx + 1] == values[idx] else None
+
     def step_times(self) -> np.ndarray:
         """Return the times where the profile jumps (repeated time, new value)."""
         same = np.nonzero((np.diff(self.times) == 0.0) & (np.diff(self.values) != 0.0))[0]

@@ -40,6 +40,7 @@ from scipy.integrate import trapezoid
 
 from .design import GRAVITY
 from .options import option
+from .plant import constant_over
 
 Profile = Callable[[float], float]
 
@@ -192,12 +193,19 @@ class NonlinearVehicle:
         h = dt / self.substeps
         z, w, omega = float(self.x[0]), float(self.x[1]), self.rotor_speed
         thrusts = [rotor_thrust(omega, -z, self.params)]
+        # Profiles that hold still over the interval: one value for every stage.
+        t_end = (self.t + (self.substeps - 1) * h) + h
+        m_c = constant_over(self.mass, self.t, t_end)
+        d_c = constant_over(self.disturbance_ned, self.t, t_end) if m_c is not None else None
         for i in range(self.substeps):
             ts = self.t + i * h
             stages = (ts, ts + 0.5 * h, ts + h)
-            z, w, omega = vehicle_substep(
-                z, w, omega, omega_cmd, h, tuple(self.mass(s) for s in stages),
-                tuple(self.disturbance_ned(s) for s in stages), self.params)
+            if d_c is not None:
+                masses, forces = (m_c, m_c, m_c), (d_c, d_c, d_c)
+            else:
+                masses = tuple(self.mass(s) for s in stages)
+                forces = tuple(self.disturbance_ned(s) for s in stages)
+            z, w, omega = vehicle_substep(z, w, omega, omega_cmd, h, masses, forces, self.params)
             thrusts.append(rotor_thrust(omega, -z, self.params))
         self.x = np.array([float(z), float(w)])
         self.rotor_speed = float(omega)
