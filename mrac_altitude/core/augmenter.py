@@ -193,7 +193,7 @@ def limit_adaptive(u_b, u_a, lim: AugmenterLimits):
 
 
 def fault_code(e_z, e_w, norm2, raw, lim: AugmenterLimits):
-    """The fault rule: 0 where e, |What| and u_a are finite and in bounds, else the reason."""
+    """Apply the fault rule: 0 where e, |What| and u_a are finite and in bounds, else why."""
     l_z, l_w = lim.error_limit
     ok = ((abs(e_z) <= l_z) & (abs(e_w) <= l_w) & (sqrt(norm2) <= lim.weight_limit)
           & isfinite(raw))
@@ -208,7 +208,7 @@ def fault_code(e_z, e_w, norm2, raw, lim: AugmenterLimits):
 
 def observer_matched_input(share, applied_adaptive, last_matched):
     """
-    The matched input v the observer holds over the last interval (module docstring).
+    Return the matched input v the observer holds over the last interval (module doc).
 
     ``applied_adaptive`` is the u_a the plant applied (its total thrust minus the
     last u_b), ``last_matched`` the last What^T f; ``share`` the applied_share
@@ -262,8 +262,8 @@ def augmenter_answer(weights: tuple, norm2, y: tuple, x_ref: tuple, u_b, adaptin
             matched = dot(weights, f)
         else:
             weights = tuple(where(adapting, n, w) for n, w in zip(new, weights))
-            norm2 = None if new_norm2 is None or norm2 is None else where(adapting, new_norm2,
-                                                                         norm2)
+            keep = new_norm2 is None or norm2 is None
+            norm2 = None if keep else where(adapting, new_norm2, norm2)
             kappa = where(adapting, kappa, 0.0)
             matched = where(adapting, dot(weights, f), matched)
         raw = -matched
@@ -421,20 +421,22 @@ class MracObaAugmenter:
 
     # --- the sample --------------------------------------------------------------
     def _law(self, dt: float):
-        """The update law as ``augmenter_answer`` calls it (the kernel, or a swapped law)."""
+        """Return the update law as ``augmenter_answer`` calls it (kernel, or swapped law)."""
         if type(self.law).update is not NormalisedGradientLaw.update:
             return self._swapped_law
         d = self.observer.discrete(dt)
-        key = (self.gamma, d, self.initial_weights, self.law.weight_bound, self.law.dead_zone)
         cached = self._law_cache
-        if cached is None or any(a is not b for a, b in zip(cached[0], key)):
+        if (cached is None or cached[0] is not d or cached[1] is not self.gamma
+                or cached[2] is not self.initial_weights
+                or cached[3] != (self.law.weight_bound, self.law.dead_zone)):
             params = self.law.parameters(self.gamma, self._pbo, d.g_e, self.initial_weights)
-            cached = (key, partial(law_step, params))
+            cached = (d, self.gamma, self.initial_weights,
+                      (self.law.weight_bound, self.law.dead_zone), partial(law_step, params))
             self._law_cache = cached
-        return cached[1]
+        return cached[4]
 
     def _swapped_law(self, weights, f, error, dt, push, norm2):
-        """A law given to the constructor, called with its public contract (arrays)."""
+        """Call a law given to the constructor with its public contract (arrays)."""
         d = self.observer.discrete(dt)
         new, kappa = self.law.update(np.array(weights, dtype=float), np.array(f, dtype=float),
                                      np.array(error, dtype=float), dt, self.gamma, self._pbo,
@@ -511,7 +513,7 @@ class MracObaAugmenter:
             self._reset_pending = False
 
     def _fault_reason(self, out: AugmenterAnswer) -> str:
-        """The fault rule's reason for ``out.fault`` ('' when it did not fire)."""
+        """Return the fault rule's reason for ``out.fault`` ('' when it did not fire)."""
         code = int(out.fault)
         if code == 0:
             return ''

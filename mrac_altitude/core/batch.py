@@ -55,8 +55,7 @@ from .scenario import Scenario
 from .simulation import sample_period_ns
 from .state_filter import filter_step, kalman_gain
 from .units import seconds_to_ns
-from .vehicle import (interval_mean, rotor_speed_command, rotor_thrust, vehicle_substep,
-                      VehicleParams)
+from .vehicle import vehicle_interval, VehicleParams
 
 METRICS = ('peak_deviation', 'rms_error', 'rms_reference', 'peak_after_step', 'final_error',
            'max_thrust', 'diverged', 'fault')
@@ -590,21 +589,16 @@ def _simulate(runs: List[BatchRun], substeps: int, record: bool,
             zl, wl = linear_substeps(z, w, h, stages)
         delivered = u
         if any_nl:
-            # as core.vehicle.NonlinearVehicle.step; the rotors' mean thrust is what was applied
+            # core.vehicle.vehicle_interval; the rotors' mean thrust is what was applied
             if plant_constant:
                 m_st = [(m_c, m_c, m_c)] * substeps
                 d_st = [(d_c, d_c, d_c)] * substeps
             else:
                 m_st = [tuple(m_chunk[:, j, i, s] for s in range(3)) for i in range(substeps)]
                 d_st = [tuple(d_chunk[:, j, i, s] for s in range(3)) for i in range(substeps)]
-            omega_cmd = rotor_speed_command(-u, vehicle)
-            zn, wn, on = z, w, omega
-            thrusts = [rotor_thrust(on, -zn, vehicle)]
-            for i in range(substeps):
-                zn, wn, on = vehicle_substep(zn, wn, on, omega_cmd, h, m_st[i], d_st[i], vehicle)
-                thrusts.append(rotor_thrust(on, -zn, vehicle))
+            zn, wn, on, delivered_up = vehicle_interval(z, w, omega, -u, h, m_st, d_st, vehicle)
             omega = np.where(nonlinear, on, omega)
-            delivered = np.where(nonlinear, -interval_mean(thrusts), u)
+            delivered = np.where(nonlinear, -delivered_up, u)
         if any_detector:
             last_thrust_up = -delivered
         last_u = delivered

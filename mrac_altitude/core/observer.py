@@ -77,7 +77,7 @@ class DiscreteObserver:
 
     @property
     def coefficients(self) -> 'ObserverCoefficients':
-        """The matrices as floats, for ``observer_advance``."""
+        """Return the matrices as floats, for ``observer_advance``."""
         return observer_coefficients(self.phi, self.g_u, self.g_y0, self.g_y1, self.g_e)
 
 

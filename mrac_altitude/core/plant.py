@@ -25,7 +25,7 @@ DEFAULT_THRUST_LIMITS = (0.0, 1000.0)
 
 def constant_over(profile: Profile, t_first: float, t_last: float) -> Optional[float]:
     """
-    A profile's value if it holds still from t_first to t_last (s), else None.
+    Return a profile's value if it holds still from t_first to t_last (s), else None.
 
     For profiles with a ``constant_over`` method (``core.scenario.Profile``,
     ``NedForce``); any other callable is evaluated at every stage time.
@@ -46,13 +46,13 @@ class NedForce:
         return force_up_to_ned(self.profile_up(t))
 
     def constant_over(self, t_first: float, t_last: float) -> Optional[float]:
-        """The NED force if it holds still over the interval, else None."""
+        """Return the NED force if it holds still over the interval, else None."""
         value = constant_over(self.profile_up, t_first, t_last)
         return None if value is None else force_up_to_ned(value)
 
 
 def linear_acceleration(thrust_ned, mass, disturbance_ned):
-    """w' of the point mass (m/s^2, NED) for a thrust, mass and disturbance; floats or arrays."""
+    """Return the point mass's w' (m/s^2, NED) for thrust, mass and disturbance (any shape)."""
     return GRAVITY + (thrust_ned + disturbance_ned) / mass
 
 

@@ -101,7 +101,7 @@ class Profile:
 
     def constant_over(self, t_first: float, t_last: float) -> Optional[float]:
         """
-        The value if the profile holds still from t_first to t_last (s), else None.
+        Return the value if the profile holds still from t_first to t_last (s), else None.
 
         It is then exactly what the profile gives at every time in between.
         """

@@ -148,6 +148,23 @@ def vehicle_substep(z, w, omega, omega_cmd, h: float, masses: Tuple, disturbance
     return np.where(below, 0.0, z), np.where(below, np.minimum(w, 0.0), w), omega
 
 
+def vehicle_interval(z, w, omega, thrust_command_up, h: float, masses: Sequence,
+                     disturbances: Sequence, p: VehicleParams):
+    """
+    One sample interval of the vehicle: the rotor command held, RK4 substeps of h (s).
+
+    ``masses`` and ``disturbances`` (N, NED) hold, per substep, the values at its
+    start, middle and end.  Floats or arrays per run.  Returns the new (z, w,
+    omega) and the mean thrust (N, up) the rotors delivered over the interval.
+    """
+    omega_cmd = rotor_speed_command(thrust_command_up, p)
+    thrusts = [rotor_thrust(omega, -z, p)]
+    for stage_masses, stage_forces in zip(masses, disturbances):
+        z, w, omega = vehicle_substep(z, w, omega, omega_cmd, h, stage_masses, stage_forces, p)
+        thrusts.append(rotor_thrust(omega, -z, p))
+    return z, w, omega, interval_mean(thrusts)
+
+
 class NonlinearVehicle:
     """
     The nonlinear vehicle stepped per sample, with VerticalPlant's interface (NED).
@@ -189,26 +206,24 @@ class NonlinearVehicle:
         ``delivered_thrust_up`` is then the mean thrust (N, up) the rotors made over
         the interval: they lag the command (``rotor_time_constant``).
         """
-        omega_cmd = float(rotor_speed_command(-thrust_ned, self.params))
         h = dt / self.substeps
-        z, w, omega = float(self.x[0]), float(self.x[1]), self.rotor_speed
-        thrusts = [rotor_thrust(omega, -z, self.params)]
         # Profiles that hold still over the interval: one value for every stage.
         t_end = (self.t + (self.substeps - 1) * h) + h
         m_c = constant_over(self.mass, self.t, t_end)
         d_c = constant_over(self.disturbance_ned, self.t, t_end) if m_c is not None else None
-        for i in range(self.substeps):
-            ts = self.t + i * h
-            stages = (ts, ts + 0.5 * h, ts + h)
-            if d_c is not None:
-                masses, forces = (m_c, m_c, m_c), (d_c, d_c, d_c)
-            else:
-                masses = tuple(self.mass(s) for s in stages)
-                forces = tuple(self.disturbance_ned(s) for s in stages)
-            z, w, omega = vehicle_substep(z, w, omega, omega_cmd, h, masses, forces, self.params)
-            thrusts.append(rotor_thrust(omega, -z, self.params))
+        if d_c is not None:
+            masses = [(m_c, m_c, m_c)] * self.substeps
+            forces = [(d_c, d_c, d_c)] * self.substeps
+        else:
+            stages = [(ts, ts + 0.5 * h, ts + h)
+                      for ts in (self.t + i * h for i in range(self.substeps))]
+            masses = [tuple(self.mass(s) for s in st) for st in stages]
+            forces = [tuple(self.disturbance_ned(s) for s in st) for st in stages]
+        z, w, omega, delivered = vehicle_interval(float(self.x[0]), float(self.x[1]),
+                                                  self.rotor_speed, -thrust_ned, h, masses,
+                                                  forces, self.params)
         self.x = np.array([float(z), float(w)])
         self.rotor_speed = float(omega)
-        self.delivered_thrust_up = float(interval_mean(thrusts))
+        self.delivered_thrust_up = float(delivered)
         self.t += dt
         return self.x
