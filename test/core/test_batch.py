@@ -1,4 +1,10 @@
-"""The vectorised batch simulator equals the scalar simulate, run by run."""
+"""
+The vectorised batch simulator equals the scalar simulate, run by run.
+
+Both call the same step functions (one kernel): ``simulate`` with floats, one
+run; the batch with arrays, N runs.  These tests guard that one run and N runs
+of it agree.
+"""
 
 import dataclasses
 
