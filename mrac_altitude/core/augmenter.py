@@ -244,7 +244,8 @@ def augmenter_answer(weights: tuple, norm2, y: tuple, x_ref: tuple, u_b, adaptin
     the augmenter's input frame; ``adapting`` where the weights may move this
     sample; ``authority`` the fade factor on -What^T f; ``law`` the update law
     ``law(weights, f, e, dt, push, norm2) -> (new, kappa, |new|^2 or None)``
-    (``core.adaptive_law.law_step`` with its parameters).  ``norm2`` is |What|^2
+    (``core.adaptive_law.law_step`` with its parameters; only called, and so only
+    needed, where ``adapting``).  ``norm2`` is |What|^2
     (None: computed).  The weights adapt (saturation-aware), u_a = -What^T f
     is faded and limited, and the fault rule is evaluated; the caller applies
     its consequence (``after_fault``).
@@ -474,7 +475,8 @@ class MracObaAugmenter:
                     and not self.frozen)
         out = augmenter_answer(tuple(self.weights.tolist()), None, (y0, y1),
                                (float(x_ref[0]), float(x_ref[1])), u_b, adapting,
-                               self.authority, self._lim, self._law(dt), dt)
+                               self.authority, self._lim, self._law(dt) if adapting else None,
+                               dt)
         saturated = out.push != 0.0 or saturation_push(u_b, out.raw, self._lim) != 0.0
         weights, u_a, matched = out.weights, out.thrust_adaptive, out.matched
         fault = self._fault_reason(out)

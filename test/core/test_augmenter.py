@@ -190,3 +190,14 @@ def test_rate_change_is_handled_by_the_sample_time():
     slow = simulate(sc)
     assert abs(peak_after(fast, 10.0) - 0.0017) < 0.0005    # ~ continuous time answer
     assert peak_after(slow, 10.0) < 0.004
+
+
+def test_first_sample_ignores_dt_even_zero_as_a_node_passes_it():
+    # A node knows no sample time before its second sample (and after a restart).
+    aug = MracObaAugmenter(make_design())
+    first = aug.step(np.array([-1.0, 0.0]), -15.0, 0.0)
+    assert first.fault == '' and np.array_equal(first.x_ref, [-1.0, 0.0])
+    second = aug.step(np.array([-1.0, 0.01]), -15.0, 0.004, thrust_applied_ned=-15.0)
+    assert second.loop_gain > 0.0 and not np.array_equal(second.weights, np.zeros(5))
+    aug.reset()
+    assert aug.step(np.array([-1.0, 0.0]), -15.0, 0.0).fault == ''
