@@ -194,12 +194,15 @@ def saturation_table() -> dict:
     low = parse_scenario(SATURATION_LOW)
     high = dataclasses.replace(load_scenario(THESIS), thrust_limits=(0.0, 70.0))
     rows = {}
+    unlimited = dataclasses.replace(low.models, baseline_thrust_limits='unlimited')
     for label, sc, end in (('thrust min 0 N: 1.3 kg, +15 N for 4-5 s', low, 5.0),
+                           ("thrust min 0 N, the thesis's unlimited baseline "
+                            '(`baseline_thrust_limits: unlimited`)',
+                            dataclasses.replace(low, models=unlimited), 5.0),
                            ('thrust max 70 N: thesis flight', high, None)):
         cells = []
-        limits = LoopConfig(baseline_thrust_limits=sc.thrust_limits or DEFAULT_THRUST_LIMITS)
         for c in COLUMNS:
-            r = run(c, sc, limits)
+            r = run(c, sc)
             if r is None:
                 cells.append('pending')
                 continue
@@ -222,9 +225,11 @@ def saturation_table() -> dict:
         rows[label] = cells
     return {
         'title': 'Thrust saturation',
-        'what': ('`thrust_limits` reached; the baseline is given the same limits (its '
-                 'clamping anti-windup, `thrust_limits_enabled`), without which the baseline '
-                 'alone winds up too and never recovers. Each cell: peak deviation (mm) '
+        'what': ('`thrust_limits` reached; the baseline knows the same limits by default '
+                 "(its clamping anti-windup; the node's `thrust_limits_enabled`, "
+                 "`thrust_min`/`thrust_max`); with the thesis's unlimited baseline "
+                 '(`baseline_thrust_limits: unlimited`) the baseline alone winds up and never '
+                 'recovers. Each cell: peak deviation (mm) '
                  'after the push (or the step) / time after the push ends (or the step) '
                  'until the altitude is back within 5 cm for good / the most extreme '
                  'commanded total u_b + u_a (N up: below the minimum, or above the '

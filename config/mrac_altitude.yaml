@@ -33,9 +33,9 @@
     poles: [-5.0, -10.0, -20.0]
     gains: [468.1, 31.71, 1510.0]
     setpoint: 1.0
-    thrust_limits_enabled: false
+    thrust_limits_enabled: true   # false: the thesis's unlimited baseline
     thrust_min: 0.0
-    thrust_max: 100.0
+    thrust_max: 1000.0
     state_timeout: 0.1
     max_future: 0.5
     state_frame: odom

@@ -44,7 +44,7 @@ from .augmenter import DEFAULT_GAMMA, discretise_observer, MracObaAugmenter, thr
 from .cascade import cascade_step, CascadeGains
 from .design import GRAVITY
 from .land_detector import land_detector_step, LandDetectorParams
-from .models import augmenter_robust, scenario_robust
+from .models import augmenter_robust, baseline_limits, scenario_robust
 from .plant import DEFAULT_THRUST_LIMITS
 from .scenario import Scenario
 from .simulation import sample_period_ns
@@ -406,8 +406,10 @@ def _simulate(runs: List[BatchRun], substeps: int, record: bool,
                           dtype=float)
     plant_lo = np.where(nonlinear, vehicle.thrust_min_up, lin_limits[:, 0])
     plant_hi = np.where(nonlinear, vehicle.thrust_max_up, lin_limits[:, 1])
-    base_lo = np.where(nonlinear, vehicle.thrust_min_up, -np.inf)     # None -> unbounded
-    base_hi = np.where(nonlinear, vehicle.thrust_max_up, np.inf)
+    # The baseline's anti-windup limits (core.models.baseline_limits); None -> unbounded.
+    base_limits = [baseline_limits(m, r.scenario.thrust_limits) for m, r in zip(models, runs)]
+    base_lo = np.array([-np.inf if lo is None else lo for lo, _ in base_limits])
+    base_hi = np.array([np.inf if hi is None else hi for _, hi in base_limits])
     base_bounded = bool(np.isfinite(base_lo).any() or np.isfinite(base_hi).any())
 
     filt_gain = np.zeros((N, 2))

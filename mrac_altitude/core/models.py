@@ -15,6 +15,16 @@ the simulator and the nodes build from them.
                              # (false / true / a mapping of thresholds)
     reference_model: thesis  # thesis | nominal; default thesis with the thesis baseline,
                              # nominal with the cascade
+    baseline_thrust_limits: vehicle  # vehicle (default) | unlimited (the thesis's baseline)
+
+Baseline thrust limits.  With ``baseline_thrust_limits: vehicle`` the baseline
+knows the thrust the vehicle can make (the scenario's ``thrust_limits``, else
+``DEFAULT_THRUST_LIMITS``; the nonlinear vehicle's rotor range) and clamps u_b
+to it with anti-windup, so a push that asks for less than the minimum (or more
+than the maximum) thrust does not wind its integrator up.  ``unlimited`` is the
+thesis's baseline, without limits (it winds up where the plant clips).
+``baseline_limits`` resolves them, for the simulator, the batch and the
+baseline node alike.
 
 Reference model.  The thesis's reference model Ar = A - Bo K1 (K1 = [60.4,
 21.14]) has no gravity and a spring towards z = 0; its own baseline was designed
@@ -48,8 +58,10 @@ from .vehicle import NonlinearVehicle, VehicleParams
 MODELS = ('linear', 'nonlinear')
 BASELINES = ('thesis', 'cascade')
 REFERENCE_MODELS = ('thesis', 'nominal')
+BASELINE_THRUST_LIMITS = ('vehicle', 'unlimited')
+"""Values of the scenario key ``baseline_thrust_limits``: the vehicle's, or none (thesis)."""
 MODEL_KEYS = ('model', 'vehicle', 'baseline', 'cascade', 'state_filter', 'land_detector',
-              'reference_model')
+              'reference_model', 'baseline_thrust_limits')
 
 
 @dataclass(frozen=True)
@@ -63,6 +75,9 @@ class ModelOptions:
     state_filter: Optional[StateFilterParams] = None
     land_detector: Optional[LandDetectorParams] = None
     reference_model: str = 'thesis'
+    baseline_thrust_limits: str = 'vehicle'
+    """'vehicle': the baseline clamps u_b to the vehicle's thrust limits (anti-windup);
+    'unlimited': the thesis's baseline, unclamped."""
 
     def design(self) -> Design:
         """Return the default design of this reference model (nominal: K1 = 0)."""
@@ -76,6 +91,7 @@ class ModelOptions:
         """Scenario keys that reproduce these options (YAML-ready)."""
         out = {'model': self.model, 'vehicle': options_to_dict(self.vehicle),
                'baseline': self.baseline, 'reference_model': self.reference_model,
+               'baseline_thrust_limits': self.baseline_thrust_limits,
                'cascade': options_to_dict(self.cascade),
                'land_detector': (False if self.land_detector is None
                                  else options_to_dict(self.land_detector))}
@@ -152,6 +168,10 @@ def parse_model_options(data: Mapping[str, Any]) -> ModelOptions:
     if reference not in REFERENCE_MODELS:
         raise OptionError(f'reference_model: must be one of {", ".join(REFERENCE_MODELS)}, '
                           f'got {reference!r}')
+    baseline_thrust_limits = data.get('baseline_thrust_limits', 'vehicle')
+    if baseline_thrust_limits not in BASELINE_THRUST_LIMITS:
+        raise OptionError(f'baseline_thrust_limits: must be one of '
+                          f'{", ".join(BASELINE_THRUST_LIMITS)}, got {baseline_thrust_limits!r}')
     state_filter = data.get('state_filter')
     if state_filter is not None and state_filter is not False:
         state_filter = parse_options('state_filter', {} if state_filter is True
@@ -167,7 +187,8 @@ def parse_model_options(data: Mapping[str, Any]) -> ModelOptions:
     return ModelOptions(model=model, baseline=baseline, state_filter=state_filter,
                         vehicle=parse_options('vehicle', data.get('vehicle'), VehicleParams),
                         cascade=parse_options('cascade', data.get('cascade'), CascadeGains),
-                        land_detector=detector, reference_model=reference)
+                        land_detector=detector, reference_model=reference,
+                        baseline_thrust_limits=baseline_thrust_limits)
 
 
 def make_plant(options: ModelOptions, mass, disturbance_ned, x0_ned=(0.0, 0.0),
@@ -228,16 +249,26 @@ def plant_step(plant: Union[VerticalPlant, NonlinearVehicle], thrust_baseline_ne
     return thrust
 
 
-def baseline_limits(options: ModelOptions, limits: Optional[tuple]) -> tuple:
+def baseline_limits(options: ModelOptions,
+                    thrust_limits: Optional[Tuple[float, float]] = None,
+                    loop_limits: Optional[Tuple[float, float]] = None
+                    ) -> Tuple[Optional[float], Optional[float]]:
     """
-    Thrust limits (N, up, or None) the baseline is told about for its anti-windup.
+    Thrust limits (N, up; None: unbounded) the baseline clamps u_b to, with anti-windup.
 
-    ``limits`` are the loop's (LoopConfig.baseline_thrust_limits, None: unclamped);
-    the nonlinear vehicle's baseline always knows the rotors' range.
+    The one rule, for ``simulate``, the batch and the baseline node:
+    ``baseline_thrust_limits: unlimited`` (the thesis's baseline) gives (None,
+    None); the nonlinear vehicle's baseline knows the rotors' range; else
+    ``loop_limits`` when given (LoopConfig.baseline_thrust_limits, the node's
+    ``thrust_min``/``thrust_max``), else the vehicle's: ``thrust_limits`` (a
+    scenario's) or ``DEFAULT_THRUST_LIMITS``, what the plant clips to.
     """
-    if options.model == 'nonlinear':
-        return vehicle_thrust_limits(options)
-    return tuple(limits) if limits is not None else (None, None)
+    if options.baseline_thrust_limits == 'unlimited':
+        return None, None
+    if options.model != 'nonlinear' and loop_limits is not None:
+        lo, hi = loop_limits
+        return float(lo), float(hi)
+    return vehicle_thrust_limits(options, thrust_limits)
 
 
 def make_baseline(options: ModelOptions, design: Design, thrust_min_up: Optional[float],

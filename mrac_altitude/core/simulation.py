@@ -45,8 +45,9 @@ class LoopConfig:
     answer_limit: float = DEFAULT_ANSWER_LIMIT
     """Answers with |force| beyond this (N) are refused (plant ``thrust_answer_limit``)."""
     baseline_thrust_limits: Optional[Tuple[float, float]] = None
-    """[min, max] (N, up) clamping u_b with anti-windup (baseline ``thrust_limits_enabled``
-    with ``thrust_min``/``thrust_max``); None: unclamped, the baseline node's default."""
+    """[min, max] (N, up) clamping u_b with anti-windup (the baseline node's
+    ``thrust_min``/``thrust_max``); None: the vehicle's limits, as the scenario gives them
+    (``core.models.baseline_limits``; ``baseline_thrust_limits: unlimited`` for none)."""
 
     def __post_init__(self) -> None:
         """Refuse settings the nodes' parameter ranges would refuse."""
@@ -148,8 +149,8 @@ def simulate(scenario: Scenario, design: Optional[Design] = None,
     dt = scenario.sample_time
     period_ns = sample_period_ns(scenario.rate_hz)
     n = scenario.num_samples
-    baseline = make_baseline(models, design, *baseline_limits(models,
-                                                              loop.baseline_thrust_limits))
+    baseline = make_baseline(models, design, *baseline_limits(
+        models, scenario.thrust_limits, loop.baseline_thrust_limits))
     plant = make_scenario_plant(models, scenario.mass, scenario.disturbance,
                                 initial_altitude=loop.initial_altitude, substeps=loop.substeps,
                                 thrust_limits=scenario.thrust_limits)

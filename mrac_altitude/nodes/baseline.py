@@ -23,7 +23,9 @@ from ..core.cascade import CascadeGains
 from ..core.design import DesignError, MAX_SAMPLE_RATE_HZ
 from ..core.frames import altitude_to_ned_z, ned_to_force_up, state_enu_to_ned
 from ..core.intake import SampleKind, SetpointIntake, StateIntake
-from ..core.models import BASELINES, make_baseline, ModelOptions
+from ..core.models import baseline_limits, BASELINES, make_baseline, ModelOptions
+from ..core.plant import DEFAULT_THRUST_LIMITS
+from ..core.scenario import MAX_THRUST_N
 from ..ros import messages as msgs, qos, topics
 from ..ros.health import Health
 from ..ros.params import (check_running_rate, current_values, declare, declare_design,
@@ -80,11 +82,16 @@ class BaselineNode(Node):
         declare(self, 'setpoint', 1.0,
                 'Altitude setpoint (m, up) used until a message arrives on altitude_setpoint',
                 float_range=(-1.0e4, 1.0e4))
-        declare(self, 'thrust_limits_enabled', False,
-                'Apply thrust_min/thrust_max to u_b with clamping anti-windup')
-        declare(self, 'thrust_min', 0.0, 'Lower limit of u_b (N, up)', float_range=(0.0, 1.0e5))
-        declare(self, 'thrust_max', 100.0, 'Upper limit of u_b (N, up)',
-                float_range=(0.0, 1.0e5))
+        declare(self, 'thrust_limits_enabled', True,
+                "Apply thrust_min/thrust_max (the vehicle's thrust limits) to u_b with "
+                "clamping anti-windup; false: the thesis's unlimited baseline (scenario "
+                'baseline_thrust_limits: unlimited)')
+        declare(self, 'thrust_min', DEFAULT_THRUST_LIMITS[0],
+                "Lower limit of u_b (N, up): the vehicle's lowest total thrust, as the "
+                "plant's thrust_min", float_range=(0.0, MAX_THRUST_N))
+        declare(self, 'thrust_max', DEFAULT_THRUST_LIMITS[1],
+                "Upper limit of u_b (N, up): the vehicle's highest total thrust, as the "
+                "plant's thrust_max", float_range=(0.0, MAX_THRUST_N))
         declare(self, 'state_timeout', 0.1,
                 'A gap between state samples longer than this (s) is not integrated and is '
                 'reported as stale', float_range=(0.001, 60.0))
@@ -107,13 +114,14 @@ class BaselineNode(Node):
                              f"{values['controller']!r}")
         # Checked whichever controller runs, as the design's unused values are.
         gains = options_from(values, 'cascade', CascadeGains)
-        limits = (None, None)
-        if values['thrust_limits_enabled']:
-            if values['thrust_min'] >= values['thrust_max']:
-                raise ValueError('thrust_min must be below thrust_max')
-            limits = (values['thrust_min'], values['thrust_max'])
-        return make_baseline(ModelOptions(baseline=values['controller'], cascade=gains),
-                             design, *limits)
+        if values['thrust_limits_enabled'] and values['thrust_min'] >= values['thrust_max']:
+            raise ValueError('thrust_min must be below thrust_max')
+        options = ModelOptions(baseline=values['controller'], cascade=gains,
+                               baseline_thrust_limits=('vehicle' if values['thrust_limits_enabled']
+                                                       else 'unlimited'))
+        limits = baseline_limits(options, loop_limits=(values['thrust_min'],
+                                                       values['thrust_max']))
+        return make_baseline(options, design, *limits)
 
     def _describe(self) -> str:
         """Return the running controller and its gains, in words (log line)."""

@@ -123,8 +123,12 @@ def scenario_key_notes(scenario: Scenario) -> Tuple[List[str], List[str]]:
     elif scenario.thrust_limits is not None:
         lo, hi = scenario.thrust_limits
         notes.append(f'thrust_limits {list(scenario.thrust_limits)!r} are applied here; the '
-                     f'augmenter node knows them from thrust_min:={float(lo)!r} '
-                     f'thrust_max:={float(hi)!r} (its saturation awareness)')
+                     f'baseline node knows them from thrust_min:={float(lo)!r} '
+                     f'thrust_max:={float(hi)!r} (its anti-windup), the augmenter node from '
+                     f'the same (its saturation awareness)')
+    if models.baseline_thrust_limits == 'unlimited':
+        notes.append('baseline_thrust_limits: unlimited is flown by the baseline node: start '
+                     'it with thrust_limits_enabled:=false')
     return refusals, notes
 
 

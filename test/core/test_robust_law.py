@@ -10,7 +10,7 @@ from mrac_altitude.core.design import (ideal_weight_norm_bound, ideal_weights, m
                                        regressor)
 from mrac_altitude.core.margins import delay_margin, robust_report
 from mrac_altitude.core.scenario import parse_scenario
-from mrac_altitude.core.simulation import LoopConfig, simulate
+from mrac_altitude.core.simulation import simulate
 import numpy as np
 import pytest
 
@@ -119,7 +119,11 @@ def test_no_regression_in_the_thesis_scenario():
 
 @pytest.mark.parametrize('rate,delays', [(250.0, range(13)), (50.0, range(4))])
 def test_delay_sweep_stable_wherever_the_baseline_is(rate, delays):
-    spec = dict(THESIS, rate_hz=rate)
+    # Against the thesis's unlimited baseline.  With the vehicle's limits (the default)
+    # the baseline alone also settles 8..10 samples late, where this law, offline and
+    # without the nodes' timing guard, oscillates (59 mm peak at 8): over ROS the guard
+    # hands the vehicle to the baseline beyond the delay margin (core.supervisor).
+    spec = dict(THESIS, rate_hz=rate, baseline_thrust_limits='unlimited')
     peaks = {}
     baseline_ok = 0
     for delay in delays:
@@ -171,10 +175,10 @@ def test_default_gamma_keeps_the_delay_margin_over_the_stated_mass_range():
 
 def test_saturation_windup_case_keeps_the_command_within_limits_and_recovers():
     margin = RobustConfig().saturation_margin
-    # The baseline has the vehicle's limits and its anti-windup (thrust_limits_enabled):
-    # without them u_b alone winds up to -1260 N, beyond anything u_a may correct.
-    loop = LoopConfig(baseline_thrust_limits=(0.0, 1000.0))
-    r = fly(WINDUP, loop=loop)
+    # The baseline has the vehicle's limits and its anti-windup by default: with the
+    # thesis's unlimited baseline u_b alone winds up to -1260 N, beyond anything u_a may
+    # correct.
+    r = fly(WINDUP)
     command_up = -(r.thrust_baseline + r.thrust_adaptive)
     assert command_up.min() >= -margin - 1e-9
     assert np.min(-r.thrust_applied) == 0.0        # the plant really hit its lower limit
@@ -183,9 +187,22 @@ def test_saturation_windup_case_keeps_the_command_within_limits_and_recovers():
     beyond = r.t[dev > 0.05]
     assert beyond[-1] <= 5.0 + 2.0            # back within 5 cm at most 2 s after the push
     assert np.linalg.norm(r.weights, axis=1).max() < 5.0      # no weight windup
-    thesis = fly(WINDUP, loop=loop,
-                 augmenter=MracObaAugmenter(make_design(), robust=RobustConfig.thesis()))
+    thesis = fly(WINDUP, augmenter=MracObaAugmenter(make_design(), robust=RobustConfig.thesis()))
     assert (-(thesis.thrust_baseline + thesis.thrust_adaptive)).min() < -100.0
+
+
+def test_saturation_windup_case_recovers_with_the_baseline_alone_by_default():
+    # The issue's case: the thesis's unlimited baseline winds up to -4687 N and is still
+    # metres off 2 s after the push; the default (the vehicle's limits) recovers.
+    late = {}
+    for limits in ('vehicle', 'unlimited'):
+        r = fly(dict(WINDUP, baseline_thrust_limits=limits), adaptation=False)
+        dev = np.abs(r.x[:, 0] - r.setpoint_z)
+        late[limits] = dev[r.t >= 7.0].max()
+        if limits == 'vehicle':
+            assert (-r.thrust_baseline).min() >= 0.0        # u_b within the limits
+    assert late['vehicle'] < 0.05
+    assert late['unlimited'] > 1.0
 
 
 def test_adaptive_thrust_limit_bounds_u_a():
