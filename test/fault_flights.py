@@ -9,6 +9,7 @@ session, ended by pid; the numbers come from the recorded bag.
 
 import dataclasses
 from dataclasses import dataclass, field
+import math
 import os
 from pathlib import Path
 import shutil
@@ -19,7 +20,7 @@ import time
 from typing import Dict, List, Optional
 
 import numpy as np
-from ros_harness import PARAMS, ROOT, ros_env, stop_processes
+from ros_harness import new_domain, PARAMS, ROOT, ros_env, stop_processes
 
 THESIS = (ROOT / 'config' / 'scenarios' / 'thesis.yaml').read_text()
 PUSH_AT = 10.0
@@ -143,6 +144,15 @@ class Flight:
         except ProcessLookupError:
             pass
         proc.wait(5.0)
+
+    def stall(self, name: str, seconds: float) -> None:
+        """Freeze a node's whole session for ``seconds`` (SIGSTOP, then SIGCONT)."""
+        pgid = self.procs[name].pid
+        os.killpg(pgid, signal.SIGSTOP)
+        try:
+            time.sleep(seconds)
+        finally:
+            os.killpg(pgid, signal.SIGCONT)
 
     def finish(self, timeout: float) -> int:
         """Wait for the plant to end the scenario, stop the rest; the plant's exit code."""
@@ -322,3 +332,48 @@ def baseline_envelope(reference: Dict[str, np.ndarray], faulted_bag: Path,
     sel = (offline.t >= t0) & (offline.t < t1)
     late = float(np.max(np.abs(offline.x[sel, 0] - offline.setpoint_z[sel])))
     return max(peak_deviation(reference, t0, t1), late)
+
+
+NODE_NAMES = ('plant', 'baseline', 'augmenter')
+"""The loop's nodes, each of which a stall flight may freeze."""
+STALL_MOMENTS = {'early': 3.0, 'mass change': 6.0, 'after push': 10.5}
+"""When a stall starts (flight time, s): before anything happens, amid the mass ramp
+(5-7 s), 0.5 s after the 50 N push (u_a carries it)."""
+
+
+@dataclass
+class StallResult:
+    """What a stall flight measured (m, from the bag) and the augmenter's faults."""
+
+    code: int
+    peak: float
+    """Largest |altitude - setpoint| (m) from the stall's start to the end."""
+    final_error: float
+    """|altitude - setpoint| (m) at the last sample."""
+    faults: List[str]
+    """The augmenter's 'augmenter fault' log lines."""
+    flight: 'Flight'
+
+
+def stall_flight(tmp: Path, label: str, scenario_path: str, node: str, at: float,
+                 seconds: float, adaptation: bool, timeout: float = 90.0) -> StallResult:
+    """
+    Fly the scenario in real time, freezing ``node`` (SIGSTOP) for ``seconds`` at ``at``.
+
+    ``at`` is flight time (s from the first state sample, as the watch prints it).
+    """
+    flight = Flight(tmp, new_domain(), label)
+    try:
+        flight.start_loop(scenario_path, ['-p', f'adaptation_enabled:={str(adaptation).lower()}'])
+        if flight.wait_flight_time(at, 60.0) and seconds > 0.0:
+            flight.stall(node, seconds)
+        code = flight.finish(timeout)
+    finally:
+        stop_processes(flight.everything)
+    faults = [line for line in flight.log('augmenter').splitlines() if 'augmenter fault' in line]
+    if code != 0:
+        return StallResult(code, math.inf, math.inf, faults, flight)
+    cols = flight.columns()
+    error = np.abs(cols['altitude'] - cols['setpoint'])
+    peak = float(np.max(error[cols['t'] >= at])) if np.all(np.isfinite(error)) else math.inf
+    return StallResult(code, peak, float(error[-1]), faults, flight)

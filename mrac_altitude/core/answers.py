@@ -31,11 +31,20 @@ The rule, for the interval that starts at t:
    sample (the thesis's u = u_b + u_a, and u_a depends on u_b through the
    regressor): the newest sample both of whose answers are in effect.
 4. *Timeout and hold.*  If that pair answers a sample more than
-   ``command_timeout`` older than t (or there is none), u_a counts as 0 and
-   the newest u_b in effect is applied alone, held; it is flagged stale when
-   it too is older than ``command_timeout``.  The timeout counts from the
-   sample's stamp, so an injected delay beyond it turns u_a off, as a link
-   that slow would.
+   ``command_timeout`` older than t (or there is none), the newest u_b in
+   effect is applied, held; it is flagged stale when it too is older than
+   ``command_timeout``.  With it goes the u_a of the last pair applied, held
+   in full while no newer u_b is in effect (the baseline is silent too: a
+   stalled baseline, plant link or machine; the pair is held as a whole, as
+   the baseline alone would hold its u_b), and faded out linearly over
+   ``adaptive_fade`` of u_b answers newer than that pair (the augmenter is
+   silent and the baseline flies on: it takes over the load u_a carried
+   without a step); ``held_adaptive_share`` is that factor.  Dropping u_a to 0
+   at once instead made a 0.5 s stall of the baseline after the 50 N push lose
+   50 N for the whole stall (530 mm, against 128 mm for the baseline alone
+   stalled alike).  The timeout counts from the sample's stamp, so an
+   injected delay beyond it never pairs: u_a fades out from the first
+   sample's answer on, as over a link that slow.
 
 Lockstep readiness (``ready``) counts answers *received* for a stamp, whatever
 their value or fate (implausible, dropped): a lost or refused answer never
@@ -64,6 +73,8 @@ DEFAULT_COMMAND_TIMEOUT = 0.05
 """Default ``command_timeout`` (s), the plant node's parameter default."""
 DEFAULT_ANSWER_LIMIT = 1.0e5
 """Default largest plausible |answer| (N): the largest total thrust a scenario may allow."""
+DEFAULT_ADAPTIVE_FADE = 1.0
+"""Default ``adaptive_fade`` (s): a held u_a fades out over this much newer u_b (rule 4)."""
 HISTORY_MARGIN_NS = seconds_to_ns(0.25)
 """Answers are kept this long beyond the longest delay or timeout (late real-time answers)."""
 
@@ -99,20 +110,36 @@ class AppliedAnswer:
     thrust_baseline: float
     """u_b applied (0 before any u_b arrived)."""
     thrust_adaptive: float
-    """u_a applied (0 when it counts as 0)."""
+    """u_a applied (without a pair: the last pair's, held or fading, rule 4)."""
     baseline_stamp_ns: Optional[int]
     """Stamp of the state sample the applied u_b answered (None: no u_b yet)."""
     adaptive_stamp_ns: Optional[int]
-    """Stamp of the sample the applied u_a answered; None when u_a counts as 0."""
+    """Stamp of the sample the applied u_a answered; None without a pair (rule 4)."""
     baseline_stale: bool
     """The applied u_b answers a sample older than ``command_timeout`` (held), or none."""
     adaptive_stale: bool
-    """No pair within ``command_timeout``: u_a counts as 0."""
+    """No pair within ``command_timeout``: u_a is the last pair's, held or fading (rule 4)."""
+    adaptive_share: float = 1.0
+    """Share (0..1) of the last pair's u_a applied (1 for a pair; rule 4 when stale)."""
 
     @property
     def paired(self) -> bool:
         """Return True when u_b and u_a answer the same state sample."""
         return self.adaptive_stamp_ns is not None
+
+    @property
+    def held_pair(self) -> bool:
+        """Return True when the last pair is held whole (no newer u_b: the loop is stalled)."""
+        return not self.paired and self.adaptive_share >= 1.0
+
+    @property
+    def source(self) -> str:
+        """Return what was applied, as the plant reports it: pair, held, baseline or none."""
+        if self.paired:
+            return 'pair'
+        if self.baseline_stamp_ns is None:
+            return 'none'
+        return 'held' if self.held_pair else 'baseline'
 
 
 def plausible(thrust, answer_limit):
@@ -137,6 +164,20 @@ def _youngest(age_ns: np.ndarray, mask: np.ndarray) -> np.ndarray:
         return out
     index = np.argmin(np.where(mask, age_ns, _NEVER), axis=-1)
     return np.where(mask.any(axis=-1), index, -1)
+
+
+def held_adaptive_share(baseline_ahead_ns, fade_ns):
+    """
+    Share (0..1, per element) of the last pair's u_a the plant applies without a pair.
+
+    ``baseline_ahead_ns``: the stamp of the u_b in effect minus that pair's
+    (0 while the baseline is silent too: held in full); ``fade_ns``: the fade
+    (0: u_a counts as 0 at once).  Rule 4 of the module doc.
+    """
+    ahead = np.asarray(baseline_ahead_ns, dtype=float)
+    if not fade_ns:
+        return np.where(ahead <= 0, 1.0, 0.0)
+    return np.clip(1.0 - ahead / float(fade_ns), 0.0, 1.0)
 
 
 def choose_answers(age_ns: np.ndarray, first: np.ndarray, baseline_kept: np.ndarray,
@@ -174,8 +215,13 @@ class AnswerRule:
     def __init__(self, faults: Faults = Faults(),
                  command_timeout: float = DEFAULT_COMMAND_TIMEOUT,
                  wait_adaptive: bool = True,
-                 answer_limit: float = DEFAULT_ANSWER_LIMIT) -> None:
+                 answer_limit: float = DEFAULT_ANSWER_LIMIT,
+                 adaptive_fade: float = DEFAULT_ADAPTIVE_FADE) -> None:
         """Validate the settings; raises ValueError naming the bad one."""
+        if not (math.isfinite(adaptive_fade) and adaptive_fade >= 0.0):
+            raise ValueError(f'adaptive_fade must be finite and >= 0 s, got {adaptive_fade!r}')
+        self._fade_ns = seconds_to_ns(adaptive_fade)
+        self._pair: Optional[tuple] = None          # (stamp, u_a) of the last pair applied
         for name, value in (('adaptive_delay', faults.adaptive_delay),
                             ('baseline_delay', faults.baseline_delay)):
             if not (math.isfinite(value) and value >= 0.0):
@@ -312,10 +358,15 @@ class AnswerRule:
             self._held = (newest_b, baseline[newest_b])
         if pair is not None:
             applied = AppliedAnswer(baseline[pair], adaptive[pair], pair, pair, False, False)
+            self._pair = (pair, adaptive[pair])
         else:
             b_stamp, u_b = self._held if self._held is not None else (None, 0.0)
             stale = b_stamp is None or t_ns - b_stamp > self._timeout_ns
-            applied = AppliedAnswer(u_b, 0.0, b_stamp, None, stale, True)
+            share, u_a = 0.0, 0.0
+            if self._pair is not None and b_stamp is not None:
+                share = float(held_adaptive_share(b_stamp - self._pair[0], self._fade_ns))
+                u_a = share * self._pair[1]
+            applied = AppliedAnswer(u_b, u_a, b_stamp, None, stale, True, share)
             self.counts['stale_adaptive_samples'] += 1
         if applied.baseline_stale:
             self.counts['stale_baseline_samples'] += 1

@@ -244,6 +244,26 @@ class MracObaAugmenter:
         """
         self.authority = 0.0
 
+    def limit_authority(self, share: float) -> None:
+        """
+        Lower the authority to ``share`` (0..1) at once if it is above it; never raise it.
+
+        After an interruption: the share of u_a the plant applied meanwhile
+        (core.answers rule 4), so the next u_a continues it without a step.
+        """
+        self.authority = min(self.authority, float(np.clip(share, 0.0, 1.0)))
+
+    def resume_after_fault(self, weights: Sequence[float]) -> None:
+        """
+        Undo the fault rule's switch-off: weights back to ``weights``, switched on again.
+
+        For a fault the caller has taken for a stall's (core.supervisor.stall_made):
+        the authority stays where the fault left it (0) and fades in as usual.
+        """
+        self.weights = self._check_weights(weights)
+        self.enabled = True
+        self._enabled_last_sample = False      # the first sample back does not adapt
+
     def set_held(self, held: bool) -> None:
         """
         Hold u_a out (True: authority fades to 0 and stays there) or release it (False).

@@ -39,7 +39,8 @@ from typing import Dict, List, Optional, Sequence
 import numpy as np
 from scipy.linalg.blas import daxpy as _daxpy
 
-from .answers import choose_answers, DEFAULT_ANSWER_LIMIT, DEFAULT_COMMAND_TIMEOUT, plausible
+from .answers import (choose_answers, DEFAULT_ADAPTIVE_FADE, DEFAULT_ANSWER_LIMIT,
+                      DEFAULT_COMMAND_TIMEOUT, held_adaptive_share, plausible)
 from .augmenter import DEFAULT_GAMMA, discretise_observer, MracObaAugmenter, thrust_limits_ned
 from .cascade import cascade_step, CascadeGains
 from .design import GRAVITY
@@ -444,6 +445,7 @@ def _simulate(runs: List[BatchRun], substeps: int, record: bool,
     # answers of the last `window` samples, enough for the longest delay and the timeout.
     period_ns = sample_period_ns(sc0.rate_hz)
     timeout_ns = seconds_to_ns(DEFAULT_COMMAND_TIMEOUT)
+    fade_ns = seconds_to_ns(DEFAULT_ADAPTIVE_FADE)
     faults = [r.scenario.faults for r in runs]
     delay_b_ns = np.array([seconds_to_ns(f.baseline_delay) for f in faults], dtype=np.int64)
     delay_a_ns = np.array([seconds_to_ns(f.adaptive_delay) for f in faults], dtype=np.int64)
@@ -459,6 +461,8 @@ def _simulate(runs: List[BatchRun], substeps: int, record: bool,
     value_a = np.zeros((window, N))
     held_k = np.full(N, -1, dtype=np.int64)           # sample of the held u_b (-1: none)
     held_b = np.zeros(N)
+    pair_k = np.full(N, -1, dtype=np.int64)           # sample of the last pair applied
+    pair_a = np.zeros(N)                              # its u_a (held, fading: rule 4)
     drop_rngs = [(i, f.adaptive_drop, np.random.default_rng(f.seed))
                  for i, f in enumerate(faults) if f.adaptive_drop]
     lost = np.zeros((draw_samples, N), dtype=bool) if drop_rngs else None
@@ -734,6 +738,8 @@ def _simulate(runs: List[BatchRun], substeps: int, record: bool,
         if not any_delay and ok_b.all() and ok_a.all():
             held_k[:] = k
             held_b = u_b
+            pair_k[:] = k
+            pair_a = u_a
             applied_b, applied_a = u_b, u_a
         else:
             age = (k - slot_k) * period_ns
@@ -745,7 +751,11 @@ def _simulate(runs: List[BatchRun], substeps: int, record: bool,
             held_k = np.where(newer, newest, held_k)
             paired = i_pair >= 0
             applied_b = np.where(paired, value_b[i_pair, rows], held_b)
-            applied_a = np.where(paired, value_a[i_pair, rows], 0.0)
+            pair_k = np.where(paired, slot_k[i_pair], pair_k)
+            pair_a = np.where(paired, value_a[i_pair, rows], pair_a)
+            share = np.where((pair_k >= 0) & (held_k >= 0),
+                             held_adaptive_share((held_k - pair_k) * period_ns, fade_ns), 0.0)
+            applied_a = np.where(paired, pair_a, share * pair_a)
 
         # Thrust limits and plant.
         u = np.clip(applied_b + applied_a, -plant_hi, -plant_lo)

@@ -41,7 +41,8 @@ class LoopConfig:
     initial_altitude: float = 0.0
     """Altitude at t = 0 (m, up; plant ``initial_altitude``)."""
     command_timeout: float = DEFAULT_COMMAND_TIMEOUT
-    """u_a answering a sample older than this (s) counts as 0 (plant ``command_timeout``)."""
+    """Without a pair of answers newer than this (s) the plant holds u_b and the last pair's
+    u_a, fading (plant ``command_timeout``, core.answers rule 4)."""
     answer_limit: float = DEFAULT_ANSWER_LIMIT
     """Answers with |force| beyond this (N) are refused (plant ``thrust_answer_limit``)."""
     baseline_thrust_limits: Optional[Tuple[float, float]] = None

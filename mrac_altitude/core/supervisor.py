@@ -52,6 +52,7 @@ from typing import Deque, Optional, Sequence, Tuple
 
 import numpy as np
 
+from .answers import DEFAULT_ADAPTIVE_FADE, held_adaptive_share
 from .units import ns_to_seconds
 
 NEVER_APPLIED = math.inf
@@ -190,14 +191,90 @@ def applied_lag(stamp_ns: int, time_ref_ns: int, source: str) -> Optional[float]
 
     From the plant's report (``plant/applied_answer``): ``time_ref_ns`` is the
     state sample whose u_b it applied, ``source`` 'pair' when u_a of that
-    sample was applied with it, 'baseline' when u_a counted as 0 (too late,
-    dropped or missing: NEVER_APPLIED), anything else (no answer yet): None.
+    sample was applied with it, 'baseline' when u_b flew on without a u_a to
+    pair with it (too late, dropped or missing: NEVER_APPLIED); 'held' (the
+    last pair held whole, no newer u_b: the loop, not u_a, stalled) and
+    anything else (no answer yet): None, no observation.  A stall is one event
+    that ends, not the sustained lateness beyond the delay margin that the
+    guard is there for; after it the pairs' own lags say whether timing is good.
     """
     if source == 'pair':
         return ns_to_seconds(int(stamp_ns) - int(time_ref_ns))
     if source == 'baseline':
         return NEVER_APPLIED
     return None
+
+
+class PlantShare:
+    """
+    The share of u_a the plant applied, followed from its reports (``plant/applied_answer``).
+
+    The plant's rule (core.answers rule 4): a pair applies u_a in full; without
+    one the last pair's u_a is held whole while no newer u_b is in effect and
+    fades over ``fade_s`` of newer u_b.  After an interruption the augmenter
+    resumes from this share (``share``), so its next u_a continues what the
+    plant applied, without a step either way: whole after a stalled baseline
+    or plant, partly or fully faded after its own stall or a cut link.
+    """
+
+    def __init__(self, fade_s: float) -> None:
+        """Follow a plant whose held u_a fades over ``fade_s`` (s)."""
+        self._fade_ns = int(round(fade_s * 1e9))
+        self._pair_ns: Optional[int] = None
+        self.share = 1.0
+        """Share (0..1) of u_a applied over the latest interval reported."""
+
+    def report(self, time_ref_ns: int, source: str) -> float:
+        """Take one report: the u_b sample applied and the source; return the share."""
+        if source in ('pair', 'held'):
+            if source == 'pair':
+                self._pair_ns = int(time_ref_ns)
+            self.share = 1.0
+        elif source == 'baseline':
+            self.share = (0.0 if self._pair_ns is None else float(
+                held_adaptive_share(int(time_ref_ns) - self._pair_ns, self._fade_ns)))
+        return self.share
+
+
+def resumed_share(plant_share: float, starved_s: float, stamp_gap_s: float,
+                  timeout_s: float, fade_s: Optional[float] = None) -> float:
+    """
+    Return the authority (0..1) u_a resumes from after an interruption.
+
+    ``plant_share``: the share the plant's last report gave (``PlantShare``);
+    ``starved_s``: wall time without any state sample before this one, beyond
+    ``timeout_s`` when this augmenter itself was frozen or its link cut (not
+    when it only waited for a stalled baseline: states kept coming); then the
+    reports of the interruption may not have arrived yet, and the plant's
+    fade over the ``stamp_gap_s`` it flew without this augmenter is assumed,
+    as if the baseline flew on (the smaller of the two wins).
+    """
+    share = float(plant_share)
+    if starved_s > timeout_s:
+        fade_ns = int(round((DEFAULT_ADAPTIVE_FADE if fade_s is None else fade_s) * 1e9))
+        share = min(share, float(held_adaptive_share(int(round(stamp_gap_s * 1e9)), fade_ns)))
+    return share
+
+
+STALL_GRACE_S = 2.0
+"""A fault this soon (s of sample time) after an interruption is taken for the stall's."""
+
+
+def stall_made(since_interruption_s: Optional[float], grace_s: float = STALL_GRACE_S) -> bool:
+    """
+    Return True when an estimation-error fault is the stall's, not the law's.
+
+    ``since_interruption_s``: sample time since the last interruption (a gap in
+    the samples, a re-anchor, a wall-time pause; None: none yet).  A stall
+    makes the vehicle, the observer and the answers part ways for a moment: the
+    observer restarts at the gap, but the samples just around it (a backlog
+    answered late, a u_b the plant no longer keeps) can still throw e out of
+    bounds once.  Within ``grace_s`` after an interruption that fault restarts
+    the observer and hands u_a to the guard (held out, re-engaged once timing
+    is good) with the weights it had; a fault later than that, or a second one
+    within the grace, is the law's and switches adaptation off for good.
+    """
+    return since_interruption_s is not None and 0.0 <= since_interruption_s <= grace_s
 
 
 class PeriodStats:

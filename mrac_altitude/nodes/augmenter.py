@@ -45,6 +45,7 @@ from std_msgs.msg import Bool, Float64MultiArray
 
 from .main import EXIT_BAD_INPUT, NodeStartError, run
 from ..core.adaptive_law import RobustConfig
+from ..core.answers import DEFAULT_ADAPTIVE_FADE
 from ..core.augmenter import DEFAULT_GAMMA, MracObaAugmenter, ON_DISABLE_MODES
 from ..core.design import check_gamma, DesignError, MAX_SAMPLE_RATE_HZ
 from ..core.frames import (force_up_to_ned, ned_to_force_up, state_enu_to_ned,
@@ -56,7 +57,8 @@ from ..core.models import (augmenter_robust, make_land_detector, ModelOptions,
                            reference_input_offset, REFERENCE_MODELS)
 from ..core.plant import DEFAULT_THRUST_LIMITS
 from ..core.supervisor import (applied_lag, delay_margin_of, finite_weights, GuardConfig,
-                               interruption, NEVER_APPLIED, PeriodStats, TimingGuard)
+                               interruption, NEVER_APPLIED, PeriodStats, PlantShare,
+                               resumed_share, stall_made, TimingGuard)
 from ..core.units import ns_to_seconds
 from ..io import margin_cache
 from ..io.weights import load_weights, save_weights, WeightsFileError
@@ -296,6 +298,12 @@ class AugmenterNode(Node):
         self.design_margin: Optional[tuple] = None      # (rate Hz, seconds or None)
         self.start_disengaged = ''
         self.last_authority: Optional[float] = None
+        self.plant_share = PlantShare(DEFAULT_ADAPTIVE_FADE)
+        self.interrupted_ns: Optional[int] = None
+        self.forgiven_ns: Optional[int] = None
+        self.good_weights: Optional[np.ndarray] = None
+        self.state_seen_at: Optional[float] = None      # monotonic s of the last state
+        self.starved_s = 0.0            # wall time without any state before the latest
 
     def _note_sample_time(self, dt: float) -> None:
         """Collect sample times until the rate is settled (median of 25 regular ones)."""
@@ -436,6 +444,7 @@ class AugmenterNode(Node):
 
     def _on_applied_answer(self, msg: TimeReference) -> None:
         """Which sample's answers the plant applied over the interval: the applied lag."""
+        self.plant_share.report(msgs.stamp_to_ns(msg.time_ref), msg.source)
         lag = applied_lag(msgs.stamp_to_ns(msg.header.stamp), msgs.stamp_to_ns(msg.time_ref),
                           msg.source)
         if lag is not None:
@@ -454,11 +463,26 @@ class AugmenterNode(Node):
         return (not self.lockstep_inputs or last is None or last in self.applied_ned
                 or len(self.pending_state) > 2)
 
-    def _on_fault(self, fault: str) -> None:
+    def _on_fault(self, fault: str, t_ns: int) -> None:
         """Handle a core fault: adaptation off (the parameter too), ERROR diagnostic, logged."""
         self.health.count('faults')
         if self.fault:
             return                  # already off; the core repeats it while e is out
+        since = (None if self.interrupted_ns is None
+                 else ns_to_seconds(t_ns - self.interrupted_ns))
+        if (not self.lockstep_inputs and self.good_weights is not None
+                and self.forgiven_ns != self.interrupted_ns and stall_made(since)):
+            # The stall's error, not the law's (core.supervisor.stall_made): once per
+            # interruption, the weights it had, u_a held out until timing is good.
+            self.forgiven_ns = self.interrupted_ns
+            self.health.count('stall_faults')
+            self.augmenter.resume_after_fault(self.good_weights)
+            self.get_logger().warn(f'{fault} {since:.3f} s after an interruption: taken for '
+                                   "the stall's, weights kept, u_a held out until timing is "
+                                   'good')
+            self._interrupt_guard(t_ns, 'estimation error after an interruption')
+            self._apply_enabled()
+            return
         self.fault = fault
         self.health.error('fault', True, f'adaptation switched off: {fault}')
         self.get_logger().error(f'augmenter fault, adaptation switched off and weights '
@@ -613,6 +637,10 @@ class AugmenterNode(Node):
 
     # --- topics -----------------------------------------------------------------
     def _on_state(self, msg: Odometry) -> None:
+        now = time.monotonic()
+        if self.state_seen_at is not None:
+            self.starved_s = now - self.state_seen_at
+        self.state_seen_at = now
         sample = msgs.receive_state(self, msg, self.intake, self.health)
         if sample is None:
             return
@@ -667,12 +695,18 @@ class AugmenterNode(Node):
                 else now_mono - self.answered_at)
         reason = interruption(dt if last is not None else None, idle, timeout)
         if reason:
-            # The plant flew without u_a meanwhile (its u_a timeout is shorter): u_a
-            # restarts from 0 authority and fades in once the guard re-engages.
             self.health.count('state_gaps' if gap else 'answer_gaps')
-            self._interrupt_guard(t_ns, reason)
+            self.interrupted_ns = t_ns
+            # u_a continues from the share the plant applied meanwhile (core.answers
+            # rule 4: the pair held whole while the baseline or the plant stalled,
+            # fading while the baseline flew on without this augmenter).
+            share = resumed_share(self.plant_share.share, self.starved_s,
+                                  dt if last is not None else 0.0, timeout)
+            if share < 1.0:
+                # The plant flew on without this u_a: the weights catch up (guard) first.
+                self._interrupt_guard(t_ns, reason)
             if not self.lockstep_inputs:
-                self.augmenter.cut_authority()
+                self.augmenter.limit_authority(share)
         if restart or gap or dt <= 0.0:
             # A gap, a re-anchor, or nothing to integrate from (no sample processed since
             # a re-anchor: a sample accepted before it whose answer came late): restart
@@ -688,7 +722,9 @@ class AugmenterNode(Node):
             self.augmenter.reset()
             return
         if out.fault:
-            self._on_fault(out.fault)
+            self._on_fault(out.fault, t_ns)
+        else:
+            self.good_weights = out.weights
         self.last_authority = out.authority
         thrust_up = float(ned_to_force_up(out.thrust_adaptive))
         estimate_up = float(ned_to_force_up(out.matched_uncertainty))

@@ -32,6 +32,7 @@ import rclpy
 from rclpy._rclpy_pybind11 import InvalidHandle, RCLError
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
 
 from ..ros.middleware import use_package_dds_profile
@@ -68,8 +69,39 @@ class NodeStartError(RuntimeError):
         self.code = int(code)
 
 
-def _sigint_only_shuts_down(signum, frame) -> None:
-    """Let SIGINT only shut rclpy down (its handler chains here), never raise mid-callback."""
+class _StopRequest:
+    """
+    A stop asked for by SIGINT, SIGTERM or finish(): the spin loop ends at the next slice.
+
+    rclpy's own signal handlers shut the context down at once, while the executor
+    may still run callbacks: a timer or a subscription then published on an
+    invalid context and the executor logged ``[FATAL] Exception in 'timers'
+    callback: Failed to publish: publisher's context is invalid`` with a
+    traceback on every Ctrl-C of a real-time plant.  So rclpy is started without
+    them; the package's handlers only ask for a stop, the spin loop returns,
+    and run() shuts the executor, the nodes and then the context down in order.
+    """
+
+    def __init__(self) -> None:
+        """No stop asked for yet."""
+        self.asked = False
+        self.wake: Optional[Future] = None
+
+    def ask(self) -> None:
+        """Ask for a stop; wake the executor's current wait if there is one."""
+        self.asked = True
+        wake = self.wake
+        if wake is not None and not wake.done():
+            wake.set_result(None)
+
+
+STOP = _StopRequest()
+"""The process's one stop request (a process spins one executor)."""
+
+
+def _ask_stop(signum, frame) -> None:
+    """Signal handler of SIGINT and SIGTERM: ask the spin loop to return."""
+    STOP.ask()
 
 
 def split_executor_option(args: Optional[Sequence[str]]) -> Tuple[str, Optional[List[str]]]:
@@ -120,25 +152,27 @@ def spin_nodes(executor, nodes: Sequence[Node]) -> None:
         executor.add_node(node)
     context = executor.context
     if isinstance(executor, SingleThreadedExecutor):
-        while context.ok():
-            executor.spin_once()
+        while context.ok() and not STOP.asked:
+            executor.spin_once(timeout_sec=SPIN_SLICE_S)
         return
-    never = Future(executor=executor)
-    while context.ok():
-        executor.spin_until_future_complete(never, timeout_sec=SPIN_SLICE_S)
+    while context.ok() and not STOP.asked:
+        # Completed by a stop request (finish(), a signal): the wait returns at once.
+        STOP.wake = Future(executor=executor)
+        executor.spin_until_future_complete(STOP.wake, timeout_sec=SPIN_SLICE_S)
 
 
 def finish(node: Node, code: int = 0) -> None:
     """
     End the process's job from inside a callback: run() returns ``code``.
 
-    Shuts the node's context down, so every node spun with it (the composed
-    loop) stops after the current callback; unlike raising SystemExit from a
-    callback, no executor logs it as a failed callback.
+    Asks the spin loop to stop (``STOP``), so every node spun with it (the
+    composed loop) stops after the current callback, and run() then shuts the
+    context down; unlike raising SystemExit from a callback, no executor logs
+    it as a failed callback.
     """
     if getattr(node, 'exit_code', None) is None:
         node.exit_code = int(code)
-    node.context.try_shutdown()
+    STOP.ask()
 
 
 def _shutdown_race(exc: BaseException) -> bool:
@@ -171,15 +205,15 @@ def run(make_node: MakeNodes, args: Optional[List[str]] = None,
     ``rclpy.try_shutdown()``.
     """
     executor_name, args = split_executor_option(args)
-    # Installed before rclpy.init, whose handler shuts the context down and then
-    # chains here instead of raising KeyboardInterrupt inside a callback.
-    signal.signal(signal.SIGINT, _sigint_only_shuts_down)
+    # rclpy's handlers are off (rclpy.init below): these only ask for a stop (_StopRequest).
+    signal.signal(signal.SIGINT, _ask_stop)
+    signal.signal(signal.SIGTERM, _ask_stop)
     # `kill -USR1 PID` prints where every thread is, even inside a blocked C call.
     faulthandler.register(STACK_DUMP_SIGNAL, all_threads=True, chain=False)
     logger = rclpy.logging.get_logger(name)
     use_package_dds_profile()
     try:
-        rclpy.init(args=args)
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     except RCLError as exc:         # e.g. a malformed -p or remapping rule
         logger.error(f'bad command line: {str(exc).splitlines()[0]}')
         return EXIT_BAD_INPUT

@@ -277,8 +277,9 @@ class PlantNode(Node):
         declare(self, 'lockstep_retry', 0.2, 'In lockstep, republish a sample whose answers '
                 'have not come after this long (s, wall time)', float_range=(0.01, 10.0))
         declare(self, 'command_timeout', DEFAULT_COMMAND_TIMEOUT, 'If the newest applicable '
-                'pair of answers is for a sample older than this (s), u_a counts as 0 and '
-                'the newest u_b is held; both are reported', float_range=(0.0, 10.0))
+                'pair of answers is for a sample older than this (s), the newest u_b is held '
+                "and the last pair's u_a held, faded out over adaptive_fade of newer u_b; "
+                'both are reported', float_range=(0.0, 10.0))
         declare(self, 'publish_setpoint', True,
                 "Publish the scenario's setpoint on altitude_setpoint (at the first sample "
                 'and whenever it changes)')
@@ -503,10 +504,8 @@ class PlantNode(Node):
                             self.dt)
         self.pub_total.publish(msgs.make_force(t_ns, ned_to_force_up(thrust), topics.BODY_FRAME,
                                                out=self._msg_total))
-        source = ('pair' if applied.paired else
-                  'baseline' if applied.baseline_stamp_ns is not None else 'none')
         self.pub_applied.publish(msgs.make_time_reference(
-            t_ns, applied.baseline_stamp_ns or 0, source))
+            t_ns, applied.baseline_stamp_ns or 0, applied.source))
         return thrust
 
     def _wait_delivered(self, timeout_s: float = 2.0) -> None:

@@ -59,7 +59,8 @@ def test_a_late_u_a_holds_the_previous_pair_not_a_mixed_one():
 
 def test_u_a_times_out_to_zero_and_u_b_is_held_then_flagged_stale():
     # Timeout 50 ms = 12.5 periods: a pair 12 periods old still counts, 13 does not.
-    rule = AnswerRule(command_timeout=0.05)
+    # adaptive_fade 0: the rule before the fade, u_a counts as 0 at once.
+    rule = AnswerRule(command_timeout=0.05, adaptive_fade=0.0)
     applied = run(rule, 40, answer_a=lambda k: k <= 10, answer_b=lambda k: k <= 20)
     for k in range(11, 23):
         assert applied[k].paired and sample_of(applied[k].baseline_stamp_ns) == 10, k
@@ -73,6 +74,30 @@ def test_u_a_times_out_to_zero_and_u_b_is_held_then_flagged_stale():
     assert rule.counts['stale_adaptive_samples'] == 17
     assert rule.counts['stale_baseline_samples'] == 7
     assert rule.adaptive_seen
+
+
+def test_without_a_pair_the_last_u_a_fades_over_newer_u_b_only():
+    # The augmenter stops after sample 10, the baseline after 20 (u_b 40 ms past the
+    # pair): u_a(10) is held at 1 - 40 ms / 1 s of it, whatever the wall time since.
+    rule = AnswerRule(command_timeout=0.05)
+    applied = run(rule, 300, answer_a=lambda k: k <= 10, answer_b=lambda k: k <= 20)
+    for k in range(23, 300):
+        a = applied[k]
+        assert not a.paired and a.adaptive_stale and a.source == 'baseline', k
+        assert a.adaptive_share == pytest.approx(0.96)
+        assert a.thrust_adaptive == pytest.approx(0.96 * u_a(10))
+    # The augmenter flies on, the baseline answers 500 ms more: faded to half.
+    rule = AnswerRule(command_timeout=0.05)
+    applied = run(rule, 200, answer_a=lambda k: k <= 10, answer_b=lambda k: k <= 135)
+    assert applied[199].thrust_adaptive == pytest.approx(0.5 * u_a(10))
+    # Both silent after sample 10 (a stalled baseline: the augmenter waits for it):
+    # the pair is held whole, as the baseline alone holds its u_b.
+    rule = AnswerRule(command_timeout=0.05)
+    applied = run(rule, 300, answer_a=lambda k: k <= 10, answer_b=lambda k: k <= 10)
+    for k in range(23, 300):
+        a = applied[k]
+        assert (a.thrust_baseline, a.thrust_adaptive) == (u_b(10), u_a(10)), k
+        assert a.held_pair and a.source == 'held' and a.baseline_stale
 
 
 def test_no_answer_at_all_applies_nothing_and_says_so():
@@ -106,12 +131,14 @@ def test_a_slow_u_a_link_delays_the_pair_and_beyond_the_timeout_u_b_flies_alone(
     applied = run(rule, 20)
     assert [sample_of(a.baseline_stamp_ns) for a in applied[3:]] == list(range(17))
     assert all(a.paired for a in applied)
-    # u_a 60 ms late with a 50 ms timeout: u_a counts 0, the fresh u_b is applied.
+    # u_a 60 ms late with a 50 ms timeout: never a pair but the first sample's, whose u_a
+    # fades out over the fresh u_b applied (rule 4).
     rule = AnswerRule(Faults(adaptive_delay=0.06), command_timeout=0.05)
     applied = run(rule, 40)
     for k in range(15, 40):
         a = applied[k]
-        assert a.thrust_adaptive == 0.0 and a.thrust_baseline == u_b(k) and not a.paired, k
+        assert a.thrust_baseline == u_b(k) and not a.paired and a.source == 'baseline', k
+        assert a.thrust_adaptive == pytest.approx(u_a(0) * (1.0 - k * PERIOD / NS_PER_S))
 
 
 def test_drop_loses_the_stated_share_repeatably_per_seed():
