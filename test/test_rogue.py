@@ -210,3 +210,84 @@ def test_real_time_flight_with_a_rogue_keeps_its_peak_deviation(graph):
     assert all(p.returncode == 0 for p in plants)
     check_reported(diags, '/attacked')
     assert rogue_reported(diags, '/clean') == {}
+
+
+PERIOD_NS = seconds_to_ns(1.0 / 250.0)
+SINGLE_OFFSETS = {
+    # stamp relative to the newest state the rogue saw (ns); the plant's next sample
+    # (+1 period) and, for the answers, the sample being answered (0) are left out: a
+    # message with that stamp is the plant's or a controller's own as far as its stamp
+    # tells (only the publisher's identity could refuse it).
+    'state': [-3 * PERIOD_NS, -seconds_to_ns(0.001), 0, seconds_to_ns(0.001),
+              2 * PERIOD_NS, seconds_to_ns(0.4511), FAR_FUTURE * 10 ** 9],
+    'thrust/baseline': [-3 * PERIOD_NS, -seconds_to_ns(0.001), seconds_to_ns(0.001),
+                        2 * PERIOD_NS, FAR_FUTURE * 10 ** 9],
+    'thrust/adaptive': [-3 * PERIOD_NS, -seconds_to_ns(0.001), seconds_to_ns(0.001),
+                        2 * PERIOD_NS, FAR_FUTURE * 10 ** 9],
+    # A plausible setpoint with a newer stamp is a setpoint command: only implausible ones.
+    'altitude_setpoint': [-3 * PERIOD_NS, 0, seconds_to_ns(0.001), FAR_FUTURE * 10 ** 9],
+}
+
+
+def single_messages(seed: int) -> list:
+    """The messages of one flight: the issue's rogue (seed 0), else one drawn message."""
+    if seed == 0:
+        return [('thrust/baseline', 'far'), ('thrust/adaptive', 'far'),
+                ('state', seconds_to_ns(0.001)), ('altitude_setpoint', 0)]
+    rng = np.random.default_rng(seed)
+    topic = sorted(SINGLE_OFFSETS)[rng.integers(len(SINGLE_OFFSETS))]
+    offsets = SINGLE_OFFSETS[topic]
+    return [(topic, int(offsets[rng.integers(len(offsets))]))]
+
+
+def publish_single(rogue: Rogue, topic: str, offset, newest) -> None:
+    """Publish one rogue message stamped relative to the newest state seen (``newest``)."""
+    if offset == 'far':
+        stamp = FAR_FUTURE * 10 ** 9
+    else:
+        stamp = msgs.stamp_to_ns(newest.header.stamp) + int(offset)
+        stamp = min(stamp, FAR_FUTURE * 10 ** 9)
+    if topic == 'state':
+        if stamp == msgs.stamp_to_ns(newest.header.stamp):
+            rogue.state.publish(newest)                 # a true duplicate
+            return
+        rogue.stamps.add(stamp)
+        rogue.state.publish(msgs.make_state(stamp, 5.0, 0.0))
+    elif topic == 'altitude_setpoint':
+        rogue.setpoint.publish(msgs.make_setpoint(stamp, 1e300))
+    else:
+        out = rogue.baseline if topic == 'thrust/baseline' else rogue.adaptive
+        msg = msgs.make_force(0, 40.0, topics.BODY_FRAME)
+        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp, 10 ** 9)
+        out.publish(msg)
+
+
+@pytest.mark.parametrize('seed', [0, 1, 2, 3])
+def test_no_single_message_stops_a_lockstep_flight_or_changes_it(graph, seed):
+    """A seeded sweep of rogue messages (topic, stamp, moment) over DDS in lockstep."""
+    procs, probe, tmp = graph
+    path = tmp / 'single.yaml'
+    path.write_text(SCENARIO.format(duration=2.0, rate=250.0, step=1.5))
+    rogue = Rogue(probe)
+    states = probe.record(Odometry, topics.STATE, qos.LOOP_QOS)
+    go = probe.node.create_publisher(Bool, topics.RECORDER_READY, qos.LATCHED_QOS)
+    plant = start(procs, str(path), True, wait_for_go=True)
+    n = load_scenario(path).num_samples
+    assert probe.spin_until(rogue.matched, 60.0), rogue.unmatched(procs)
+    go.publish(Bool(data=True))
+    moment = 0.2 + 0.6 * np.random.default_rng(100 + seed).random()
+    assert probe.spin_until(lambda: len(states) > moment * n, 120.0), procs.log('plant_loop')
+    messages = single_messages(seed)
+    newest = max(states, key=lambda m: msgs.stamp_to_ns(m.header.stamp))
+    for topic, offset in messages:
+        publish_single(rogue, topic, offset, newest)
+    finished = probe.spin_until(lambda: plant.poll() is not None, 90.0)
+    assert finished, f'{messages} at {moment:.2f}: the flight stopped\n' + procs.stacks()
+    probe.spin_for(1.0)
+    flight = by_stamp(states, rogue.stamps)
+    offline = simulate(load_scenario(path))
+    altitude = np.array([flight[t] for t in sorted(flight)])
+    assert altitude.shape == (len(offline.t),), (messages, procs.log('plant_loop')[-3000:])
+    error = np.max(np.abs(altitude - ned_z_to_altitude(offline.x[:, 0])))
+    assert error < 1e-6, (messages, moment, error)
+    assert plant.returncode == 0

@@ -315,6 +315,13 @@ class AnswerRule:
         return (stamp_ns in self._received['baseline']
                 and (not self.wait_adaptive or stamp_ns in self._received['adaptive']))
 
+    def missing(self, stamp_ns: int) -> list:
+        """Return the topics whose answer to the sample stamped ``stamp_ns`` lockstep awaits."""
+        wanted = [('baseline', 'thrust/baseline')]
+        if self.wait_adaptive:
+            wanted.append(('adaptive', 'thrust/adaptive'))
+        return [topic for which, topic in wanted if stamp_ns not in self._received[which]]
+
     @property
     def adaptive_seen(self) -> bool:
         """Return True once any u_a answer to a published stamp was received."""

@@ -11,11 +11,11 @@ A state sample passes, in this order:
    ``gap`` ahead, continues the stream and is NEW.  With ``hold_jumps``
    (strict order, for a stream that never drops a sample: the lockstep plant
    waits for every answer) it must also be at most ``jump_factor`` sample
-   intervals ahead, once more for every sample refused since: the plant's
-   stamps lie on a fixed grid.  Without it, a jump beyond ``gap`` that lands
-   on that grid (samples a subscriber dropped while it fell behind), or any
-   jump before the interval is known, is NEW, flagged ``gap`` (not
-   integrated).  Anything else (earlier than the last
+   intervals ahead, once more for every sample refused since, and on the
+   grid of the known interval: the plant's stamps lie on a fixed grid.
+   Without it, a jump beyond ``gap`` that lands on that grid (samples a
+   subscriber dropped while it fell behind), or any jump before the interval
+   is known, is NEW, flagged ``gap`` (not integrated).  Anything else (earlier than the last
    accepted stamp, or a jump further ahead off the grid) does not fit the
    stream and is held back, not processed.
 
@@ -189,9 +189,25 @@ class StateIntake:
                                  * (1 + self._missed)))
         return step
 
+    def _fits_grid(self, step_ns: int) -> bool:
+        """
+        With ``hold_jumps`` and a known interval: return True for a step on the stream's grid.
+
+        The lockstep plant stamps every sample on its grid, so a sample off it (a
+        foreign publisher's, 1 ms after the plant's) is held back rather than
+        processed: processed, it would change the integrator and the observer and
+        the flight would no longer be the offline run's.  Without ``hold_jumps``
+        (real time) any forward step continues the stream.
+        """
+        return not (self.limits.hold_jumps and self.interval_ns) or self._on_grid(step_ns)
+
     def _on_grid(self, step_ns: int) -> bool:
         """Return True if a step is a whole number of known sample intervals (within 1 %)."""
-        interval = self.interval_ns
+        return self._on_grid_of(step_ns, self.interval_ns)
+
+    @staticmethod
+    def _on_grid_of(step_ns: int, interval: Optional[int]) -> bool:
+        """Return True if a step is a whole number of ``interval`` (ns, within 1 %)."""
         if not interval:
             return False
         off = step_ns % interval
@@ -220,10 +236,12 @@ class StateIntake:
             self._held.clear()
             return StateSample(SampleKind.REPEAT, t_ns, altitude, vertical_speed, 0.0)
         step = t_ns - last
-        if 0 < step <= self._max_step_ns():
+        if 0 < step <= self._max_step_ns() and self._fits_grid(step):
             self._held.clear()
+            # A step over refused samples is several intervals: the interval stays.
+            keep = self.limits.hold_jumps and self._missed and self.interval_ns
             return self._accept(t_ns, altitude, vertical_speed, step, gap=False,
-                                interval_ns=step)
+                                interval_ns=None if keep else step)
         if step > 0 and not lim.hold_jumps and (not self.interval_ns or self._on_grid(step)):
             # Samples dropped by a subscriber that fell behind (its queue overflowed):
             # the plant's own grid, so a gap, taken at once (not integrated).
@@ -246,6 +264,8 @@ class StateIntake:
             return None
         step = t_ns - before
         if not 0 < step <= self.limits.jump_factor * interval * (1 + self._missed):
+            return None
+        if self.limits.hold_jumps and not self._on_grid_of(step, interval):
             return None
         outlier = self.last_ns
         self._held.clear()

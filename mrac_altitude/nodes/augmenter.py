@@ -38,6 +38,7 @@ from geometry_msgs.msg import WrenchStamped
 from nav_msgs.msg import Odometry
 import numpy as np
 from rcl_interfaces.msg import SetParametersResult
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import TimeReference
@@ -50,7 +51,7 @@ from ..core.augmenter import DEFAULT_GAMMA, MracObaAugmenter, ON_DISABLE_MODES
 from ..core.design import check_gamma, DesignError, MAX_SAMPLE_RATE_HZ
 from ..core.frames import (force_up_to_ned, ned_to_force_up, state_enu_to_ned,
                            state_ned_to_enu)
-from ..core.intake import check_stamp, SampleKind, StateIntake, THRUST_LIMIT
+from ..core.intake import check_stamp, JUMP_FACTOR, SampleKind, StateIntake, THRUST_LIMIT
 from ..core.land_detector import LandDetectorParams
 from ..core.margins import robust_report
 from ..core.models import (augmenter_robust, make_land_detector, ModelOptions,
@@ -70,6 +71,8 @@ from ..ros.params import (check_running_rate, current_values, declare, declare_d
                           ParameterError)
 
 PENDING_LIMIT = 50
+WAIT_LOG_S = 1.0
+"""A sample unprocessed this long (s, wall time) is logged with what it waits for."""
 LAND_PARAMETERS = tuple(option_names('land_detector', LandDetectorParams))
 
 
@@ -196,6 +199,8 @@ class AugmenterNode(Node):
         qos.quiet_subscription(self, TimeReference, topics.PLANT_APPLIED_ANSWER,
                                self._on_applied_answer, qos.LOOP_QOS)
         self.create_timer(p('diagnostics_period').value, self._report)
+        # On wall time: in lockstep the sim clock stands still while the loop waits.
+        self.create_timer(0.5, self._log_waits, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self._start_warm(warm)
         self.pub_enabled.publish(msgs.make_bool(self.user_enabled))
         # The delay margins take seconds to compute: the guard's worker logs them later.
@@ -303,6 +308,8 @@ class AugmenterNode(Node):
         self.forgiven_ns: Optional[int] = None
         self.good_weights: Optional[np.ndarray] = None
         self.state_seen_at: Optional[float] = None      # monotonic s of the last state
+        self.retried_ns: Optional[int] = None   # a lockstep retry of an unprocessed sample
+        self.waiting_since: Dict[int, float] = {}   # stamp -> monotonic s it began to wait
         self.starved_s = 0.0            # wall time without any state before the latest
 
     def _note_sample_time(self, dt: float) -> None:
@@ -461,7 +468,7 @@ class AugmenterNode(Node):
         """
         last = self.last_done_ns
         return (not self.lockstep_inputs or last is None or last in self.applied_ned
-                or len(self.pending_state) > 2)
+                or len(self.pending_state) > 2 or self.retried_ns in self.pending_state)
 
     def _on_fault(self, fault: str, t_ns: int) -> None:
         """Handle a core fault: adaptation off (the parameter too), ERROR diagnostic, logged."""
@@ -647,11 +654,17 @@ class AugmenterNode(Node):
         if sample.kind is SampleKind.REPEAT:
             if self.last_answer is not None and self.last_answer[0] == sample.t_ns:
                 self._republish()
+            elif sample.t_ns in self.pending_state and self.lockstep_inputs:
+                # The lockstep plant's retry of a sample still unprocessed: what it waits
+                # for (thrust/total of the interval before) is not coming; go on without.
+                self.retried_ns = sample.t_ns
+                self._process()
             return
         if sample.reanchored:
             self.last_done_ns = None    # the last one processed may be the outlier
         self.pending_state[sample.t_ns] = (sample.altitude, sample.vertical_speed,
                                            sample.gap or bool(sample.reanchored))
+        self.waiting_since.setdefault(sample.t_ns, time.monotonic())
         self._process()
 
     def _on_baseline(self, msg: WrenchStamped) -> None:
@@ -666,6 +679,16 @@ class AugmenterNode(Node):
             return
         if self.last_done_ns is not None and t_ns <= self.last_done_ns:
             return                      # answer to a sample already processed (a retry)
+        newest, interval = self.intake.last_ns, self.intake.interval_ns
+        if (self.lockstep_inputs and newest is not None and interval
+                and t_ns > newest + JUMP_FACTOR * interval):
+            # The lockstep baseline answers the states the plant published, never one two
+            # samples ahead of the newest: a foreign answer, kept out of the pairing.
+            self.health.reject(self.get_logger(), 'thrust_baseline',
+                               f'stamp {ns_to_seconds(t_ns):.6f} s ahead of the state stream')
+            return
+        if t_ns not in self.pending_baseline:
+            self.waiting_since.setdefault(t_ns, time.monotonic())
         self.pending_baseline[t_ns] = thrust_up
         self._process()
 
@@ -677,6 +700,10 @@ class AugmenterNode(Node):
             altitude, speed, restart = self.pending_state.pop(t_ns)
             self._step(t_ns, altitude, speed, self.pending_baseline.pop(t_ns), restart)
         done = self.last_done_ns
+        for t in [t for t in self.waiting_since
+                  if t not in self.pending_state and t not in self.pending_baseline
+                  or (done is not None and t <= done)]:
+            del self.waiting_since[t]
         for pending in (self.pending_state, self.pending_baseline):
             for t in [t for t in pending if done is not None and t <= done]:
                 del pending[t]      # older than what was processed: never completed
@@ -804,6 +831,23 @@ class AugmenterNode(Node):
         if self.get_parameter('publish_command').value:
             self.pub_command.publish(msgs.make_force(t_ns, thrust_up + thrust_baseline_up,
                                                      topics.BODY_FRAME))
+
+    def _log_waits(self) -> None:
+        """Say what the oldest unprocessed sample waits for, once it waited WAIT_LOG_S."""
+        if not self.waiting_since:
+            return
+        t_ns = min(self.waiting_since)
+        waited = time.monotonic() - self.waiting_since[t_ns]
+        if waited < WAIT_LOG_S:
+            return
+        if t_ns not in self.pending_state:
+            wanted = 'its state (a thrust/baseline came first)'
+        elif t_ns not in self.pending_baseline:
+            wanted = 'thrust/baseline'
+        else:
+            wanted = 'thrust/total of the interval before it'
+        self.get_logger().warn(f'sample {ns_to_seconds(t_ns):.6f} s waits {waited:.1f} s '
+                               f'(wall time) for {wanted}', throttle_duration_sec=3.0)
 
     def _report(self) -> None:
         now = self.get_clock().now().nanoseconds

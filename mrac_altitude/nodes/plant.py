@@ -68,6 +68,9 @@ step's sample could reach the baseline before the new setpoint (seen under load)
 """
 WAIT_LOG_PERIOD_S = 3.0
 """A wait that can last forever says what it waits for this often (s, wall time)."""
+WAIT_FIRST_LOG_S = 1.0
+"""A sample waiting this long (s, wall time: 250 periods at 250 Hz) for its answers is
+logged, in lockstep and real time (the sim clock does not move while the loop waits)."""
 MATCH_TIMEOUT_S = 10.0
 """Longest wait (s) for a subscriber on the graph to match a publisher (e.g. incompatible QoS)."""
 
@@ -348,6 +351,7 @@ class PlantNode(Node):
         self.k = -1                      # index of the last published sample
         self.t0_ns = 0
         self.published_at = 0.0
+        self.first_published_at = 0.0
         self.ready_since: Optional[float] = None
         self.rate_mark: Optional[tuple] = None
         self.recorder_ready = False
@@ -483,6 +487,8 @@ class PlantNode(Node):
                                                out=self._msg_state))
         self.published_at = time.monotonic()
         if not repeat:
+            self.first_published_at = self.published_at
+        if not repeat:
             self.pub_mass.publish(msgs.make_float(self.plant.mass(t)))
             self.pub_dist.publish(msgs.make_force(t_ns, self.disturbance_up(t),
                                                   topics.WORLD_FRAME, out=self._msg_dist))
@@ -578,19 +584,19 @@ class PlantNode(Node):
         waited = time.monotonic() - self.published_at
         if waited > self.get_parameter('lockstep_retry').value:
             self.health.count('lockstep_retries')
-            self._log_answer_wait(waited)
+            self._log_answer_wait(time.monotonic() - self.first_published_at)
             self._publish_sample(repeat=True)
 
     def _log_answer_wait(self, waited: float) -> None:
-        """Every WAIT_LOG_PERIOD_S of a stalled sample, say that it waits for its answers."""
+        """Log which answers a waiting sample lacks, after WAIT_FIRST_LOG_S, then periodically."""
         now = time.monotonic()
-        if waited < WAIT_LOG_PERIOD_S or now - self.start_wait.logged_at < WAIT_LOG_PERIOD_S:
+        if waited < WAIT_FIRST_LOG_S or now - self.start_wait.logged_at < WAIT_LOG_PERIOD_S:
             return
         self.start_wait.logged_at = now
-        wanted = 'thrust/baseline' + (' and thrust/adaptive' if self.answers.wait_adaptive
-                                      else '')
-        self.get_logger().warn(f'sample {self.k} waits {waited:.0f} s for its answers on '
-                               f'{wanted} (republished every '
+        wanted = ' and '.join(self.answers.missing(self._sample_ns(self.k))) or 'nothing'
+        self.get_logger().warn(f'sample {self.k} ({self.k * self.dt:.3f} s) waits '
+                               f'{waited:.1f} s (wall time) for its answers on {wanted} '
+                               f'(republished every '
                                f'{self.get_parameter("lockstep_retry").value:g} s)')
 
     def _report(self) -> None:
