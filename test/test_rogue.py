@@ -230,7 +230,7 @@ SINGLE_OFFSETS = {
 
 
 def single_messages(seed: int) -> list:
-    """The messages of one flight: the issue's rogue (seed 0), else one drawn message."""
+    """Return the messages of one flight: the issue's rogue (seed 0), else one drawn."""
     if seed == 0:
         return [('thrust/baseline', 'far'), ('thrust/adaptive', 'far'),
                 ('state', seconds_to_ns(0.001)), ('altitude_setpoint', 0)]
