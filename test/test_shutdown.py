@@ -74,7 +74,10 @@ def test_loop_and_bringup_stop_cleanly(tmp_path, sig, what):
     DOMAIN[0] = new_domain()
     proc = start(tmp_path, what, what, *(['--lockstep'] if what == 'loop' else []))
     try:
-        time.sleep(8.0 if what == 'bringup' else 5.0)   # nothing to await: it flies
+        # Mid-flight (a signal while Python still imports is not a running node's stop).
+        assert flown(tmp_path, what, 'first sample after'), \
+            (tmp_path / f'{what}.log').read_text()[-2000:]
+        time.sleep(1.0)
         assert proc.poll() is None, (tmp_path / f'{what}.log').read_text()[-2000:]
         proc.send_signal(sig)
         code = proc.wait(30.0)

@@ -205,9 +205,21 @@ def run(make_node: MakeNodes, args: Optional[List[str]] = None,
     ``rclpy.try_shutdown()``.
     """
     executor_name, args = split_executor_option(args)
-    # rclpy's handlers are off (rclpy.init below): these only ask for a stop (_StopRequest).
-    signal.signal(signal.SIGINT, _ask_stop)
-    signal.signal(signal.SIGTERM, _ask_stop)
+    STOP.asked, STOP.wake = False, None         # a process may run more than once (tests)
+    # rclpy's handlers are off (rclpy.init below): these only ask for a stop (_StopRequest);
+    # the caller's come back when run() returns.
+    previous = {sig: signal.signal(sig, _ask_stop) for sig in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        return _run(make_node, args, name, executor_name)
+    finally:
+        for sig, handler in previous.items():
+            if handler is not None:         # None: installed outside Python, left alone
+                signal.signal(sig, handler)
+
+
+def _run(make_node: MakeNodes, args: Optional[List[str]], name: str,
+         executor_name: str) -> int:
+    """Run the node(s) with the package's signal handlers installed (run())."""
     # `kill -USR1 PID` prints where every thread is, even inside a blocked C call.
     faulthandler.register(STACK_DUMP_SIGNAL, all_threads=True, chain=False)
     logger = rclpy.logging.get_logger(name)
