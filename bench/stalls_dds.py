@@ -8,7 +8,8 @@ Each cell is two real-time flights of the thesis scenario cut to 13 s with plant
 baseline, augmenter and recorder as separate processes (test/fault_flights.py):
 the baseline alone (adaptation_enabled false) and the new default, with the same
 node frozen for the same time at the same flight time.  It gives the peak
-|altitude - setpoint| from the stall's start on (mm, from the bag) for both and
+|altitude - setpoint| over 3 s from the stall's start, ending before the push for
+a stall before it (mm, from the bag; fault_flights.stall_window) for both and
 the augmenter faults of the adaptive flight.  Writes the markdown table between
 the stall markers of docs/ROBUSTNESS.md (or ``--out``) and prints it.
 """

@@ -336,6 +336,8 @@ def baseline_envelope(reference: Dict[str, np.ndarray], faulted_bag: Path,
 
 NODE_NAMES = ('plant', 'baseline', 'augmenter')
 """The loop's nodes, each of which a stall flight may freeze."""
+STALL_WINDOW_S = 3.0
+"""A stall's effect is judged over this long (s) from its start (``stall_window``)."""
 STALL_MOMENTS = {'early': 3.0, 'mass change': 6.0, 'after push': 10.5}
 """When a stall starts (flight time, s): before anything happens, amid the mass ramp
 (5-7 s), 0.5 s after the 50 N push (u_a carries it)."""
@@ -347,7 +349,7 @@ class StallResult:
 
     code: int
     peak: float
-    """Largest |altitude - setpoint| (m) from the stall's start to the end."""
+    """Largest |altitude - setpoint| (m) over the stall's window (``stall_window``)."""
     final_error: float
     """|altitude - setpoint| (m) at the last sample."""
     faults: List[str]
@@ -375,5 +377,18 @@ def stall_flight(tmp: Path, label: str, scenario_path: str, node: str, at: float
         return StallResult(code, math.inf, math.inf, faults, flight)
     cols = flight.columns()
     error = np.abs(cols['altitude'] - cols['setpoint'])
-    peak = float(np.max(error[cols['t'] >= at])) if np.all(np.isfinite(error)) else math.inf
+    t0, t1 = stall_window(at)
+    sel = (cols['t'] >= t0) & (cols['t'] < t1)
+    peak = float(np.max(error[sel])) if np.all(np.isfinite(error)) else math.inf
     return StallResult(code, peak, float(error[-1]), faults, flight)
+
+
+def stall_window(at: float, length: float = STALL_WINDOW_S) -> tuple:
+    """
+    Return the flight times [t0, t1) (s) over which a stall from ``at`` is judged.
+
+    ``length`` from the stall's start, ending before the push when the stall starts
+    before it: the push's own transient is not the stall's.
+    """
+    end = at + length
+    return at, (min(end, PUSH_AT) if at < PUSH_AT else end)
