@@ -61,28 +61,33 @@ def main(args=None) -> None:
     start = time.monotonic()
     load = os.getloadavg()
     rows = []
+    todo = [(node, seconds, moment) for seconds in ns.seconds for node in ns.nodes
+            for moment in ns.moments]
     with tempfile.TemporaryDirectory(prefix='stalls_') as tmp:
         path = scenario(Path(tmp), 13.0)
-        for node in ns.nodes:
-            for seconds in ns.seconds:
-                for moment in ns.moments:
-                    rows.append(cell(node, moment, seconds, Path(tmp), path))
-                    print(' | '.join(rows[-1]), flush=True)
+        for node, seconds, moment in todo:
+            rows.append(cell(node, moment, seconds, Path(tmp), path))
+            print(' | '.join(rows[-1]), flush=True)
+            # Written after every row, so a cut-short run keeps what it flew.
+            write(ns.out, rows, len(todo), time.monotonic() - start, load)
+
+
+def write(out: Path, rows: list, planned: int, elapsed: float, load: tuple) -> None:
+    """Write the rows flown so far between the markers of ``out``."""
     header = ['node frozen', 'for', 'at', 'baseline alone (mm)', 'new default (mm)',
               'augmenter faults', 'within baseline + 10 %', 'reproduce']
     lines = [BEGIN, '| ' + ' | '.join(header) + ' |', '|' + '---|' * len(header)]
     lines += ['| ' + ' | '.join(r) + ' |' for r in rows]
-    lines += ['', f'({time.monotonic() - start:.0f} s; load average '
+    lines += ['', f'({len(rows)} of {planned} rows, {elapsed:.0f} s; load average '
               f'{load[0]:.1f} {load[1]:.1f} {load[2]:.1f} at the start.)', END]
     table = '\n'.join(lines)
-    print(table)
-    text = ns.out.read_text() if ns.out.exists() else ''
+    text = out.read_text() if out.exists() else ''
     if BEGIN in text and END in text:
         head, rest = text.split(BEGIN, 1)
         text = head + table + rest.split(END, 1)[1]
     else:
         text = text.rstrip('\n') + '\n\n' + table + '\n'
-    ns.out.write_text(text)
+    out.write_text(text)
 
 
 if __name__ == '__main__':
