@@ -237,7 +237,8 @@ class PlantShare:
 
 
 def resumed_share(plant_share: float, starved_s: float, stamp_gap_s: float,
-                  timeout_s: float, fade_s: Optional[float] = None) -> float:
+                  timeout_s: float, interval_s: float = 0.0,
+                  fade_s: Optional[float] = None) -> float:
     """
     Return the authority (0..1) u_a resumes from after an interruption.
 
@@ -247,12 +248,15 @@ def resumed_share(plant_share: float, starved_s: float, stamp_gap_s: float,
     when it only waited for a stalled baseline: states kept coming); then the
     reports of the interruption may not have arrived yet, and the plant's
     fade over the ``stamp_gap_s`` it flew without this augmenter is assumed,
-    as if the baseline flew on (the smaller of the two wins).
+    as if the baseline flew on (the smaller of the two wins).  The stamp gap
+    counts beyond one sample ``interval_s``: a plant that froze steps on by one
+    sample, with nothing flown without this augmenter meanwhile.
     """
     share = float(plant_share)
     if starved_s > timeout_s:
         fade_ns = int(round((DEFAULT_ADAPTIVE_FADE if fade_s is None else fade_s) * 1e9))
-        share = min(share, float(held_adaptive_share(int(round(stamp_gap_s * 1e9)), fade_ns)))
+        missed_ns = int(round(max(0.0, stamp_gap_s - interval_s) * 1e9))
+        share = min(share, float(held_adaptive_share(missed_ns, fade_ns)))
     return share
 
 

@@ -727,8 +727,10 @@ class AugmenterNode(Node):
             # u_a continues from the share the plant applied meanwhile (core.answers
             # rule 4: the pair held whole while the baseline or the plant stalled,
             # fading while the baseline flew on without this augmenter).
+            interval = self.intake.interval_ns
             share = resumed_share(self.plant_share.share, self.starved_s,
-                                  dt if last is not None else 0.0, timeout)
+                                  dt if last is not None else 0.0, timeout,
+                                  ns_to_seconds(interval) if interval else 0.0)
             if share < 1.0:
                 # The plant flew on without this u_a: the weights catch up (guard) first.
                 self._interrupt_guard(t_ns, reason)

@@ -156,3 +156,21 @@ def test_never_non_finite_and_never_blocked_after_ten_valid_samples(
     for out in outs:
         if isinstance(out, StateSample):
             assert all(math.isfinite(v) for v in (out.altitude, out.vertical_speed, out.dt))
+
+
+def test_strict_order_continues_the_stream_only_on_its_grid():
+    """The issue's rogue: a state 1 ms after the plant's changes nothing in lockstep."""
+    period = 4_000_000
+    intake = StateIntake(IntakeLimits(hold_jumps=True))
+    for k in range(1, 6):
+        assert intake.offer(k * period, 1.0, 0.0).kind is SampleKind.NEW
+    rogue = intake.offer(5 * period + 1_000_000, 5.0, 0.0)
+    assert isinstance(rogue, Rejection) and rogue.held
+    nxt = intake.offer(6 * period, 1.0, 0.0)
+    assert nxt.kind is SampleKind.NEW and nxt.dt == pytest.approx(0.004) and not nxt.gap
+    assert intake.interval_ns == period
+    # A refused sample leaves a hole of one interval; the interval stays the plant's.
+    assert isinstance(intake.offer(7 * period, float('nan'), 0.0), Rejection)
+    assert intake.offer(8 * period, 1.0, 0.0).kind is SampleKind.NEW
+    assert intake.interval_ns == period
+    assert intake.offer(9 * period, 1.0, 0.0).dt == pytest.approx(0.004)

@@ -4,7 +4,8 @@ import math
 
 from mrac_altitude.core.supervisor import (applied_lag, delay_margin_of, GuardConfig,
                                            interruption, NEVER_APPLIED, PeriodStats,
-                                           TimingGuard)
+                                           PlantShare, resumed_share, STALL_GRACE_S,
+                                           stall_made, TimingGuard)
 import pytest
 
 MARGIN = 0.008
@@ -138,3 +139,34 @@ def test_interruption_is_a_stamp_gap_or_idle_wall_time_never_an_offset_clock():
     assert interruption(0.004, None, 0.1) is None
     assert interruption(None, None, 0.1) is None
     assert interruption(0.1, 0.1, 0.1) is None          # at the timeout is not beyond it
+
+
+def test_plant_share_follows_the_plants_hold_and_fade():
+    share = PlantShare(1.0)
+    assert share.report(0, 'baseline') == 0.0               # no pair yet: nothing held
+    assert share.report(10 ** 9, 'pair') == 1.0
+    assert share.report(10 ** 9, 'held') == 1.0              # the whole pair held
+    assert share.report(10 ** 9 + 250_000_000, 'baseline') == pytest.approx(0.75)
+    assert share.report(10 ** 9 + 2 * 10 ** 9, 'baseline') == 0.0
+
+
+def test_u_a_resumes_from_what_the_plant_applied():
+    # A stalled baseline (states kept coming): the plant held the pair, u_a goes on.
+    assert resumed_share(1.0, starved_s=0.01, stamp_gap_s=0.5, timeout_s=0.1) == 1.0
+    # A frozen plant: one sample further, nothing flown meanwhile.
+    assert resumed_share(1.0, 2.0, 0.004, 0.1, interval_s=0.004) == 1.0
+    # This augmenter frozen (no states) for 0.5 s while the baseline flew on.
+    assert resumed_share(1.0, 0.5, 0.504, 0.1, interval_s=0.004) == pytest.approx(0.5)
+    # The plant's reports win when they say less.
+    assert resumed_share(0.2, 0.5, 0.104, 0.1, interval_s=0.004) == pytest.approx(0.2)
+
+
+def test_a_fault_soon_after_an_interruption_is_the_stalls():
+    assert stall_made(0.5) and stall_made(0.0)
+    assert not stall_made(None)                 # no interruption: the law's
+    assert not stall_made(STALL_GRACE_S + 0.1)  # long after it: the law's
+
+
+def test_held_intervals_are_no_timing_observation():
+    assert applied_lag(10, 10, 'held') is None
+    assert applied_lag(10, 10, 'baseline') == NEVER_APPLIED
