@@ -5,8 +5,9 @@ A 0.5 s SIGSTOP/SIGCONT of each node once u_a carries the thesis's 50 N push
 (bench/stalls_dds.py flies the whole matrix: 0.1, 0.5, 2 s, three moments): the
 flight finishes, no augmenter fault switches adaptation off, and the peak
 deviation over 3 s from the stall (fault_flights.stall_window) is within the
-baseline alone's after the same stall plus 10 %.  Two real-time flights on a shared machine are not timed alike, so
-the bound also allows REAL_TIME_SLACK (the bench reports the strict comparison).
+baseline alone's after the same stall plus 10 %.  Two real-time flights on a
+shared machine are not timed alike, so the bound also allows REAL_TIME_SLACK
+(the bench reports the strict comparison).
 And the saturation scenario with the shipped defaults: the baseline alone
 recovers, u_b within the limits.
 """
