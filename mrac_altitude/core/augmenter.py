@@ -233,23 +233,13 @@ class MracObaAugmenter:
             self._reset_pending = False
         self.enabled = enabled
 
-    def cut_authority(self) -> None:
-        """
-        Drop the authority to 0 at once (no fade), keeping the switch as it is.
-
-        For an interruption the plant has already bridged without u_a (a gap in
-        the samples longer than the plant's u_a timeout, a link cut): fading out
-        from full authority would re-apply most of u_a on the first sample after
-        the gap, a jump of the size of u_a; from 0, an enabled term fades back in.
-        """
-        self.authority = 0.0
-
     def limit_authority(self, share: float) -> None:
         """
         Lower the authority to ``share`` (0..1) at once if it is above it; never raise it.
 
         After an interruption: the share of u_a the plant applied meanwhile
-        (core.answers rule 4), so the next u_a continues it without a step.
+        (core.answers rule 4), so the next u_a continues it without a step
+        (0 where the plant flew on without u_a; an enabled term fades back in).
         """
         self.authority = min(self.authority, float(np.clip(share, 0.0, 1.0)))
 
