@@ -40,7 +40,8 @@ from typing import Dict, List, Optional, Sequence
 import numpy as np
 
 from .adaptive_law import law_step, NormalisedGradientLaw
-from .answers import choose_answers, DEFAULT_ANSWER_LIMIT, DEFAULT_COMMAND_TIMEOUT, plausible
+from .answers import (choose_answers, DEFAULT_ADAPTIVE_FADE, DEFAULT_ANSWER_LIMIT,
+                      DEFAULT_COMMAND_TIMEOUT, held_adaptive_share, plausible)
 from .augmenter import (after_fault, augmenter_answer, augmenter_limits, DEFAULT_GAMMA,
                         discretise_observer, observer_matched_input)
 from .baseline import thesis_baseline_step
@@ -305,9 +306,10 @@ def _simulate(runs: List[BatchRun], substeps: int, record: bool,
                           dtype=float)
     plant_lo = np.where(nonlinear, vehicle.thrust_min_up, lin_limits[:, 0])
     plant_hi = np.where(nonlinear, vehicle.thrust_max_up, lin_limits[:, 1])
-    # The baselines' limits (up; None: unbounded), as simulate resolves them (core.models).
-    base = np.array([[np.nan if v is None else v for v in baseline_limits(m, None)]
-                     for m in models], dtype=float).reshape(N, 2)
+    # The baselines' anti-windup limits (up; None: unbounded), core.models.baseline_limits.
+    base = np.array([[np.nan if v is None else v
+                      for v in baseline_limits(m, r.scenario.thrust_limits)]
+                     for m, r in zip(models, runs)], dtype=float).reshape(N, 2)
     base_lo = np.where(np.isnan(base[:, 0]), -np.inf, base[:, 0])
     base_hi = np.where(np.isnan(base[:, 1]), np.inf, base[:, 1])
     base_lo_ned, base_hi_ned = per_run(-base_hi), per_run(-base_lo)
@@ -344,6 +346,7 @@ def _simulate(runs: List[BatchRun], substeps: int, record: bool,
     # answers of the last `window` samples, enough for the longest delay and the timeout.
     period_ns = sample_period_ns(sc0.rate_hz)
     timeout_ns = seconds_to_ns(DEFAULT_COMMAND_TIMEOUT)
+    fade_ns = seconds_to_ns(DEFAULT_ADAPTIVE_FADE)
     faults = [r.scenario.faults for r in runs]
     delay_b_ns = np.array([seconds_to_ns(f.baseline_delay) for f in faults], dtype=np.int64)
     delay_a_ns = np.array([seconds_to_ns(f.adaptive_delay) for f in faults], dtype=np.int64)
@@ -359,6 +362,8 @@ def _simulate(runs: List[BatchRun], substeps: int, record: bool,
     value_a = np.zeros((window, N))
     held_k = np.full(N, -1, dtype=np.int64)           # sample of the held u_b (-1: none)
     held_b = np.zeros(N)
+    pair_k = np.full(N, -1, dtype=np.int64)           # sample of the last pair applied
+    pair_a = np.zeros(N)                              # its u_a (held, fading: rule 4)
     drop_rngs = [(i, f.adaptive_drop, np.random.default_rng(f.seed))
                  for i, f in enumerate(faults) if f.adaptive_drop]
     lost = np.zeros((draw_samples, N), dtype=bool) if drop_rngs else None
@@ -542,6 +547,8 @@ def _simulate(runs: List[BatchRun], substeps: int, record: bool,
         if not any_delay and ok_b.all() and ok_a.all():
             held_k[:] = k
             held_b = u_b
+            pair_k[:] = k
+            pair_a = u_a
             applied_b, applied_a = u_b, u_a
         else:
             age = (k - slot_k) * period_ns
@@ -553,7 +560,11 @@ def _simulate(runs: List[BatchRun], substeps: int, record: bool,
             held_k = np.where(newer, newest, held_k)
             paired = i_pair >= 0
             applied_b = np.where(paired, value_b[i_pair, rows], held_b)
-            applied_a = np.where(paired, value_a[i_pair, rows], 0.0)
+            pair_k = np.where(paired, slot_k[i_pair], pair_k)
+            pair_a = np.where(paired, value_a[i_pair, rows], pair_a)
+            share = np.where((pair_k >= 0) & (held_k >= 0),
+                             held_adaptive_share((held_k - pair_k) * period_ns, fade_ns), 0.0)
+            applied_a = np.where(paired, pair_a, share * pair_a)
 
         # Thrust limits and plant.
         u = np.clip(applied_b + applied_a, -plant_hi, -plant_lo)

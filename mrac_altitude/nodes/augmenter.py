@@ -40,6 +40,7 @@ from geometry_msgs.msg import WrenchStamped
 from nav_msgs.msg import Odometry
 import numpy as np
 from rcl_interfaces.msg import SetParametersResult
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import TimeReference
@@ -47,18 +48,20 @@ from std_msgs.msg import Bool, Float64MultiArray
 
 from .main import EXIT_BAD_INPUT, NodeStartError, run
 from ..core.adaptive_law import RobustConfig
+from ..core.answers import DEFAULT_ADAPTIVE_FADE
 from ..core.augmenter import DEFAULT_GAMMA, MracObaAugmenter, ON_DISABLE_MODES
 from ..core.design import check_gamma, DesignError, MAX_SAMPLE_RATE_HZ
 from ..core.frames import (force_up_to_ned, ned_to_force_up, state_enu_to_ned,
                            state_ned_to_enu)
-from ..core.intake import check_stamp, SampleKind, StateIntake, THRUST_LIMIT
+from ..core.intake import check_stamp, JUMP_FACTOR, SampleKind, StateIntake, THRUST_LIMIT
 from ..core.land_detector import LandDetectorParams
 from ..core.margins import robust_report
 from ..core.models import (augmenter_robust, make_land_detector, ModelOptions,
                            reference_input_offset, REFERENCE_MODELS)
 from ..core.plant import DEFAULT_THRUST_LIMITS
 from ..core.supervisor import (applied_lag, delay_margin_of, finite_weights, GuardConfig,
-                               interruption, NEVER_APPLIED, PeriodStats, TimingGuard)
+                               interruption, NEVER_APPLIED, PeriodStats, PlantShare,
+                               resumed_share, stall_made, TimingGuard)
 from ..core.units import ns_to_seconds
 from ..io import margin_cache
 from ..io.weights import load_weights, save_weights, WeightsFileError
@@ -70,6 +73,8 @@ from ..ros.params import (check_running_rate, current_values, declare, declare_d
                           ParameterError)
 
 PENDING_LIMIT = 50
+WAIT_LOG_S = 1.0
+"""A sample unprocessed this long (s, wall time) is logged with what it waits for."""
 LAND_PARAMETERS = tuple(option_names('land_detector', LandDetectorParams))
 
 
@@ -198,6 +203,8 @@ class AugmenterNode(Node):
         qos.quiet_subscription(self, TimeReference, topics.PLANT_APPLIED_ANSWER,
                                self._on_applied_answer, qos.LOOP_QOS)
         self.create_timer(p('diagnostics_period').value, self._report)
+        # On wall time: in lockstep the sim clock stands still while the loop waits.
+        self.create_timer(0.5, self._log_waits, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self._start_warm(warm)
         self.pub_enabled.publish(msgs.make_bool(self.user_enabled))
         # The delay margins take seconds to compute: the guard's worker logs them later.
@@ -304,6 +311,14 @@ class AugmenterNode(Node):
         self.design_margin: Optional[tuple] = None      # (rate Hz, seconds or None)
         self.start_disengaged = ''
         self.last_authority: Optional[float] = None
+        self.plant_share = PlantShare(DEFAULT_ADAPTIVE_FADE)
+        self.interrupted_ns: Optional[int] = None
+        self.forgiven_ns: Optional[int] = None
+        self.good_weights: Optional[np.ndarray] = None
+        self.state_seen_at: Optional[float] = None      # monotonic s of the last state
+        self.retried_ns: Optional[int] = None   # a lockstep retry of an unprocessed sample
+        self.waiting_since: Dict[int, float] = {}   # stamp -> monotonic s it began to wait
+        self.starved_s = 0.0            # wall time without any state before the latest
 
     def _note_sample_time(self, dt: float) -> None:
         """Collect sample times until the rate is settled (median of 25 regular ones)."""
@@ -444,6 +459,7 @@ class AugmenterNode(Node):
 
     def _on_applied_answer(self, msg: TimeReference) -> None:
         """Which sample's answers the plant applied over the interval: the applied lag."""
+        self.plant_share.report(msgs.stamp_to_ns(msg.time_ref), msg.source)
         lag = applied_lag(msgs.stamp_to_ns(msg.header.stamp), msgs.stamp_to_ns(msg.time_ref),
                           msg.source)
         if lag is not None:
@@ -460,13 +476,28 @@ class AugmenterNode(Node):
         """
         last = self.last_done_ns
         return (not self.lockstep_inputs or last is None or last in self.applied_ned
-                or len(self.pending_state) > 2)
+                or len(self.pending_state) > 2 or self.retried_ns in self.pending_state)
 
-    def _on_fault(self, fault: str) -> None:
+    def _on_fault(self, fault: str, t_ns: int) -> None:
         """Handle a core fault: adaptation off (the parameter too), ERROR diagnostic, logged."""
         self.health.count('faults')
         if self.fault:
             return                  # already off; the core repeats it while e is out
+        since = (None if self.interrupted_ns is None
+                 else ns_to_seconds(t_ns - self.interrupted_ns))
+        if (not self.lockstep_inputs and self.good_weights is not None
+                and self.forgiven_ns != self.interrupted_ns and stall_made(since)):
+            # The stall's error, not the law's (core.supervisor.stall_made): once per
+            # interruption, the weights it had, u_a held out until timing is good.
+            self.forgiven_ns = self.interrupted_ns
+            self.health.count('stall_faults')
+            self.augmenter.resume_after_fault(self.good_weights)
+            self.get_logger().warn(f'{fault} {since:.3f} s after an interruption: taken for '
+                                   "the stall's, weights kept, u_a held out until timing is "
+                                   'good')
+            self._interrupt_guard(t_ns, 'estimation error after an interruption')
+            self._apply_enabled()
+            return
         self.fault = fault
         self.health.error('fault', True, f'adaptation switched off: {fault}')
         self.get_logger().error(f'augmenter fault, adaptation switched off and weights '
@@ -631,17 +662,27 @@ class AugmenterNode(Node):
 
     # --- topics -----------------------------------------------------------------
     def _on_state(self, msg: Odometry) -> None:
+        now = time.monotonic()
+        if self.state_seen_at is not None:
+            self.starved_s = now - self.state_seen_at
+        self.state_seen_at = now
         sample = msgs.receive_state(self, msg, self.intake, self.health)
         if sample is None:
             return
         if sample.kind is SampleKind.REPEAT:
             if self.last_answer is not None and self.last_answer[0] == sample.t_ns:
                 self._republish()
+            elif sample.t_ns in self.pending_state and self.lockstep_inputs:
+                # The lockstep plant's retry of a sample still unprocessed: what it waits
+                # for (thrust/total of the interval before) is not coming; go on without.
+                self.retried_ns = sample.t_ns
+                self._process()
             return
         if sample.reanchored:
             self.last_done_ns = None    # the last one processed may be the outlier
         self.pending_state[sample.t_ns] = (sample.altitude, sample.vertical_speed,
                                            sample.gap or bool(sample.reanchored))
+        self.waiting_since.setdefault(sample.t_ns, time.monotonic())
         self._process()
 
     def _on_baseline(self, msg: WrenchStamped) -> None:
@@ -656,6 +697,16 @@ class AugmenterNode(Node):
             return
         if self.last_done_ns is not None and t_ns <= self.last_done_ns:
             return                      # answer to a sample already processed (a retry)
+        newest, interval = self.intake.last_ns, self.intake.interval_ns
+        if (self.lockstep_inputs and newest is not None and interval
+                and t_ns > newest + JUMP_FACTOR * interval):
+            # The lockstep baseline answers the states the plant published, never one two
+            # samples ahead of the newest: a foreign answer, kept out of the pairing.
+            self.health.reject(self.get_logger(), 'thrust_baseline',
+                               f'stamp {ns_to_seconds(t_ns):.6f} s ahead of the state stream')
+            return
+        if t_ns not in self.pending_baseline:
+            self.waiting_since.setdefault(t_ns, time.monotonic())
         self.pending_baseline[t_ns] = thrust_up
         self._process()
 
@@ -667,6 +718,10 @@ class AugmenterNode(Node):
             altitude, speed, restart = self.pending_state.pop(t_ns)
             self._step(t_ns, altitude, speed, self.pending_baseline.pop(t_ns), restart)
         done = self.last_done_ns
+        for t in [t for t in self.waiting_since
+                  if t not in self.pending_state and t not in self.pending_baseline
+                  or (done is not None and t <= done)]:
+            del self.waiting_since[t]
         for pending in (self.pending_state, self.pending_baseline):
             for t in [t for t in pending if done is not None and t <= done]:
                 del pending[t]      # older than what was processed: never completed
@@ -685,12 +740,20 @@ class AugmenterNode(Node):
                 else now_mono - self.answered_at)
         reason = interruption(dt if last is not None else None, idle, timeout)
         if reason:
-            # The plant flew without u_a meanwhile (its u_a timeout is shorter): u_a
-            # restarts from 0 authority and fades in once the guard re-engages.
             self.health.count('state_gaps' if gap else 'answer_gaps')
-            self._interrupt_guard(t_ns, reason)
+            self.interrupted_ns = t_ns
+            # u_a continues from the share the plant applied meanwhile (core.answers
+            # rule 4: the pair held whole while the baseline or the plant stalled,
+            # fading while the baseline flew on without this augmenter).
+            interval = self.intake.interval_ns
+            share = resumed_share(self.plant_share.share, self.starved_s,
+                                  dt if last is not None else 0.0, timeout,
+                                  ns_to_seconds(interval) if interval else 0.0)
+            if share < 1.0:
+                # The plant flew on without this u_a: the weights catch up (guard) first.
+                self._interrupt_guard(t_ns, reason)
             if not self.lockstep_inputs:
-                self.augmenter.cut_authority()
+                self.augmenter.limit_authority(share)
         if restart or gap or dt <= 0.0:
             # A gap, a re-anchor, or nothing to integrate from (no sample processed since
             # a re-anchor: a sample accepted before it whose answer came late): restart
@@ -706,7 +769,9 @@ class AugmenterNode(Node):
             self.augmenter.reset()
             return
         if out.fault:
-            self._on_fault(out.fault)
+            self._on_fault(out.fault, t_ns)
+        else:
+            self.good_weights = out.weights
         self.last_authority = out.authority
         thrust_up = float(ned_to_force_up(out.thrust_adaptive))
         estimate_up = float(ned_to_force_up(out.matched_uncertainty))
@@ -786,6 +851,23 @@ class AugmenterNode(Node):
         if self.get_parameter('publish_command').value:
             self.pub_command.publish(msgs.make_force(t_ns, thrust_up + thrust_baseline_up,
                                                      topics.BODY_FRAME))
+
+    def _log_waits(self) -> None:
+        """Say what the oldest unprocessed sample waits for, once it waited WAIT_LOG_S."""
+        if not self.waiting_since:
+            return
+        t_ns = min(self.waiting_since)
+        waited = time.monotonic() - self.waiting_since[t_ns]
+        if waited < WAIT_LOG_S:
+            return
+        if t_ns not in self.pending_state:
+            wanted = 'its state (a thrust/baseline came first)'
+        elif t_ns not in self.pending_baseline:
+            wanted = 'thrust/baseline'
+        else:
+            wanted = 'thrust/total of the interval before it'
+        self.get_logger().warn(f'sample {ns_to_seconds(t_ns):.6f} s waits {waited:.1f} s '
+                               f'(wall time) for {wanted}', throttle_duration_sec=3.0)
 
     def _report(self) -> None:
         now = self.get_clock().now().nanoseconds
