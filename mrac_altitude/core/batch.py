@@ -562,9 +562,10 @@ def _simulate(runs: List[BatchRun], substeps: int, record: bool,
             applied_b = np.where(paired, value_b[i_pair, rows], held_b)
             pair_k = np.where(paired, slot_k[i_pair], pair_k)
             pair_a = np.where(paired, value_a[i_pair, rows], pair_a)
-            share = np.where((pair_k >= 0) & (held_k >= 0),
-                             held_adaptive_share((held_k - pair_k) * period_ns, fade_ns), 0.0)
-            applied_a = np.where(paired, pair_a, share * pair_a)
+            held_share = np.where((pair_k >= 0) & (held_k >= 0),
+                                  held_adaptive_share((held_k - pair_k) * period_ns, fade_ns),
+                                  0.0)
+            applied_a = np.where(paired, pair_a, held_share * pair_a)
 
         # Thrust limits and plant.
         u = np.clip(applied_b + applied_a, -plant_hi, -plant_lo)
