@@ -13,14 +13,16 @@ import time
 import pytest
 from ros_harness import new_domain, PARAMS, ros_env, stop_processes
 
+pytestmark = pytest.mark.dds
+
 BAD = ('Traceback', 'FATAL', 'Exception in', 'KeyboardInterrupt', 'context is invalid')
 """What a clean stop never prints."""
 
 
-def start(tmp_path, label: str, module: str, *args: str) -> subprocess.Popen:
-    """Start ``python -m mrac_altitude.<module>`` in its own session, output to a file."""
+def start(tmp_path, label: str, executable: str, *args: str) -> subprocess.Popen:
+    """Start ``python -m mrac_altitude EXECUTABLE`` in its own session, output to a file."""
     log = (tmp_path / f'{label}.log').open('w')
-    return subprocess.Popen([sys.executable, '-m', f'mrac_altitude.{module}', *args],
+    return subprocess.Popen([sys.executable, '-m', 'mrac_altitude', executable, *args],
                             env=ros_env(DOMAIN[0]), stdout=log, stderr=subprocess.STDOUT,
                             start_new_session=True)
 
@@ -45,11 +47,11 @@ def test_every_node_stops_cleanly_mid_flight(tmp_path, sig, lockstep):
     mode = 'true' if lockstep else 'false'
     ros = ['--ros-args', '--params-file', PARAMS, '-p', f'use_sim_time:={mode}']
     procs = {
-        'recorder': start(tmp_path, 'recorder', 'recorder_node', '--ros-args', '-p',
+        'recorder': start(tmp_path, 'recorder', 'recorder', '--ros-args', '-p',
                           f'output:={tmp_path / "bag"}', '-p', f'use_sim_time:={mode}'),
-        'baseline': start(tmp_path, 'baseline', 'baseline_node', *ros),
-        'augmenter': start(tmp_path, 'augmenter', 'augmenter_node', *ros),
-        'plant': start(tmp_path, 'plant', 'plant_node', '--ros-args', '--params-file', PARAMS,
+        'baseline': start(tmp_path, 'baseline', 'baseline', *ros),
+        'augmenter': start(tmp_path, 'augmenter', 'augmenter', *ros),
+        'plant': start(tmp_path, 'plant', 'plant', '--ros-args', '--params-file', PARAMS,
                        '-p', f'lockstep:={mode}', '-p', 'wait_subscribers:=3'),
     }
     try:

@@ -17,6 +17,8 @@ import numpy as np
 import pytest
 from ros_harness import new_domain, stop_processes
 
+pytestmark = [pytest.mark.dds, pytest.mark.slow]
+
 STALL_S = 0.5
 REAL_TIME_SLACK = 0.015
 """m: what two real-time flights' peaks differ by without a stall under load (seen: 12-18 mm
