@@ -38,6 +38,8 @@ import tempfile
 import time
 from typing import Dict, List, Optional
 
+from doc_block import replace_block
+
 REPO = Path(__file__).resolve().parents[1]
 DOC = REPO / 'docs' / 'BENCHMARKS.md'
 BEGIN = '<!-- lockstep_speed results: begin -->'
@@ -232,14 +234,7 @@ def report(results: Dict[str, List[dict]], ns, load0, load1, busy: float) -> str
 
 def write_doc(text: str) -> None:
     """Replace the block between the markers in docs/BENCHMARKS.md (append if missing)."""
-    doc = DOC.read_text() if DOC.exists() else '# Benchmarks\n'
-    block = f'{BEGIN}\n{text}\n{END}'
-    if BEGIN in doc and END in doc:
-        head, rest = doc.split(BEGIN, 1)
-        doc = head + block + rest.split(END, 1)[1]
-    else:
-        doc = doc.rstrip('\n') + '\n\n' + block + '\n'
-    DOC.write_text(doc)
+    replace_block(DOC, BEGIN, END, f'{BEGIN}\n{text}\n{END}', default='# Benchmarks\n')
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -24,6 +24,7 @@ import time
 ROOT = Path(__file__).resolve().parents[1]
 sys.path[:0] = [str(ROOT / 'test'), str(ROOT)]
 
+from doc_block import replace_block  # noqa: E402
 from fault_flights import NODE_NAMES, scenario, stall_flight, STALL_MOMENTS  # noqa: E402
 
 BEGIN = '<!-- BEGIN bench/stalls_dds.py: generated, edit the script instead -->'
@@ -80,14 +81,7 @@ def write(out: Path, rows: list, planned: int, elapsed: float, load: tuple) -> N
     lines += ['| ' + ' | '.join(r) + ' |' for r in rows]
     lines += ['', f'({len(rows)} of {planned} rows, {elapsed:.0f} s; load average '
               f'{load[0]:.1f} {load[1]:.1f} {load[2]:.1f} at the start.)', END]
-    table = '\n'.join(lines)
-    text = out.read_text() if out.exists() else ''
-    if BEGIN in text and END in text:
-        head, rest = text.split(BEGIN, 1)
-        text = head + table + rest.split(END, 1)[1]
-    else:
-        text = text.rstrip('\n') + '\n\n' + table + '\n'
-    out.write_text(text)
+    replace_block(out, BEGIN, END, '\n'.join(lines))
 
 
 if __name__ == '__main__':
