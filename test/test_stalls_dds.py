@@ -1,7 +1,7 @@
 """
 Stalls and saturation over DDS in real time, separate processes, with the recorder.
 
-A 0.5 s SIGSTOP/SIGCONT of each node once u_a carries the thesis's 50 N push
+A 0.5 s SIGSTOP/SIGCONT of the baseline once u_a carries the thesis's 50 N push
 (bench/stalls_dds.py flies the whole matrix: 0.1, 0.5, 2 s, three moments): the
 flight finishes, no augmenter fault switches adaptation off, and the peak
 deviation over 3 s from the stall (fault_flights.stall_window) is within the
@@ -33,8 +33,10 @@ disturbance: [[0.0, 0.0], [3.0, 0.0], [3.0, 15.0], [4.0, 15.0], [4.0, 0.0]]
 """Needs less than 0 N of thrust for a second: 1.3 kg (12.75 N) pushed up by 15 N."""
 
 
-@pytest.mark.parametrize('node', ['plant', 'baseline', 'augmenter'])
-def test_a_half_second_stall_of_any_node_keeps_the_vehicle(tmp_path, node):
+# The baseline's stall is the one that lost the vehicle (issue 20); the plant's and
+# the augmenter's are flown by bench/stalls_dds.py with the rest of the matrix.
+@pytest.mark.parametrize('node', ['baseline'])
+def test_a_half_second_stall_keeps_the_vehicle(tmp_path, node):
     path = scenario(tmp_path, 12.0)
     at = STALL_MOMENTS['after push']
     base = stall_flight(tmp_path, f'{node}_off', path, node, at, STALL_S, adaptation=False)
