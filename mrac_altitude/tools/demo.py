@@ -89,6 +89,7 @@ def main(args: Optional[List[str]] = None) -> int:
                 print(f'demo: error: cannot move the output into {ns.out}: {exc}',
                       file=sys.stderr)
                 return 1
+            print(f'demo: output in {ns.out}/', file=sys.stderr)
         return code
 
 
