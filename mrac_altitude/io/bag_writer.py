@@ -45,6 +45,12 @@ from rosbags.rosbag2.storage_mcap import McapWriter, PendingChunk
 from rosbags.rosbag2.storage_sqlite3 import Sqlite3Writer
 import yaml
 
+TESTED_ROSBAGS = ('0.11.9',)
+"""rosbags releases this writer was tested with: it subclasses rosbags' storage writers
+(``storage_mcap.McapWriter``, ``PendingChunk``, ``storage_sqlite3.Sqlite3Writer``) and
+uses ``metadata.dump_qos_v8/9``, which are not in ``rosbags.rosbag2.__all__``, so a
+rosbags minor release can change them (requirements.txt pins the version;
+test/io/test_bag_writer_rosbags.py fails on any other)."""
 RECORDING_MARK = 'mrac_altitude_recording'
 """custom_data key present in metadata.yaml only while the bag is being written."""
 SNAPSHOTS_KEPT = 16
