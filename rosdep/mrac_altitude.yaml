@@ -15,3 +15,29 @@ python3-dask-distributed-pip:
   ubuntu:
     pip:
       packages: [distributed]
+python3-pyulog-pip:
+  debian:
+    pip:
+      packages: [pyulog]
+  fedora:
+    pip:
+      packages: [pyulog]
+  osx:
+    pip:
+      packages: [pyulog]
+  ubuntu:
+    pip:
+      packages: [pyulog]
+python3-rotorpy-pip:
+  debian:
+    pip:
+      packages: [rotorpy]
+  fedora:
+    pip:
+      packages: [rotorpy]
+  osx:
+    pip:
+      packages: [rotorpy]
+  ubuntu:
+    pip:
+      packages: [rotorpy]

@@ -39,7 +39,9 @@ SYSTEM_KEYS = {
     'matplotlib': 'python3-matplotlib',
     'numpy': 'python3-numpy',
     'pytest': 'python3-pytest',
+    'pyulog': 'python3-pyulog-pip',        # shipped: rosdep/mrac_altitude.yaml
     'rosbags': 'python3-rosbags-pip',      # pip: rosbags; added in ros/rosdistro#37795
+    'rotorpy': 'python3-rotorpy-pip',      # shipped: rosdep/mrac_altitude.yaml
     'scipy': 'python3-scipy',
     'tqdm': 'python3-tqdm',                # added in ros/rosdistro#24725
     'yaml': 'python3-yaml',
@@ -59,7 +61,10 @@ def shipped_keys() -> Set[str]:
     return set(rules)
 
 
-STANDARD_KEYS = ROS_PACKAGES | set(SYSTEM_KEYS.values()) - {'python3-dask-distributed-pip'}
+SHIPPED = {'python3-dask-distributed-pip', 'python3-pyulog-pip', 'python3-rotorpy-pip'}
+"""Keys absent from ros/rosdistro rosdep/python.yaml (checked at its commit 662921b9)."""
+
+STANDARD_KEYS = ROS_PACKAGES | set(SYSTEM_KEYS.values()) - SHIPPED
 
 
 def rosdep_key(module: str) -> str:
@@ -138,5 +143,5 @@ def test_every_key_is_a_standard_rosdep_key():
 
 
 def test_the_shipped_rosdep_file_defines_only_keys_rosdistro_lacks():
-    assert shipped_keys() == {'python3-dask-distributed-pip'}
+    assert shipped_keys() == SHIPPED
     assert not shipped_keys() & STANDARD_KEYS
