@@ -169,7 +169,7 @@ class Flight:
 
     def columns(self) -> Dict[str, np.ndarray]:
         """Read the bag: per-sample ENU columns, t in s from the first sample."""
-        from mrac_altitude.io.bags import load_flight
+        from mrac_altitude.io.flight import load_flight
         return load_flight(self.bag)
 
 

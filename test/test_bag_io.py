@@ -3,8 +3,9 @@
 from pathlib import Path
 
 from mrac_altitude.core.units import NS_PER_S
-from mrac_altitude.io.bags import (BagContentError, BagReadError, load_flight, summarise)
+from mrac_altitude.io.bags import BagContentError, BagReadError, summarise
 from mrac_altitude.io.csvlog import read_csv
+from mrac_altitude.io.flight import load_flight
 from mrac_altitude.tools import simulate
 import numpy as np
 import pytest

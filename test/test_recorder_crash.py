@@ -18,7 +18,9 @@ import time
 from geometry_msgs.msg import PointStamped, WrenchStamped
 from mrac_altitude.core.analysis import analyse_flight
 from mrac_altitude.core.units import NS_PER_S
-from mrac_altitude.io.bags import load_flight, recovery_reason, summarise
+from mrac_altitude.io.bags import summarise
+from mrac_altitude.io.crash_detection import recovery_reason
+from mrac_altitude.io.flight import load_flight
 from mrac_altitude.io.recovery import recover_bag
 from mrac_altitude.ros import messages as msgs, qos
 from mrac_altitude.tools import analyze

@@ -11,6 +11,9 @@ from typing import Dict, List, Mapping, Optional, Sequence
 
 import numpy as np
 
+from .design import make_design, true_matched_uncertainty
+from .frames import (altitude_to_ned_z, force_up_to_ned, ned_to_force_up,
+                     vertical_speed_to_ned_w)
 from .metrics import disturbance_metrics, peak_abs, rms, segments, step_metrics, step_times
 
 SETPOINT_STEP_THRESHOLD_M = 1e-6
@@ -110,3 +113,17 @@ def analyse_flight(cols: Mapping[str, np.ndarray],
         }
         out.append(entry)
     return out
+
+
+def flight_matched_uncertainty(cols: Mapping[str, np.ndarray]) -> np.ndarray:
+    """
+    W^T f (N, up) per sample of a flight's ENU columns, with the default design.
+
+    From ``mass`` (kg), ``disturbance`` (N, up), ``altitude``/``vertical_speed``
+    and ``thrust_baseline`` (N, up); NaN where an input is NaN.
+    """
+    x_ned = np.column_stack([altitude_to_ned_z(cols['altitude']),
+                             vertical_speed_to_ned_w(cols['vertical_speed'])])
+    return ned_to_force_up(true_matched_uncertainty(
+        make_design(), cols['mass'], force_up_to_ned(cols['disturbance']), x_ned,
+        force_up_to_ned(cols['thrust_baseline'])))

@@ -33,7 +33,7 @@ import yaml
 
 from .bag_writer import (BagWriteError, DurableWriter, fsync_path, metadata_text,
                          write_atomically)
-from .bags import hot_journal, MCAP_MAGIC, recovery_reason, STORAGE_SUFFIXES
+from .crash_detection import hot_journal, MCAP_MAGIC, recovery_reason, STORAGE_SUFFIXES
 from .outputs import OutputError, StagedOutput
 from ..core.units import ns_to_seconds
 
@@ -661,7 +661,7 @@ def needs_recovery(source) -> Optional[str]:
     """
     Why ``source`` needs recovery, or None.
 
-    A recording never closed (io.bags.recovery_reason), or a closed one with
+    A recording never closed (io.crash_detection.recovery_reason), or a closed one with
     damage: an MCAP record that is not intact, or a database SQLite's
     quick_check finds fault with.  Reads every storage file once.
     """

@@ -24,8 +24,9 @@ import sys
 from typing import Dict, List, Optional, Sequence, Tuple
 
 from ..core.analysis import analyse_flight
-from ..io.bags import BagError, BagNeedsRecovery, load_flight
+from ..io.bags import BagError, BagNeedsRecovery
 from ..io.csvlog import CsvFormatError, read_csv
+from ..io.flight import load_flight
 from ..io.outputs import OutputError, StagedOutput
 from ..io.recovery import recover_bag, RecoveryError
 from ..ros.topics import SETPOINT, THRUST_BASELINE

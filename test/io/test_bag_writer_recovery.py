@@ -4,8 +4,9 @@ from pathlib import Path
 import shutil
 
 from mrac_altitude.io.bag_writer import DurableWriter, RECORDING_MARK
-from mrac_altitude.io.bags import (BagNeedsRecovery, BagReadError, load_flight, recovery_reason,
-                                   summarise)
+from mrac_altitude.io.bags import BagNeedsRecovery, BagReadError, summarise
+from mrac_altitude.io.crash_detection import recovery_reason
+from mrac_altitude.io.flight import load_flight
 from mrac_altitude.io.recovery import recover_bag, RecoveryError
 from mrac_altitude.tools import recover
 import numpy as np
