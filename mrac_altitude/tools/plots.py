@@ -111,3 +111,50 @@ def thesis_figures(flights: Flights, out_dir: Path) -> List[Path]:
         plt.close(fig)
         paths.append(p)
     return paths
+
+
+def replay_figure(flight, labels, results, hovers, path: Path, logged=None) -> Path:
+    """
+    The replay's figure (ENU): altitude and reference, u_b and u_a, matched uncertainty.
+
+    A fourth panel compares the replayed hover thrust with PX4's estimate (ULogs).
+    ``logged`` (own bags) adds what the augmenter logged, dashed.
+    """
+    logged = logged or {}
+    n = 4 if hovers else 3
+    fig, axes = plt.subplots(n, 1, figsize=(10, 3.2 * n), sharex=True)
+    t = flight.t
+    axes[0].plot(t, flight.altitude, 'k', lw=1.0, label='altitude (recorded)')
+    for label, r in zip(labels, results):
+        axes[0].plot(t, r.ref_altitude, '--', lw=0.9, label=f'reference model ({label})')
+    axes[0].set_ylabel('altitude (m, up)')
+    axes[1].plot(t, flight.thrust_baseline, 'k', lw=1.0, label='u_b (recorded thrust)')
+    for label, r in zip(labels, results):
+        axes[1].plot(t, r.thrust_adaptive, lw=0.9, label=f'u_a ({label})')
+    if _has(logged, 'thrust_adaptive'):
+        axes[1].plot(t, logged['thrust_adaptive'], ':', lw=1.2, label='u_a logged')
+    axes[1].set_ylabel('thrust (N, up)')
+    for label, r in zip(labels, results):
+        axes[2].plot(t, r.matched_uncertainty, lw=0.9, label=f'estimated What^T f ({label})')
+    if _has(logged, 'true_matched_uncertainty'):
+        axes[2].plot(t, logged['true_matched_uncertainty'], 'k:',
+                     label='known matched uncertainty W^T f')
+    axes[2].set_ylabel('matched uncertainty (N, up)')
+    if hovers:
+        ax = axes[3]
+        for label, h in zip(labels, hovers):
+            ax.plot(t, h['ours'], lw=0.9, label=f'replayed hover thrust ({label})')
+        if 'px4' in hovers[0]:
+            ax.plot(hovers[0]['px4_t'], hovers[0]['px4'], 'ko-', ms=2, lw=0.8,
+                    label="PX4's hover_thrust_estimate (valid)")
+        ax.set_ylabel('hover thrust (normalised)')
+        ax.set_ylim(0.0, 1.0)
+    for ax in axes:
+        ax.grid(True, alpha=0.3)
+        ax.legend(loc='upper right', fontsize=7)
+    axes[-1].set_xlabel('time (s)')
+    fig.tight_layout()
+    path = Path(path)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
