@@ -86,7 +86,7 @@ class BagMapping:
         return mapping
 
     def check(self) -> None:
-        """MappingError for a mapping missing a topic or with values out of range."""
+        """Raise MappingError for a mapping missing a topic or with values out of range."""
         if not self.state_topic or not self.thrust_topic:
             raise MappingError('mapping: state_topic and thrust_topic are needed (a mapping '
                                'file or --state-topic/--thrust-topic)')
@@ -114,7 +114,7 @@ def _rate(t: np.ndarray) -> float:
 
 
 def own_bag_flight(path) -> BagFlight:
-    """The replay input of a bag of the package's recorder, and its logged columns."""
+    """Return the replay input of a bag of the package's recorder, and its logged columns."""
     cols = load_flight(path, require=(THRUST_BASELINE, THRUST_ADAPTIVE))
     if cols['t'].size < 2:
         raise BagContentError(f'{path}: fewer than 2 state samples', summarise(path))
@@ -128,7 +128,7 @@ def own_bag_flight(path) -> BagFlight:
 
 
 def _filled(values: np.ndarray) -> np.ndarray:
-    """A matched column with its leading NaN (before the first message) set to the first value."""
+    """Return a matched column, its leading NaN (before the first message) set to the first."""
     finite = np.flatnonzero(np.isfinite(values))
     if finite.size == 0:
         raise MappingError('the thrust topic holds no value at any state sample')
@@ -147,22 +147,24 @@ def is_own_bag(path) -> bool:
 
 
 def mapped_bag_flight(path, mapping: BagMapping) -> BagFlight:
-    """The replay input of any bag through ``mapping`` (MappingError naming what is missing)."""
+    """Return the replay input of any bag through ``mapping`` (MappingError: what is missing)."""
     summary = summarise(path)
     if not summary.ok:
         raise BagReadError(summary.error)
-    wanted = {mapping.state_topic: STATE_TYPES, mapping.thrust_topic: THRUST_TYPES}
+    roles = [('state', mapping.state_topic, STATE_TYPES),
+             ('thrust', mapping.thrust_topic, THRUST_TYPES)]
     if mapping.speed_topic:
-        wanted[mapping.speed_topic] = SPEED_TYPES
-    for topic, types in wanted.items():
+        roles.append(('speed', mapping.speed_topic, SPEED_TYPES))
+    for role, topic, types in roles:
         info = summary.topics.get(topic)
         if info is None:
-            raise MappingError(f'{path}: no topic {topic} (of type {" or ".join(types)}); the '
-                               f'bag holds: ' + ', '.join(f'{s.topic} ({s.msgtype})'
-                                                          for s in summary.topics.values()))
+            held = ', '.join(f'{s.topic} ({s.msgtype})' for s in summary.topics.values())
+            raise MappingError(f'{path}: no {role} topic {topic} (of type {" or ".join(types)}); '
+                               f'the bag holds: {held}')
         if info.msgtype not in types:
-            raise MappingError(f'{path}: topic {topic} is {info.msgtype}, not '
+            raise MappingError(f'{path}: {role} topic {topic} is {info.msgtype}, not '
                                + ' or '.join(types))
+    wanted = {topic for _, topic, _ in roles}
     rows = _read_rows(Path(summary.opened_as or path), wanted)
     st_t, st = rows[mapping.state_topic]
     if st_t.size < 3:
@@ -241,7 +243,7 @@ def _read_rows(path: Path, wanted) -> Dict[str, Tuple[np.ndarray, np.ndarray]]:
 
 
 def logged_weights(cols: Dict[str, np.ndarray]) -> Optional[np.ndarray]:
-    """The bag's augmenter/weights columns as N x 5, or None."""
+    """Return the bag's augmenter/weights columns as N x 5, or None."""
     if not all(c in cols for c in WEIGHT_COLUMNS):
         return None
     return np.column_stack([cols[c] for c in WEIGHT_COLUMNS])

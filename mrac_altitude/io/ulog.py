@@ -110,7 +110,7 @@ def _read(path: Path):
 
 
 def _topic(ulog, name: str):
-    """The data of topic ``name`` (instance 0) or None."""
+    """Return the data of topic ``name`` (instance 0) or None."""
     found = [d for d in ulog.data_list if d.name == name]
     if not found:
         return None
@@ -127,7 +127,8 @@ def _field(path, data, topic: str, name: str) -> np.ndarray:
     return np.asarray(data[name], dtype=float)
 
 
-def airborne_segments(t: np.ndarray, landed: np.ndarray, t_end: float) -> List[Tuple[float, float]]:
+def airborne_segments(t: np.ndarray, landed: np.ndarray,
+                      t_end: float) -> List[Tuple[float, float]]:
     """Intervals (s) where the ``landed`` flag (held from each stamp) is false, up to t_end."""
     out = []
     start = None

@@ -115,7 +115,7 @@ def thesis_figures(flights: Flights, out_dir: Path) -> List[Path]:
 
 def replay_figure(flight, labels, results, hovers, path: Path, logged=None) -> Path:
     """
-    The replay's figure (ENU): altitude and reference, u_b and u_a, matched uncertainty.
+    Draw the replay's figure (ENU): altitude and reference, u_b and u_a, matched uncertainty.
 
     A fourth panel compares the replayed hover thrust with PX4's estimate (ULogs).
     ``logged`` (own bags) adds what the augmenter logged, dashed.

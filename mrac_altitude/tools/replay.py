@@ -108,7 +108,7 @@ def parse_assignment(text: str) -> Tuple[str, object]:
 
 
 def params_file(path: Path) -> Dict:
-    """The augmenter's ros__parameters of a ROS 2 parameter file."""
+    """Return the augmenter's ros__parameters of a ROS 2 parameter file."""
     try:
         data = yaml.safe_load(path.read_text(encoding='utf-8')) or {}
     except (OSError, yaml.YAMLError, UnicodeDecodeError) as exc:
@@ -123,7 +123,7 @@ def params_file(path: Path) -> Dict:
 
 
 def check_names(values: Dict, where: str) -> None:
-    """ReplayInputError for a parameter the augmenter does not have."""
+    """Raise ReplayInputError for a parameter the augmenter does not have."""
     known = set(DEFAULTS) | set(DESIGN_KEYS) | set(LAND_KEYS) | set(IGNORED)
     unknown = sorted(set(values) - known)
     if unknown:
@@ -131,7 +131,7 @@ def check_names(values: Dict, where: str) -> None:
 
 
 def make_config(values: Dict, rate_hz: float) -> ReplayConfig:
-    """ReplayConfig of the node's parameter values; ReplayInputError naming the rule."""
+    """Return the ReplayConfig of the node's parameter values (ReplayInputError: the rule)."""
     from ..ros.params import design_from          # the node's design rules, not rclpy's
     from ..core.options import parse_options
     v = dict(values)

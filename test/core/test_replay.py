@@ -10,7 +10,7 @@ RATE = 100.0
 
 
 def hover_flight(mass: float, seconds: float = 6.0, **extra) -> RecordedFlight:
-    """A vehicle of ``mass`` held still at 1 m by its own autopilot (thrust = m g)."""
+    """Return a vehicle of ``mass`` held still at 1 m by its own autopilot (thrust = m g)."""
     n = int(seconds * RATE)
     t = np.arange(n) / RATE
     return RecordedFlight(t=t, altitude=np.ones(n), vertical_speed=np.zeros(n),
@@ -67,13 +67,13 @@ def test_gap_restarts_the_observer_at_the_measured_state():
 
 
 @pytest.mark.parametrize('change, message', [
-    (dict(t=np.zeros(10)), 'strictly increasing'),
-    (dict(altitude=np.r_[np.zeros(9), np.nan]), 'altitude: non-finite value at sample 9'),
-    (dict(thrust_baseline=np.zeros(3)), 'thrust_baseline: 3 samples'),
+    ({'t': np.zeros(10)}, 'strictly increasing'),
+    ({'altitude': np.r_[np.zeros(9), np.nan]}, 'altitude: non-finite value at sample 9'),
+    ({'thrust_baseline': np.zeros(3)}, 'thrust_baseline: 3 samples'),
 ])
 def test_bad_arrays_are_named(change, message):
-    base = dict(t=np.arange(10) / RATE, altitude=np.zeros(10), vertical_speed=np.zeros(10),
-                thrust_baseline=np.zeros(10))
+    base = {'t': np.arange(10) / RATE, 'altitude': np.zeros(10),
+            'vertical_speed': np.zeros(10), 'thrust_baseline': np.zeros(10)}
     base.update(change)
     with pytest.raises(ValueError, match=message):
         RecordedFlight(**base)
