@@ -19,11 +19,10 @@ slower poles that pass them (named in the row).
 import argparse
 from pathlib import Path
 
-import numpy as np
-
 from mrac_altitude.core.replay import replay_flight, time_within
 from mrac_altitude.io.ulog import load_ulog, thrust_normalised
 from mrac_altitude.tools.replay import DEFAULTS, make_config, ULOG_DEFAULTS
+import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 TOUCHDOWN = 25.7
