@@ -85,6 +85,12 @@ def overview_figure(flights: Flights, path: Path) -> Path:
     fig, axes = plt.subplots(len(PANELS), 1, figsize=(10, 13), sharex=True)
     for ax, draw in zip(axes, PANELS.values()):
         draw(ax, flights)
+    return _save_stacked(fig, axes, path)
+
+
+def _save_stacked(fig, axes, path: Path) -> Path:
+    """Grid and legend on every panel, time axis below, saved as a PNG; returns the path."""
+    for ax in axes:
         ax.grid(True, alpha=0.3)
         ax.legend(loc='upper right', fontsize=7)
     axes[-1].set_xlabel('time (s)')
@@ -149,12 +155,4 @@ def replay_figure(flight, labels, results, hovers, path: Path, logged=None) -> P
                     label="PX4's hover_thrust_estimate (valid)")
         ax.set_ylabel('hover thrust (normalised)')
         ax.set_ylim(0.0, 1.0)
-    for ax in axes:
-        ax.grid(True, alpha=0.3)
-        ax.legend(loc='upper right', fontsize=7)
-    axes[-1].set_xlabel('time (s)')
-    fig.tight_layout()
-    path = Path(path)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save_stacked(fig, axes, path)
