@@ -225,3 +225,16 @@ def test_ulog_hover_thrust_against_px4(capsys, tmp_path):
     px4_air = np.interp(t[air], u.px4_hover_t, u.px4_hover)
     assert np.max(np.abs(ours[air] - px4_air)) < 0.015     # measured 0.011
     assert thrust_normalised(1.51 * 9.81, 0.5, 1.51) == 0.5
+
+
+def test_mapped_odometry_and_wrench_is_the_own_reading(capsys, tmp_path):
+    """The package's own topics given as a mapping read as the package reads them."""
+    out = tmp_path / 'out'
+    code, _, err = run(capsys, TOGGLE_BAG, '--state-topic', '/state', '--thrust-topic',
+                       '/thrust/baseline', '--out', out)
+    assert code == 0, err
+    ours = load_flight(TOGGLE_BAG)
+    rows = list(csv.DictReader((out / 'replay.csv').open()))
+    for column in ('altitude', 'vertical_speed', 'thrust_baseline'):
+        got = np.array([float(r[column]) for r in rows])
+        assert got == pytest.approx(ours[column], abs=1e-12), column

@@ -5,7 +5,8 @@ Recorded flights from rosbag2 bags for the replay (ROS-free: rosbags + numpy).
   the state, thrust/baseline, thrust/total (the thrust applied over the
   interval from its stamp) and augmenter/adaptation_enabled, with what the
   augmenter logged beside them (thrust/adaptive, augmenter/weights) for the
-  round trip.  A crashed bag is refused (``BagNeedsRecovery``); the caller
+  round trip (a flight without the augmenter has no thrust/adaptive: what it
+  would have done is the replay's answer).  A crashed bag is refused (``BagNeedsRecovery``); the caller
   recovers it first.
 * ``mapped_bag_flight``: any bag, with a ``BagMapping``: the state as
   nav_msgs/Odometry or geometry_msgs/PoseStamped (the speed from a
@@ -30,7 +31,7 @@ from ..core.design import WEIGHT_COLUMNS
 from ..core.frames import ned_w_to_vertical_speed, ned_z_to_altitude
 from ..core.replay import RecordedFlight
 from ..core.units import NS_PER_S
-from ..ros.topics import THRUST_ADAPTIVE, THRUST_BASELINE
+from ..ros.topics import THRUST_BASELINE
 
 STATE_TYPES = ('nav_msgs/msg/Odometry', 'geometry_msgs/msg/PoseStamped')
 SPEED_TYPES = ('geometry_msgs/msg/TwistStamped',)
@@ -115,7 +116,7 @@ def _rate(t: np.ndarray) -> float:
 
 def own_bag_flight(path) -> BagFlight:
     """Return the replay input of a bag of the package's recorder, and its logged columns."""
-    cols = load_flight(path, require=(THRUST_BASELINE, THRUST_ADAPTIVE))
+    cols = load_flight(path, require=(THRUST_BASELINE,))
     if cols['t'].size < 2:
         raise BagContentError(f'{path}: fewer than 2 state samples', summarise(path))
     enabled = cols.get('adaptation_enabled')
