@@ -4,8 +4,7 @@ import csv
 from pathlib import Path
 
 from mrac_altitude.core.replay import replay_flight
-from mrac_altitude.io.bags import load_flight
-from mrac_altitude.io.replay_sources import logged_weights, own_bag_flight
+from mrac_altitude.io.replay_sources import load_flight, logged_weights, own_bag_flight
 from mrac_altitude.io.ulog import load_ulog, thrust_normalised
 from mrac_altitude.tools import replay
 import numpy as np

@@ -6,8 +6,8 @@ Recorded flights from rosbag2 bags for the replay (ROS-free: rosbags + numpy).
   interval from its stamp) and augmenter/adaptation_enabled, with what the
   augmenter logged beside them (thrust/adaptive, augmenter/weights) for the
   round trip (a flight without the augmenter has no thrust/adaptive: what it
-  would have done is the replay's answer).  A crashed bag is refused (``BagNeedsRecovery``); the caller
-  recovers it first.
+  would have done is the replay's answer).  A crashed bag is refused
+  (``BagNeedsRecovery``); the caller recovers it first.
 * ``mapped_bag_flight``: any bag, with a ``BagMapping``: the state as
   nav_msgs/Odometry or geometry_msgs/PoseStamped (the speed from a
   TwistStamped or differentiated from the position), the thrust as
@@ -25,7 +25,8 @@ from rosbags.highlevel import AnyReader
 from rosbags.typesys import get_typestore, Stores
 import yaml
 
-from .bags import BagContentError, BagReadError, load_flight, READ_ERRORS, summarise
+from .bags import BagContentError, BagReadError, READ_ERRORS, summarise
+from .bags import load_flight      # the one import of the loop's flight schema here
 from .ulog import thrust_newton
 from ..core.design import WEIGHT_COLUMNS
 from ..core.frames import ned_w_to_vertical_speed, ned_z_to_altitude
