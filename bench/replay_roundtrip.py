@@ -3,12 +3,12 @@ Record a lockstep flight with a live adaptation toggle, then replay it: the roun
 
     source scripts/env.sh     # from the repository root
     python bench/replay_roundtrip.py --out BAG [--domain 31] [--scenario FILE]
-        [--off-at 3.0] [--on-at 6.0]
+        [--off-at 3.5] [--on-at 6.0] [--realtime]
 
 Flies ``bringup --lockstep --composed --record BAG --exit-at-end`` under its
 own ROS_DOMAIN_ID (LOCALHOST discovery, its own process group) and, while it
 flies, sets the augmenter's ``adaptation_enabled`` false once the flight's
-simulated time passes ``--off-at`` and true again after ``--on-at`` (the
+time (from its first state stamp) passes ``--off-at`` and true again after ``--on-at`` (the
 simulated time is read from the state topic), as ``ros2 param set`` would.
 Then replays the bag with the flight's parameters (``tools/replay``) and prints
 the largest sample-by-sample difference of thrust/adaptive and
@@ -37,8 +37,9 @@ adaptation: true
 """
 
 
-def fly(bag: Path, scenario: Path, domain: int, off_at: float, on_at: float) -> None:
-    """Fly the scenario, recording, and toggle adaptation off and on by simulated time."""
+def fly(bag: Path, scenario: Path, domain: int, off_at: float, on_at: float,
+        lockstep: bool = True) -> None:
+    """Fly the scenario, recording, and toggle adaptation off and on by the flight's time."""
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
     os.environ.update(ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
     import rclpy
@@ -48,13 +49,17 @@ def fly(bag: Path, scenario: Path, domain: int, off_at: float, on_at: float) -> 
     from nav_msgs.msg import Odometry
     rclpy.init()
     node = rclpy.create_node('replay_roundtrip_toggle')
-    seen = {'t': None}
-    node.create_subscription(Odometry, topics.STATE,
-                             lambda m: seen.update(t=m.header.stamp.sec
-                                                   + 1e-9 * m.header.stamp.nanosec),
-                             qos.LOOP_QOS)
+    seen = {'t': None, 't0': None}
+
+    def on_state(msg) -> None:
+        stamp = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
+        seen['t0'] = stamp if seen['t0'] is None else seen['t0']
+        seen['t'] = stamp - seen['t0']
+
+    node.create_subscription(Odometry, topics.STATE, on_state, qos.LOOP_QOS)
     client = node.create_client(SetParameters, '/augmenter/set_parameters')
-    proc = subprocess.Popen([sys.executable, '-m', 'mrac_altitude', 'bringup', '--lockstep',
+    mode = ['--lockstep'] if lockstep else []
+    proc = subprocess.Popen([sys.executable, '-m', 'mrac_altitude', 'bringup', *mode,
                              '--composed', '--scenario', str(scenario), '--record', str(bag),
                              '--exit-at-end', '--timeout', '300'], env=env,
                             start_new_session=True)
@@ -67,7 +72,7 @@ def fly(bag: Path, scenario: Path, domain: int, off_at: float, on_at: float) -> 
             future = client.call_async(SetParameters.Request(parameters=[
                 Parameter('adaptation_enabled', value=value).to_parameter_msg()]))
             rclpy.spin_until_future_complete(node, future, timeout_sec=30.0)
-            print(f'adaptation_enabled {value} at simulated {seen["t"]:.3f} s', flush=True)
+            print(f'adaptation_enabled {value} at flight time {seen["t"]:.3f} s', flush=True)
         proc.wait(timeout=300)
     finally:
         if proc.poll() is None:
@@ -101,13 +106,16 @@ def main() -> None:
     p.add_argument('--scenario', type=Path)
     p.add_argument('--off-at', type=float, default=3.5)
     p.add_argument('--on-at', type=float, default=6.0)
+    p.add_argument('--realtime', action='store_true',
+                   help='fly in real time (the guard and the other real-time rules act, '
+                        'which the replay does not reproduce)')
     ns = p.parse_args()
     if not ns.out.exists():
         scenario = ns.scenario
         if scenario is None:
             scenario = ns.out.with_name(ns.out.name + '_scenario.yaml')
             scenario.write_text(SCENARIO)
-        fly(ns.out, scenario, ns.domain, ns.off_at, ns.on_at)
+        fly(ns.out, scenario, ns.domain, ns.off_at, ns.on_at, lockstep=not ns.realtime)
     compare(ns.out)
 
 
