@@ -98,7 +98,7 @@ def test_crashed_bag_is_replayed_after_recovery(capsys, tmp_path):
     assert float(row.split()[-1]) < 1e-9
 
 
-def _mapped_bag(path: Path, normalised: bool) -> dict:
+def _mapped_bag(path: Path, normalised: bool, twist: bool = False) -> dict:
     """Write a foreign bag: PoseStamped (NED z), a Float64 normalised thrust or a WrenchStamped."""
     ours = load_flight(TOGGLE_BAG)
     writer = Writer(path, version=9, storage_plugin=StoragePlugin.MCAP)
@@ -106,6 +106,8 @@ def _mapped_bag(path: Path, normalised: bool) -> dict:
     pose = writer.add_connection('/vehicle/pose', 'geometry_msgs/msg/PoseStamped', typestore=TS)
     kind = 'std_msgs/msg/Float64' if normalised else 'geometry_msgs/msg/WrenchStamped'
     thrust = writer.add_connection('/vehicle/thrust', kind, typestore=TS)
+    speed = writer.add_connection('/vehicle/twist', 'geometry_msgs/msg/TwistStamped',
+                                  typestore=TS) if twist else None
     Pose, Header, Time = (TS.types[n] for n in ('geometry_msgs/msg/PoseStamped',
                                                 'std_msgs/msg/Header',
                                                 'builtin_interfaces/msg/Time'))
@@ -118,6 +120,14 @@ def _mapped_bag(path: Path, normalised: bool) -> dict:
                                                  orientation=Quat(x=0.0, y=0.0, z=0.0, w=1.0))
         writer.write(pose, ns, TS.serialize_cdr(Pose(header=header, pose=msg),
                                                 pose.msgtype))
+        if speed is not None:
+            V3 = TS.types['geometry_msgs/msg/Vector3']
+            v_ned = -ours['vertical_speed'][k]
+            tw = TS.types['geometry_msgs/msg/Twist'](linear=V3(x=0.0, y=0.0, z=v_ned),
+                                                    angular=V3(x=0.0, y=0.0, z=0.0))
+            writer.write(speed, ns, TS.serialize_cdr(
+                TS.types['geometry_msgs/msg/TwistStamped'](header=header, twist=tw),
+                speed.msgtype))
         if not np.isfinite(u_b):
             continue
         if normalised:
@@ -132,12 +142,12 @@ def _mapped_bag(path: Path, normalised: bool) -> dict:
     return ours
 
 
-@pytest.mark.parametrize('normalised', [False, True])
-def test_mapped_bag_with_a_mapping_file(capsys, tmp_path, normalised):
+@pytest.mark.parametrize('normalised, twist', [(False, False), (True, False), (True, True)])
+def test_mapped_bag_with_a_mapping_file(capsys, tmp_path, normalised, twist):
     bag = tmp_path / 'foreign'
-    ours = _mapped_bag(bag, normalised)
+    ours = _mapped_bag(bag, normalised, twist)
     mapping = {'state_topic': '/vehicle/pose', 'thrust_topic': '/vehicle/thrust',
-               'frame': 'ned'}
+               'frame': 'ned', 'speed_topic': '/vehicle/twist' if twist else ''}
     if normalised:
         mapping.update(thrust_hover=0.5, mass=1.51)
     (tmp_path / 'map.yaml').write_text(yaml.safe_dump(mapping))
@@ -151,7 +161,10 @@ def test_mapped_bag_with_a_mapping_file(capsys, tmp_path, normalised):
     finite = np.isfinite(ours['thrust_total'])
     assert thrust[finite] == pytest.approx(ours['thrust_total'][finite], rel=1e-6)
     speed = np.array([float(r['vertical_speed']) for r in rows])
-    assert speed[100:700] == pytest.approx(ours['vertical_speed'][100:700], abs=0.05)
+    if twist:
+        assert speed == pytest.approx(ours['vertical_speed'], abs=1e-12)
+    else:       # differentiated from the position
+        assert speed[100:700] == pytest.approx(ours['vertical_speed'][100:700], abs=0.05)
 
 
 def test_mapped_bag_missing_or_mistyped_topic(capsys, tmp_path):
