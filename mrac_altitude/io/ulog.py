@@ -25,6 +25,7 @@ import contextlib
 from dataclasses import dataclass
 import io
 from pathlib import Path
+import struct
 from typing import List, Optional, Tuple
 
 import numpy as np
@@ -100,7 +101,7 @@ def _read(path: Path):
         with contextlib.redirect_stdout(printed):
             ulog = ULog(str(path))
     except (ULogException, OSError, ValueError, IndexError, KeyError, UnicodeDecodeError,
-            TypeError) as exc:
+            TypeError, EOFError, struct.error) as exc:
         raise UlogError(f'{path}: not a readable ULog (pyulog: {exc})') from None
     said = '; '.join(line.strip() for line in printed.getvalue().splitlines() if line.strip())
     if not ulog.data_list:

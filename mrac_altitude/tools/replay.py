@@ -338,7 +338,8 @@ def main(args: Optional[List[str]] = None) -> int:
     except OutputError as exc:
         print(f'replay: error: --out {exc}', file=sys.stderr)
         return 2
-    except (ReplayInputError, UlogError, BagError, MappingError, RecoveryError) as exc:
+    except (ReplayInputError, UlogError, BagError, MappingError, RecoveryError,
+            ValueError) as exc:     # ValueError: RecordedFlight naming a non-finite sample
         print(f'replay: error: {str(exc).splitlines()[0]}', file=sys.stderr)
         return 2
     except OSError as exc:
