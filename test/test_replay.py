@@ -123,8 +123,9 @@ def _mapped_bag(path: Path, normalised: bool, twist: bool = False) -> dict:
         if speed is not None:
             V3 = TS.types['geometry_msgs/msg/Vector3']
             v_ned = -ours['vertical_speed'][k]
+            zero = V3(x=0.0, y=0.0, z=0.0)
             tw = TS.types['geometry_msgs/msg/Twist'](linear=V3(x=0.0, y=0.0, z=v_ned),
-                                                    angular=V3(x=0.0, y=0.0, z=0.0))
+                                                     angular=zero)
             writer.write(speed, ns, TS.serialize_cdr(
                 TS.types['geometry_msgs/msg/TwistStamped'](header=header, twist=tw),
                 speed.msgtype))
