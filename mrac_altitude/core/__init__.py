@@ -10,7 +10,11 @@ from importlib import import_module
 
 _EXPORTS = {
     'design': ('Design', 'DesignError', 'GRAVITY', 'REGRESSOR_LABELS', 'WEIGHT_COLUMNS',
-               'ideal_weights', 'make_design', 'regressor', 'true_matched_uncertainty'),
+               'check_baseline', 'check_rate', 'ideal_weights', 'make_design', 'regressor',
+               'true_matched_uncertainty'),
+    'checks': ('check_loop', 'check_reference_thrust', 'check_robust_bounds',
+               'reference_equilibrium_thrust', 'usable_setpoints'),
+    'stack': ('ControllerStack', 'StackOutput'),
     'plant': ('DEFAULT_THRUST_LIMITS', 'SensorNoise', 'VerticalPlant', 'clip_thrust_ned',
               'step_plant'),
     'baseline': ('BaselineController',),

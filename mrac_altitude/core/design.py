@@ -180,7 +180,9 @@ def make_design(nominal_mass: float = THESIS_NOMINAL_MASS,
 
     Raises DesignError naming the failed check: non-positive mass, (A, Bo) not
     controllable, (Ar, C) not observable, Ar - L C not Hurwitz, P not symmetric
-    positive definite, or poles to place that are not the right number of
+    positive definite, a baseline that does not fly the nominal vehicle
+    (``check_baseline``: a gain of the wrong sign, an unstable loop), or poles
+    to place that are not the right number of
     finite values, not in the left half-plane, complex without their conjugate,
     or repeated where the single-input baseline can place each pole only once.
     """
@@ -254,8 +256,58 @@ def make_design(nominal_mass: float = THESIS_NOMINAL_MASS,
         raise DesignError('baseline gains do not stabilise the reference model: poles '
                           f'{np.round(closed, 4).tolist()}')
 
-    return Design(nominal_mass=m_nom, k1=k1_arr, k2=k2_f, A=A, Bo=Bo, C=C, Ar=Ar, Br=Br,
-                  L=L, Q=Q, P=P_sym, Kt=Kt, observer_poles=obs_poles, baseline_poles=closed)
+    design = Design(nominal_mass=m_nom, k1=k1_arr, k2=k2_f, A=A, Bo=Bo, C=C, Ar=Ar, Br=Br,
+                    L=L, Q=Q, P=P_sym, Kt=Kt, observer_poles=obs_poles, baseline_poles=closed)
+    check_baseline(design)
+    return design
+
+
+CHECK_GAIN_SIGN = 'baseline gain sign'
+"""Name of the check: every baseline gain positive (thrust opposes a drop, a sink, a lag)."""
+CHECK_NOMINAL_PLANT = 'baseline on the nominal plant'
+"""Name of the check: the baseline alone stabilises the nominal vehicle (continuous, sampled)."""
+
+
+def nominal_baseline_matrices(design: Design) -> tuple:
+    """Return (A1, B1) of the baseline's loop on the nominal vehicle, state [z, w, r] (NED)."""
+    A1 = np.block([[design.A, np.zeros((2, 1))], [np.array([[1.0, 0.0, 0.0]])]])
+    return A1, np.vstack([design.Bo, [[0.0]]])
+
+
+def check_baseline(design: Design, rate_hz: Optional[float] = None) -> None:
+    """
+    Refuse a baseline that would not fly the nominal vehicle alone; DesignError naming the check.
+
+    The baseline u_b = -Kt [z, w, r] is placed on the reference model, but it
+    flies the vehicle, A = [[0, 1], [0, 0]] with input Bo (gravity is a
+    constant it integrates away).  ``baseline gain sign``: every gain of Kt
+    positive (with a negative k_w more thrust follows a climb); ``baseline on
+    the nominal plant``: the continuous loop Hurwitz and, with ``rate_hz``
+    (Hz), the loop sampled at that rate (``baseline_discrete_matrix`` on the
+    nominal vehicle) with spectral radius below 1.  A typical cause: K1 not
+    scaled to the nominal mass (K1 = m_nom [40, 14] for the thesis's Ar).
+    """
+    kt = np.asarray(design.Kt, dtype=float)
+    if np.any(kt <= 0.0):
+        names = [n for n, k in zip(('k_z', 'k_w', 'k_r'), kt) if k <= 0.0]
+        raise DesignError(f"check '{CHECK_GAIN_SIGN}': Kt = {np.round(kt, 4).tolist()} has "
+                          f"{', '.join(names)} <= 0 on the nominal {design.nominal_mass:g} kg "
+                          f'vehicle (is K1 = {np.round(design.k1, 4).tolist()} scaled to the '
+                          'mass, m_nom [40, 14]?)')
+    A1, B1 = nominal_baseline_matrices(design)
+    poles = np.linalg.eigvals(A1 - B1 @ kt.reshape(1, 3))
+    if np.any(poles.real >= 0.0):
+        raise DesignError(f"check '{CHECK_NOMINAL_PLANT}': the baseline alone does not "
+                          f'stabilise the nominal vehicle: poles '
+                          f'{np.round(_sorted_poles(poles), 4).tolist()}')
+    if rate_hz is not None:
+        dt = 1.0 / float(rate_hz)
+        radius = float(np.max(np.abs(np.linalg.eigvals(
+            baseline_discrete_matrix(design, dt, plant='nominal')))))
+        if not radius < 1.0:
+            raise DesignError(f"check '{CHECK_NOMINAL_PLANT}': the baseline alone, sampled "
+                              f'at {float(rate_hz):g} Hz, does not stabilise the nominal '
+                              f'vehicle (spectral radius {radius:.4g})')
 
 
 def check_values(name: str, values, count: int) -> np.ndarray:
@@ -287,18 +339,23 @@ def check_gamma(gamma) -> np.ndarray:
     return g
 
 
-def baseline_discrete_matrix(design: Design, dt: float) -> np.ndarray:
+def baseline_discrete_matrix(design: Design, dt: float,
+                             plant: str = 'reference') -> np.ndarray:
     """
-    Return the sampled baseline loop on the reference model over dt (s), state [z, w, r].
+    Return the sampled baseline loop over dt (s), state [z, w, r].
 
-    The reference model x' = Ar x + Br u is held over dt (zero-order hold), the
-    integral is r[k] = r[k-1] + dt z[k] and u[k] = -Kt [z[k], w[k], r[k]], as
-    core.baseline does; returns the 3x3 map of [x[k], r[k-1]].
+    On the reference model (``plant='reference'``) x' = Ar x + Br u, or on the
+    nominal vehicle (``'nominal'``) x' = A x + Bo u, held over dt (zero-order
+    hold); the integral is r[k] = r[k-1] + dt z[k] and u[k] = -Kt [z[k], w[k],
+    r[k]], as core.baseline does; returns the 3x3 map of [x[k], r[k-1]].
     """
-    n = design.Ar.shape[0]
+    if plant not in ('reference', 'nominal'):
+        raise ValueError(f"plant must be 'reference' or 'nominal', got {plant!r}")
+    a, b = (design.Ar, design.Br) if plant == 'reference' else (design.A, design.Bo)
+    n = a.shape[0]
     M = np.zeros((n + 1, n + 1))
-    M[:n, :n] = design.Ar
-    M[:n, n:] = design.Br
+    M[:n, :n] = a
+    M[:n, n:] = b
     E = expm(M * dt)
     ad, bd = E[:n, :n], E[:n, n:]
     kx, kr = design.Kt[:2].reshape(1, 2), float(design.Kt[2])
@@ -313,7 +370,8 @@ def check_rate(design: Design, rate_hz: float) -> None:
 
     Every observer pole within OBSERVER_POLE_DT_LIMIT and every baseline pole
     within BASELINE_POLE_DT_LIMIT in |pole| dt, and the sampled baseline loop
-    (baseline_discrete_matrix) stable: spectral radius below 1.
+    (baseline_discrete_matrix) stable: spectral radius below 1, on the reference
+    model and on the nominal vehicle (``check_baseline``).
     """
     rate = float(rate_hz)
     if not np.isfinite(rate) or rate <= 0.0:
@@ -330,6 +388,7 @@ def check_rate(design: Design, rate_hz: float) -> None:
     if not radius < 1.0:
         raise DesignError(f'the sampled baseline loop is unstable at {rate:g} Hz '
                           f'(spectral radius {radius:.4g})')
+    check_baseline(design, rate)
 
 
 def ideal_weights(design: Design, mass: float, disturbance_ned: float) -> np.ndarray:

@@ -50,6 +50,7 @@ from .main import EXIT_BAD_INPUT, NodeStartError, run
 from ..core.adaptive_law import RobustConfig
 from ..core.answers import DEFAULT_ADAPTIVE_FADE
 from ..core.augmenter import DEFAULT_GAMMA, MracObaAugmenter, ON_DISABLE_MODES
+from ..core.checks import check_loop
 from ..core.design import check_gamma, DesignError, MAX_SAMPLE_RATE_HZ
 from ..core.frames import (force_up_to_ned, ned_to_force_up, state_enu_to_ned,
                            state_ned_to_enu)
@@ -122,6 +123,14 @@ class AugmenterNode(Node):
         declare(self, 'thrust_max', DEFAULT_THRUST_LIMITS[1],
                 "Vehicle's highest total thrust (N, up), as thrust_min; more than thrust_min",
                 read_only=True, float_range=(0.0, THRUST_LIMIT))
+        declare(self, 'mass_range', [0.0, 0.0],
+                "Stated mass range [min, max] (kg) of the robust law's bounds ([0, 0]: 0.7 .. 2 "
+                'x nominal_mass)', read_only=True, constraints='2 values, 0 < min <= max')
+        declare(self, 'max_disturbance', RobustConfig.max_disturbance,
+                "Largest external force |d| (N) of the robust law's bounds", read_only=True,
+                float_range=(0.0, THRUST_LIMIT))
+        declare(self, 'adaptive_thrust_limit', RobustConfig.adaptive_thrust_limit,
+                '|u_a| <= this (N)', read_only=True, float_range=(1.0e-6, THRUST_LIMIT))
         declare(self, 'state_timeout', 0.1,
                 'A gap between samples longer than this (s) restarts the observer at the '
                 'measured state (weights kept) and is reported as stale; in real time so '
@@ -147,7 +156,7 @@ class AugmenterNode(Node):
         prove_timing = not p('use_sim_time').value
         try:
             self._check_reference(current_values(self, DESIGN_PARAMETERS))
-            design_from(current_values(self, DESIGN_PARAMETERS), MAX_SAMPLE_RATE_HZ)
+            self._checked_design(current_values(self, DESIGN_PARAMETERS), MAX_SAMPLE_RATE_HZ)
             check_gamma(p('gamma').value)
             if not p('thrust_min').value < p('thrust_max').value:
                 raise ValueError(f"thrust_min ({p('thrust_min').value:g} N) must be below "
@@ -259,8 +268,22 @@ class AugmenterNode(Node):
     def _robust(self, design) -> RobustConfig:
         """Return the default robust law with the vehicle's thrust limits (input frame)."""
         p = self.get_parameter
-        return augmenter_robust(self._input_offset(design),
+        masses = [float(v) for v in p('mass_range').value]
+        if len(masses) != 2 or (masses != [0.0, 0.0] and not 0.0 < masses[0] <= masses[1]):
+            raise ValueError(f'mass_range must be [min, max] with 0 < min <= max (or [0, 0]), '
+                             f'got {masses}')
+        base = RobustConfig(mass_range=None if masses == [0.0, 0.0] else tuple(masses),
+                            max_disturbance=p('max_disturbance').value,
+                            adaptive_thrust_limit=p('adaptive_thrust_limit').value)
+        return augmenter_robust(self._input_offset(design), base,
                                 thrust_limits=(p('thrust_min').value, p('thrust_max').value))
+
+    def _checked_design(self, values: dict, rate_hz: float):
+        """Design of parameter values checked at the rate and with the robust law (core.checks)."""
+        design = design_from(values, rate_hz)
+        check_loop(design, reference_model=self.get_parameter('reference_model').value,
+                   robust=self._robust(design))
+        return design
 
     def _input_offset(self, design) -> float:
         """Offset (N, NED) of the augmenter's thrust inputs: m_nom g for 'nominal', else 0."""
@@ -605,7 +628,7 @@ class AugmenterNode(Node):
         try:
             if set(changes) & set(DESIGN_PARAMETERS):
                 self._check_reference(values)
-                design_from(values, self.intake.rate_hz or MAX_SAMPLE_RATE_HZ)
+                self._checked_design(values, self.intake.rate_hz or MAX_SAMPLE_RATE_HZ)
             if set(changes) & set(LAND_PARAMETERS):
                 self._land_params(changes)
             if 'gamma' in changes:

@@ -20,6 +20,7 @@ from rclpy.node import Node
 
 from .main import EXIT_BAD_INPUT, NodeStartError, run
 from ..core.cascade import CascadeGains
+from ..core.checks import check_loop
 from ..core.design import DesignError, MAX_SAMPLE_RATE_HZ
 from ..core.frames import altitude_to_ned_z, ned_to_force_up, state_enu_to_ned
 from ..core.intake import SampleKind, SetpointIntake, StateIntake
@@ -44,8 +45,8 @@ class BaselineNode(Node):
         super().__init__('baseline', **kwargs)
         try:
             self._declare_parameters()
-            self.controller = self._make_controller(current_values(self, self._param_names()),
-                                                    MAX_SAMPLE_RATE_HZ)
+            self.controller = self._make_controller(
+                current_values(self, self._param_names() + ['setpoint']), MAX_SAMPLE_RATE_HZ)
             limits = intake_limits(current_values(self, INTAKE_PARAMETERS))
         except (ParameterError, DesignError, ValueError) as exc:
             raise NodeStartError(f'baseline: {exc}', EXIT_BAD_INPUT) from None
@@ -121,6 +122,11 @@ class BaselineNode(Node):
                                                        else 'unlimited'))
         limits = baseline_limits(options, loop_limits=(values['thrust_min'],
                                                        values['thrust_max']))
+        # The thesis baseline settles where the reference model (K1 = 0: nominal) rests.
+        thesis = values['controller'] == 'thesis' and None not in limits
+        check_loop(design, reference_model='nominal' if not any(design.k1) else 'thesis',
+                   setpoints=[values.get('setpoint', 1.0)],
+                   thrust_limits=limits if thesis else None)
         return make_baseline(options, design, *limits)
 
     def _describe(self) -> str:
@@ -132,10 +138,11 @@ class BaselineNode(Node):
     def _validate_parameters(self, params) -> SetParametersResult:
         """On-set: check the new values together with the others; change nothing."""
         names = {p.name for p in params}
-        values = current_values(self, self._param_names() + list(INTAKE_PARAMETERS))
+        values = current_values(self, self._param_names() + list(INTAKE_PARAMETERS)
+                                + ['setpoint'])
         values.update({p.name: p.value for p in params})
         try:
-            if names & set(self._param_names()):
+            if names & set(self._param_names() + ['setpoint']):
                 self._make_controller(values, self.intake.rate_hz or MAX_SAMPLE_RATE_HZ)
             if names & set(INTAKE_PARAMETERS):
                 intake_limits(values)
