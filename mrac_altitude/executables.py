@@ -25,6 +25,7 @@ EXECUTABLES: Dict[str, str] = {
     'demo': 'mrac_altitude.tools.demo:main',
     'campaign': 'mrac_altitude.tools.campaign:main',
     'recover': 'mrac_altitude.tools.recover:main',
+    'design': 'mrac_altitude.tools.design:main',
 }
 """Executable name -> 'module:function' of its entry point (the function reads sys.argv)."""
 

@@ -16,6 +16,8 @@ the simulator and the nodes build from them.
     reference_model: thesis  # thesis | nominal; default thesis with the thesis baseline,
                              # nominal with the cascade
     baseline_thrust_limits: vehicle  # vehicle (default) | unlimited (the thesis's baseline)
+    design: {...}            # the design and its robust bounds (core.loop_design);
+                             # default the thesis's
 
 Baseline thrust limits.  With ``baseline_thrust_limits: vehicle`` the baseline
 knows the thrust the vehicle can make (the scenario's ``thrust_limits``, else
@@ -50,6 +52,7 @@ from .cascade import CascadeController, CascadeGains
 from .design import Design, GRAVITY, make_design
 from .frames import altitude_to_ned_z
 from .land_detector import LandDetector, LandDetectorParams
+from .loop_design import LoopDesign, parse_loop_design
 from .options import OptionError, options_to_dict, parse_options
 from .plant import DEFAULT_THRUST_LIMITS, NedForce, VerticalPlant
 from .state_filter import accelerometer_noise, StateFilter, StateFilterParams
@@ -61,7 +64,7 @@ REFERENCE_MODELS = ('thesis', 'nominal')
 BASELINE_THRUST_LIMITS = ('vehicle', 'unlimited')
 """Values of the scenario key ``baseline_thrust_limits``: the vehicle's, or none (thesis)."""
 MODEL_KEYS = ('model', 'vehicle', 'baseline', 'cascade', 'state_filter', 'land_detector',
-              'reference_model', 'baseline_thrust_limits')
+              'reference_model', 'baseline_thrust_limits', 'design')
 
 
 @dataclass(frozen=True)
@@ -78,10 +81,18 @@ class ModelOptions:
     baseline_thrust_limits: str = 'vehicle'
     """'vehicle': the baseline clamps u_b to the vehicle's thrust limits (anti-windup);
     'unlimited': the thesis's baseline, unclamped."""
+    loop_design: Optional[LoopDesign] = None
+    """The scenario's ``design`` key (core.loop_design); None: the thesis's design."""
 
     def design(self) -> Design:
-        """Return the default design of this reference model (nominal: K1 = 0)."""
+        """Return the scenario's design, else its reference model's default (nominal: K1 0)."""
+        if self.loop_design is not None:
+            return self.loop_design.design()
         return make_design(k1=(0.0, 0.0)) if self.reference_model == 'nominal' else make_design()
+
+    def robust(self) -> RobustConfig:
+        """Return the default robust law with the ``design`` key's bounds, if any."""
+        return RobustConfig() if self.loop_design is None else self.loop_design.robust()
 
     def augmenter_input_offset(self, design: Design) -> float:
         """Add this to u_b (NED) before the augmenter: m_nom g for the nominal model, else 0."""
@@ -97,6 +108,8 @@ class ModelOptions:
                                  else options_to_dict(self.land_detector))}
         if self.state_filter is not None:
             out['state_filter'] = options_to_dict(self.state_filter)
+        if self.loop_design is not None:
+            out['design'] = self.loop_design.to_dict()
         return out
 
 
@@ -152,7 +165,7 @@ def scenario_robust(options: ModelOptions, design: Design,
     simulator's and the batch's augmenter; the node takes the limits from its
     ``thrust_min``/``thrust_max`` parameters.
     """
-    return augmenter_robust(options.augmenter_input_offset(design),
+    return augmenter_robust(options.augmenter_input_offset(design), options.robust(),
                             thrust_limits=vehicle_thrust_limits(options, thrust_limits))
 
 
@@ -184,7 +197,12 @@ def parse_model_options(data: Mapping[str, Any]) -> ModelOptions:
     else:
         detector = parse_options('land_detector', {} if detector is True else detector,
                                  LandDetectorParams)
+    loop_design = parse_loop_design(data.get('design'))
+    if loop_design is not None and reference == 'nominal' and any(loop_design.k1):
+        raise OptionError(f'design.k1: reference_model nominal is the nominal vehicle (K1 = 0), '
+                          f'got {list(loop_design.k1)}')
     return ModelOptions(model=model, baseline=baseline, state_filter=state_filter,
+                        loop_design=loop_design,
                         vehicle=parse_options('vehicle', data.get('vehicle'), VehicleParams),
                         cascade=parse_options('cascade', data.get('cascade'), CascadeGains),
                         land_detector=detector, reference_model=reference,
