@@ -234,6 +234,9 @@ def simulate_batch(runs: Sequence[BatchRun], substeps: int = 4, record: bool = F
     for r in runs:
         if (r.scenario.rate_hz, r.scenario.duration) != (first.rate_hz, first.duration):
             raise ValueError('runs of one batch must share rate_hz and duration')
+        if r.scenario.thrust_effectiveness is not None:
+            raise ValueError('thrust_effectiveness: not modelled by the batch simulator; fly '
+                             'the scenario with simulate')
     with np.errstate(all='ignore'):
         return _simulate(list(runs), substeps, record, metrics_start)
 

@@ -211,18 +211,21 @@ def parse_model_options(data: Mapping[str, Any]) -> ModelOptions:
 
 def make_plant(options: ModelOptions, mass, disturbance_ned, x0_ned=(0.0, 0.0),
                substeps: int = 4, thrust_min_up: float = 0.0,
-               thrust_max_up: float = float('inf')):
+               thrust_max_up: float = float('inf'), effectiveness=None):
     """Plant of the scenario's model (the nonlinear one starts landed, ignoring x0)."""
     if options.model == 'nonlinear':
-        return NonlinearVehicle(mass, disturbance_ned, options.vehicle, substeps=substeps)
+        return NonlinearVehicle(mass, disturbance_ned, options.vehicle, substeps=substeps,
+                                effectiveness=effectiveness)
     return VerticalPlant(mass, disturbance_ned, x0_ned=x0_ned, substeps=substeps,
-                         thrust_min_up=thrust_min_up, thrust_max_up=thrust_max_up)
+                         thrust_min_up=thrust_min_up, thrust_max_up=thrust_max_up,
+                         effectiveness=effectiveness)
 
 
 def make_scenario_plant(options: ModelOptions, mass: Callable[[float], float],
                         disturbance_up: Callable[[float], float],
                         initial_altitude: float = 0.0, substeps: int = 4,
-                        thrust_limits: Optional[Tuple[float, float]] = None
+                        thrust_limits: Optional[Tuple[float, float]] = None,
+                        effectiveness: Optional[Callable[[float], float]] = None
                         ) -> Union[VerticalPlant, NonlinearVehicle]:
     """
     Build the plant a scenario flies, as the simulator and the plant node build it.
@@ -233,6 +236,8 @@ def make_scenario_plant(options: ModelOptions, mass: Callable[[float], float],
     linear model's.  The nonlinear vehicle starts landed at altitude 0 (any
     other ``initial_altitude`` is a ValueError, not ignored) and its rotors
     bound its thrust (``vehicle``), so ``thrust_limits`` do not apply to it.
+    ``effectiveness(t)`` (the scenario's ``thrust_effectiveness``) scales the force the
+    thrust makes.
     """
     if options.model == 'nonlinear' and initial_altitude != 0.0:
         raise ValueError(f'initial_altitude: {initial_altitude:g} m cannot be flown with '
@@ -240,7 +245,8 @@ def make_scenario_plant(options: ModelOptions, mass: Callable[[float], float],
     thrust_min_up, thrust_max_up = thrust_limits or DEFAULT_THRUST_LIMITS
     return make_plant(options, mass, NedForce(disturbance_up),
                       x0_ned=(altitude_to_ned_z(initial_altitude), 0.0), substeps=substeps,
-                      thrust_min_up=thrust_min_up, thrust_max_up=thrust_max_up)
+                      thrust_min_up=thrust_min_up, thrust_max_up=thrust_max_up,
+                      effectiveness=effectiveness)
 
 
 def plant_step(plant: Union[VerticalPlant, NonlinearVehicle], thrust_baseline_ned: float,

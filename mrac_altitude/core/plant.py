@@ -114,8 +114,14 @@ class VerticalPlant:
 
     def __init__(self, mass: Profile, disturbance_ned: Profile, x0_ned=(0.0, 0.0),
                  t0: float = 0.0, substeps: int = 4,
-                 thrust_min_up: float = 0.0, thrust_max_up: float = float('inf')) -> None:
-        """Plant starting at x0 (NED) at time t0 (s); thrust limits are upward N."""
+                 thrust_min_up: float = 0.0, thrust_max_up: float = float('inf'),
+                 effectiveness: Optional[Profile] = None) -> None:
+        """
+        Plant starting at x0 (NED) at time t0 (s); thrust limits are upward N.
+
+        ``effectiveness(t)`` (default 1) scales the force the thrust makes (battery sag,
+        a thrust curve's error), held over each interval from its start.
+        """
         if substeps < 1:
             raise ValueError(f'substeps must be >= 1, got {substeps}')
         if not thrust_min_up <= thrust_max_up:
@@ -127,6 +133,7 @@ class VerticalPlant:
         self.substeps = int(substeps)
         self.thrust_min_up = float(thrust_min_up)
         self.thrust_max_up = float(thrust_max_up)
+        self.effectiveness = effectiveness
 
     def applied_thrust(self, thrust_baseline_ned: float, thrust_adaptive_ned: float) -> float:
         """Total NED thrust u1 = u_b + u_a after the thrust limits."""
@@ -135,6 +142,8 @@ class VerticalPlant:
 
     def step(self, thrust_ned: float, dt: float) -> np.ndarray:
         """Hold thrust (N, NED, already limited) for dt (s); return the new state."""
+        if self.effectiveness is not None:
+            thrust_ned = float(thrust_ned) * float(self.effectiveness(self.t))
         self.x = step_plant(self.x, self.t, dt, thrust_ned, self.mass,
                             self.disturbance_ned, self.substeps)
         self.t += dt

@@ -15,6 +15,8 @@ Schema (all SI, REP-103 ENU: altitude and forces positive up)::
       vertical_speed_std: 0.02  # m/s, >= 0
       seed: 0                 #   0 .. 2**31 - 1
     thrust_limits: [0.0, 1000.0]   # optional [min, max] total thrust (N, up)
+    thrust_effectiveness: [[0.0, 1.0], [20.0, 0.8]]   # optional [t s, force made / modelled]
+                              # (battery sag, a thrust curve's error; 0.05 .. 2; default 1)
     faults:                   # optional (default none)
       adaptive_delay: 0.008   #   s: u_a takes effect this long after its sample
       baseline_delay: 0.0     #   s: the same for u_b
@@ -47,7 +49,10 @@ from .vehicle import MAX_THRUST_N
 from .yamlload import read_yaml, YamlInputError
 
 REQUIRED_KEYS = ('duration', 'rate_hz', 'setpoint', 'mass', 'disturbance')
-OPTIONAL_KEYS = ('adaptation', 'gamma', 'noise', 'thrust_limits', 'faults') + MODEL_KEYS
+OPTIONAL_KEYS = ('adaptation', 'gamma', 'noise', 'thrust_limits', 'faults',
+                 'thrust_effectiveness') + MODEL_KEYS
+EFFECTIVENESS_RANGE = (0.05, 2.0)
+"""Accepted thrust effectiveness (force made / force modelled)."""
 MAX_RATE_HZ = 10000.0
 MAX_SEED = 2 ** 31 - 1
 """Largest seed (the plant node's noise_seed range)."""
@@ -189,6 +194,8 @@ class Scenario:
     faults: Faults = Faults()
     models: ModelOptions = ModelOptions()
     """Vehicle model, baseline and sensor chain (core.models)."""
+    thrust_effectiveness: Optional[Profile] = None
+    """Force the thrust makes / the force modelled, over time (battery sag); None: 1."""
 
     @property
     def sample_time(self) -> float:
@@ -341,7 +348,11 @@ def parse_scenario(data: Any) -> Scenario:
                     noise=_noise(data['noise']) if 'noise' in data else None,
                     thrust_limits=(_thrust_limits(data['thrust_limits'])
                                    if 'thrust_limits' in data else None),
-                    faults=_faults(data['faults']) if 'faults' in data else Faults())
+                    faults=_faults(data['faults']) if 'faults' in data else Faults(),
+                    thrust_effectiveness=(_profile('thrust_effectiveness',
+                                                   data['thrust_effectiveness'],
+                                                   EFFECTIVENESS_RANGE)
+                                          if 'thrust_effectiveness' in data else None))
 
 
 def load_scenario(path: Union[str, Path]) -> Scenario:

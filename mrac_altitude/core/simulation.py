@@ -154,7 +154,8 @@ def simulate(scenario: Scenario, design: Optional[Design] = None,
         models, scenario.thrust_limits, loop.baseline_thrust_limits))
     plant = make_scenario_plant(models, scenario.mass, scenario.disturbance,
                                 initial_altitude=loop.initial_altitude, substeps=loop.substeps,
-                                thrust_limits=scenario.thrust_limits)
+                                thrust_limits=scenario.thrust_limits,
+                                effectiveness=scenario.thrust_effectiveness)
     sensors = SensorChain(models, dt, n)
     detector = make_land_detector(models, design)
     input_offset = models.augmenter_input_offset(design)

@@ -200,6 +200,20 @@ def vehicle_interval(z, w, omega, thrust_command_up, h: float, masses: Sequence,
     return z, w, omega, interval_mean(thrusts)
 
 
+class _Shifted:
+    """A force profile (N, NED) plus a constant (N): the thrust lost to effectiveness."""
+
+    def __init__(self, profile: Profile, offset: float) -> None:
+        self.profile, self.offset = profile, float(offset)
+
+    def __call__(self, t):
+        return self.profile(t) + self.offset
+
+    def constant_over(self, t_first: float, t_last: float) -> Optional[float]:
+        value = constant_over(self.profile, t_first, t_last)
+        return None if value is None else value + self.offset
+
+
 class NonlinearVehicle:
     """
     The nonlinear vehicle stepped per sample, with VerticalPlant's interface (NED).
@@ -210,8 +224,15 @@ class NonlinearVehicle:
 
     def __init__(self, mass: Profile, disturbance_ned: Profile,
                  params: Optional[VehicleParams] = None, t0: float = 0.0,
-                 substeps: int = 4) -> None:
-        """Vehicle landed at altitude 0 at time t0 (s), rotors at idle."""
+                 substeps: int = 4, effectiveness: Optional[Profile] = None) -> None:
+        """
+        Vehicle landed at altitude 0 at time t0 (s), rotors at idle.
+
+        ``effectiveness(t)`` (default 1) scales the rotors' force (battery sag, a thrust
+        curve's error): the lost share of the thrust at the start of each interval acts
+        as a downward force held over it.  ``delivered_thrust_up`` stays the rotors'
+        nominal thrust, what an autopilot's model of them reports.
+        """
         if substeps < 1:
             raise ValueError(f'substeps must be >= 1, got {substeps}')
         self.params = params or VehicleParams()
@@ -224,6 +245,7 @@ class NonlinearVehicle:
         self.substeps = int(substeps)
         self.thrust_min_up = self.params.thrust_min_up
         self.thrust_max_up = self.params.thrust_max_up
+        self.effectiveness = effectiveness
 
     def applied_thrust(self, thrust_baseline_ned: float, thrust_adaptive_ned: float) -> float:
         """Total NED thrust command u_b + u_a within the rotors' steady-state range."""
@@ -244,8 +266,12 @@ class NonlinearVehicle:
         h = dt / self.substeps
         # Profiles that hold still over the interval: one value for every stage.
         t_end = (self.t + (self.substeps - 1) * h) + h
+        disturbance = self.disturbance_ned
+        if self.effectiveness is not None:
+            lost = (1.0 - float(self.effectiveness(self.t))) * self.thrust_up()
+            disturbance = _Shifted(self.disturbance_ned, lost)
         m_c = constant_over(self.mass, self.t, t_end)
-        d_c = constant_over(self.disturbance_ned, self.t, t_end) if m_c is not None else None
+        d_c = constant_over(disturbance, self.t, t_end) if m_c is not None else None
         if d_c is not None:
             masses = [(m_c, m_c, m_c)] * self.substeps
             forces = [(d_c, d_c, d_c)] * self.substeps
@@ -253,7 +279,7 @@ class NonlinearVehicle:
             stages = [(ts, ts + 0.5 * h, ts + h)
                       for ts in (self.t + i * h for i in range(self.substeps))]
             masses = [tuple(self.mass(s) for s in st) for st in stages]
-            forces = [tuple(self.disturbance_ned(s) for s in st) for st in stages]
+            forces = [tuple(disturbance(s) for s in st) for st in stages]
         z, w, omega, delivered = vehicle_interval(float(self.x[0]), float(self.x[1]),
                                                   self.rotor_speed, -thrust_ned, h, masses,
                                                   forces, self.params)

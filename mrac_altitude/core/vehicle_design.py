@@ -283,7 +283,8 @@ class VehicleDesign:
                      'thrust_min': lo, 'thrust_max': hi,
                      'mass_range': [float(v) for v in s.mass_range],
                      'max_disturbance': float(s.max_disturbance),
-                     'adaptive_thrust_limit': float(self.robust.adaptive_thrust_limit)}
+                     'adaptive_thrust_limit': float(self.robust.adaptive_thrust_limit),
+                     'land_detector.enabled': True}
         return {'/**/plant': {'ros__parameters': plant},
                 '/**/baseline': {'ros__parameters': baseline},
                 '/**/augmenter': {'ros__parameters': augmenter}}

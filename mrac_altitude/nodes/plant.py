@@ -96,6 +96,9 @@ def scenario_key_notes(scenario: Scenario) -> Tuple[List[str], List[str]]:
         notes.append(f'reference_model: {models.reference_model} is flown by the augmenter '
                      f'node: start it with reference_model:={models.reference_model} '
                      "k1:='[0.0, 0.0]'")
+    if models.loop_design is not None:
+        notes.append('design is flown by the baseline and augmenter nodes: start them with '
+                     'the parameters the design tool wrote beside the scenario')
     if models.state_filter is not None:
         refusals.append('state_filter (no node filters the state: the controllers see the '
                         "plant's state)")
@@ -328,7 +331,9 @@ class PlantNode(Node):
             self.plant = make_scenario_plant(model, mass, disturbance,
                                              initial_altitude=p('initial_altitude').value,
                                              substeps=p('substeps').value,
-                                             thrust_limits=limits)
+                                             thrust_limits=limits, effectiveness=(
+                                                 self.scenario.thrust_effectiveness
+                                                 if self.scenario else None))
         except ValueError as exc:
             raise NodeStartError(f'plant: {exc}', code=EXIT_BAD_INPUT) from None
         self.model = model.model

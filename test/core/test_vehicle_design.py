@@ -94,3 +94,22 @@ def test_designed_vehicle_flies_the_ramp_and_the_push_better_with_adaptation(nam
     # The rotors' 30 ms lag bounds what any cancellation can do after a step push.
     assert peaks.push_on <= 0.7 * peaks.push_off
     assert peaks.thrust_peak_on <= spec.thrust_range[1] + result.robust.saturation_margin
+
+
+def test_thrust_effectiveness_sag_is_cancelled_and_refused_where_not_modelled():
+    from mrac_altitude.core.batch import BatchRun, simulate_batch
+    from mrac_altitude.core.scenario import ScenarioError
+    result = design_vehicle(parse_vehicle_spec(dict(VEHICLE_SPECS['0.5 kg, T/W 2.5'])))
+    sag = dict(result.scenario(), duration=12.0, mass=[[0.0, 0.5]], disturbance=[[0.0, 0.0]],
+               thrust_effectiveness=[[0.0, 1.0], [2.0, 1.0], [10.0, 0.8]])
+    peaks = {}
+    for on in (False, True):
+        run = simulate(parse_scenario(dict(sag, adaptation=on)))
+        error = np.abs(run.x[:, 0] - run.setpoint_z)
+        peaks[on] = error[run.t > 2.0].max()
+        assert error[run.t > 11.0].max() < 2e-3
+    assert peaks[True] < peaks[False]
+    with pytest.raises(ScenarioError, match='thrust_effectiveness'):
+        parse_scenario(dict(sag, thrust_effectiveness=[[0.0, 0.0]]))
+    with pytest.raises(ValueError, match='thrust_effectiveness'):
+        simulate_batch([BatchRun(parse_scenario(sag))])
