@@ -15,6 +15,7 @@ _EXPORTS = {
     'checks': ('check_loop', 'check_reference_thrust', 'check_robust_bounds',
                'reference_equilibrium_thrust', 'usable_setpoints'),
     'stack': ('ControllerStack', 'StackOutput'),
+    'thrust_curve': ('ThrustCurve',),
     'plant': ('DEFAULT_THRUST_LIMITS', 'SensorNoise', 'VerticalPlant', 'clip_thrust_ned',
               'step_plant'),
     'baseline': ('BaselineController',),

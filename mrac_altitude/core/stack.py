@@ -42,6 +42,7 @@ from .land_detector import LandDetectorParams
 from .models import (augmenter_robust, make_baseline, make_land_detector, ModelOptions,
                      reference_input_offset)
 from .plant import DEFAULT_THRUST_LIMITS
+from .thrust_curve import ThrustCurve
 
 
 @dataclass(frozen=True)
@@ -58,6 +59,8 @@ class StackOutput:
     """-What^T f: the estimated matched uncertainty as a force up (N)."""
     weights: np.ndarray
     """What (order g, z, w, u_b, 1)."""
+    thrust_normalised: Optional[float] = None
+    """``thrust`` as a normalised command 0..1 through the stack's thrust curve (None: none)."""
 
 
 def make_stack_robust(design: Design, reference_model: str,
@@ -78,7 +81,9 @@ class ControllerStack:
     and bound the robust law (``robust``: its mass range, disturbance and
     limits; its thrust limits are replaced).  ``rate_hz``, when given, checks
     the design at that rate and ``setpoints`` (m, up) against the limits
-    (``core.checks.check_loop``; DesignError naming the check).
+    (``core.checks.check_loop``; DesignError naming the check).  With a
+    ``thrust_curve`` (core.thrust_curve) the output also gives the command
+    normalised (0..1) for an autopilot.
     """
 
     def __init__(self, design: Design, reference_model: str = 'thesis',
@@ -87,7 +92,8 @@ class ControllerStack:
                  robust: RobustConfig = RobustConfig(), adaptation: bool = True,
                  rate_hz: Optional[float] = None,
                  setpoints: Iterable[float] = DEFAULT_CHECK_SETPOINTS,
-                 land_detector: Optional[LandDetectorParams] = None) -> None:
+                 land_detector: Optional[LandDetectorParams] = None,
+                 thrust_curve: Optional[ThrustCurve] = None) -> None:
         """Build and check the stack; nothing is flown yet."""
         self.design = design
         self.reference_model = reference_model
@@ -101,6 +107,7 @@ class ControllerStack:
                                           robust=self.robust)
         self.detector = make_land_detector(options, design)
         self.input_offset = reference_input_offset(reference_model, design)
+        self.thrust_curve = thrust_curve
         self._last_command_ned: Optional[float] = None
 
     def step(self, altitude: float, vertical_speed: float, setpoint: float, dt: float,
@@ -132,7 +139,10 @@ class ControllerStack:
         lo, hi = self.thrust_limits
         command_ned = float(np.clip(u_b + out.thrust_adaptive, -hi, -lo))
         self._last_command_ned = command_ned
-        return StackOutput(thrust=float(ned_to_force_up(command_ned)),
+        command_up = float(ned_to_force_up(command_ned))
+        return StackOutput(thrust=command_up,
+                           thrust_normalised=(None if self.thrust_curve is None
+                                              else self.thrust_curve.command(command_up)),
                            thrust_baseline=float(ned_to_force_up(u_b)),
                            thrust_adaptive=float(ned_to_force_up(out.thrust_adaptive)),
                            matched_uncertainty=float(ned_to_force_up(out.matched_uncertainty)),

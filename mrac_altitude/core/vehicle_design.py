@@ -15,6 +15,7 @@ The vehicle spec (YAML; SI, thrust and forces positive up)::
     reference_model: auto        # auto (default) | thesis | nominal
     rotor_count: 4               # for the scenario's nonlinear vehicle (optional)
     rotor_time_constant: 0.03    # s, rotor lag of that vehicle (optional)
+    thrust_curve: {factor: 0.3}  # PX4 THR_MDL_FAC; max_thrust default thrust_range's max
     baseline_poles: [-5, -10, -20]   # 1/s (optional, the thesis's)
 
 The design (``design_vehicle``), each choice with its reason in the report:
@@ -56,6 +57,7 @@ from .margins import delay_margin
 from .models import augmenter_robust, reference_input_offset
 from .plant import SensorNoise, VerticalPlant
 from .stack import ControllerStack
+from .thrust_curve import ThrustCurve
 from .vehicle import VehicleParams
 from .yamlload import read_yaml, YamlInputError
 
@@ -78,7 +80,7 @@ ROTOR_SPEED_MAX = 1150.0
 SPEC_KEYS = ('nominal_mass', 'mass_range', 'thrust_range', 'thrust_to_weight',
              'max_disturbance', 'rate_hz', 'latency', 'noise', 'setpoint_range',
              'thrust_noise_budget', 'reference_model', 'rotor_count', 'baseline_poles',
-             'rotor_time_constant')
+             'rotor_time_constant', 'thrust_curve')
 REFERENCE_CHOICES = ('auto', 'thesis', 'nominal')
 
 
@@ -104,6 +106,8 @@ class VehicleSpec:
     baseline_poles: Tuple[float, float, float] = THESIS_BASELINE_POLES
     rotor_time_constant: float = 0.03
     """First-order lag (s) of the rotors' thrust, for the scenario's nonlinear vehicle."""
+    thrust_curve: Optional[ThrustCurve] = None
+    """Normalised command <-> N (core.thrust_curve), when the spec gives one."""
 
     @property
     def latency_samples(self) -> int:
@@ -188,7 +192,18 @@ def parse_vehicle_spec(data: Any) -> VehicleSpec:
     if any(p >= 0.0 for p in poles):
         raise SpecError(f'baseline_poles: must be negative, got {list(poles)}')
     budget = data.get('thrust_noise_budget')
+    curve = data.get('thrust_curve')
+    if curve is not None:
+        if not isinstance(curve, Mapping) or set(curve) - {'factor', 'max_thrust'}:
+            raise SpecError(f'thrust_curve: must be {{factor, max_thrust}}, got {curve!r}')
+        try:
+            curve = ThrustCurve(_number('thrust_curve.max_thrust',
+                                        curve.get('max_thrust', thrust[1]), 0.0, above=True),
+                                _number('thrust_curve.factor', curve.get('factor', 0.0), 0.0))
+        except ValueError as exc:
+            raise SpecError(f'thrust_curve.factor: {exc}') from None
     return VehicleSpec(
+        thrust_curve=curve,
         nominal_mass=mass, mass_range=masses, thrust_range=thrust, max_disturbance=disturbance,
         rate_hz=rate, latency=_number('latency', data.get('latency', 0.0), 0.0),
         noise=noise_values,
@@ -247,7 +262,7 @@ class VehicleDesign:
         return ControllerStack(self.design, self.reference_model, self.gamma_vector,
                                self.spec.thrust_range, self.robust, adaptation=adaptation,
                                rate_hz=self.spec.rate_hz, setpoints=self.spec.setpoint_range,
-                               **kwargs)
+                               thrust_curve=self.spec.thrust_curve, **kwargs)
 
     def vehicle_params(self) -> VehicleParams:
         """Nonlinear vehicle (core.vehicle) scaled to the spec: rotors, thrust range, size."""
@@ -285,6 +300,10 @@ class VehicleDesign:
                      'max_disturbance': float(s.max_disturbance),
                      'adaptive_thrust_limit': float(self.robust.adaptive_thrust_limit),
                      'land_detector.enabled': True}
+        if s.thrust_curve is not None:
+            augmenter.update({'publish_command': True,
+                              'thrust_curve_max': float(s.thrust_curve.max_thrust),
+                              'thrust_curve_factor': float(s.thrust_curve.factor)})
         return {'/**/plant': {'ros__parameters': plant},
                 '/**/baseline': {'ros__parameters': baseline},
                 '/**/augmenter': {'ros__parameters': augmenter}}
@@ -342,6 +361,13 @@ class VehicleDesign:
                          f'baseline alone {m.baseline}')
         lines.append(f'predicted hover thrust noise (std): {self.thrust_noise[0]:.4g} N with '
                      f'adaptation, {self.thrust_noise[1]:.4g} N baseline alone')
+        curve = s.thrust_curve
+        if curve is not None:
+            hover = s.nominal_mass * GRAVITY
+            lines.append(f'thrust curve: T = {curve.max_thrust:.4g} N ((1 - {curve.factor:g}) u '
+                         f'+ {curve.factor:g} u^2); hover {hover:.4g} N at u = '
+                         f'{curve.command(hover):.4f}, heaviest {s.mass_range[1]:g} kg at u = '
+                         f'{curve.command(s.mass_range[1] * GRAVITY):.4f}')
         lines.append('choices:')
         lines.extend(f'  {what}: {why}' for what, why in self.choices)
         return '\n'.join(lines)

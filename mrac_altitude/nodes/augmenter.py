@@ -63,6 +63,7 @@ from ..core.plant import DEFAULT_THRUST_LIMITS
 from ..core.supervisor import (applied_lag, delay_margin_of, finite_weights, GuardConfig,
                                interruption, NEVER_APPLIED, PeriodStats, PlantShare,
                                resumed_share, stall_made, TimingGuard)
+from ..core.thrust_curve import ThrustCurve
 from ..core.units import ns_to_seconds
 from ..io import margin_cache
 from ..io.weights import load_weights, save_weights, WeightsFileError
@@ -143,6 +144,14 @@ class AugmenterNode(Node):
         declare(self, 'publish_command', False,
                 'Also publish u_b + u_a on thrust/command for autopilots that take one '
                 'thrust command')
+        declare(self, 'thrust_curve_max', 0.0,
+                'With publish_command, also publish u_b + u_a normalised (0..1) on '
+                'thrust/command_normalised through T = thrust_curve_max ((1 - f) u + f u^2), '
+                'f = thrust_curve_factor (N; 0: not published)', read_only=True,
+                float_range=(0.0, THRUST_LIMIT))
+        declare(self, 'thrust_curve_factor', 0.0,
+                "The thrust curve's quadratic share f, as PX4's THR_MDL_FAC", read_only=True,
+                float_range=(0.0, 1.0))
         declare(self, 'diagnostics_period', 1.0, 'Period of /diagnostics (s)',
                 read_only=True, float_range=(0.05, 60.0))
         self._declare_guard_parameters()
@@ -194,6 +203,11 @@ class AugmenterNode(Node):
                                                 qos.LOOP_QOS)
         self.pub_command = qos.quiet_publisher(self, WrenchStamped, topics.THRUST_COMMAND,
                                                qos.LOOP_QOS)
+        curve_max = p('thrust_curve_max').value
+        self.thrust_curve = (ThrustCurve(curve_max, p('thrust_curve_factor').value)
+                             if curve_max > 0.0 else None)
+        self.pub_normalised = qos.quiet_publisher(self, WrenchStamped,
+                                                  topics.THRUST_COMMAND_NORMALISED, qos.LOOP_QOS)
         self.pub_reference = qos.quiet_publisher(self, Odometry, topics.REFERENCE,
                                                  qos.TELEMETRY_QOS)
         self.pub_estimate = qos.quiet_publisher(self, WrenchStamped, topics.DISTURBANCE_ESTIMATE,
@@ -874,6 +888,10 @@ class AugmenterNode(Node):
         if self.get_parameter('publish_command').value:
             self.pub_command.publish(msgs.make_force(t_ns, thrust_up + thrust_baseline_up,
                                                      topics.BODY_FRAME))
+            if self.thrust_curve is not None:
+                self.pub_normalised.publish(msgs.make_force(
+                    t_ns, self.thrust_curve.command(thrust_up + thrust_baseline_up),
+                    topics.BODY_FRAME))
 
     def _log_waits(self) -> None:
         """Say what the oldest unprocessed sample waits for, once it waited WAIT_LOG_S."""

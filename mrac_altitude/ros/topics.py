@@ -11,6 +11,9 @@ THRUST_BASELINE = 'thrust/baseline'
 THRUST_ADAPTIVE = 'thrust/adaptive'
 THRUST_TOTAL = 'thrust/total'
 THRUST_COMMAND = 'thrust/command'
+THRUST_COMMAND_NORMALISED = 'thrust/command_normalised'
+"""u_b + u_a through the thrust curve (core.thrust_curve), 0..1 in force.z; stamped like
+every loop topic, the type of thrust/command, so a bridge forwards either."""
 REFERENCE = 'augmenter/reference'
 DISTURBANCE_ESTIMATE = 'augmenter/disturbance_estimate'
 WEIGHTS = 'augmenter/weights'
@@ -33,6 +36,7 @@ TOPIC_TYPES = {
     THRUST_ADAPTIVE: 'geometry_msgs/msg/WrenchStamped',
     THRUST_TOTAL: 'geometry_msgs/msg/WrenchStamped',
     THRUST_COMMAND: 'geometry_msgs/msg/WrenchStamped',
+    THRUST_COMMAND_NORMALISED: 'geometry_msgs/msg/WrenchStamped',
     REFERENCE: 'nav_msgs/msg/Odometry',
     DISTURBANCE_ESTIMATE: 'geometry_msgs/msg/WrenchStamped',
     WEIGHTS: 'std_msgs/msg/Float64MultiArray',

@@ -84,3 +84,18 @@ def test_stack_refuses_a_setpoint_the_thrust_cannot_hold_and_bad_input():
     stack = ControllerStack(make_design(), 'thesis')
     with pytest.raises(ValueError, match='finite'):
         stack.step(float('nan'), 0.0, 1.0, 0.004)
+
+
+def test_thrust_curve_maps_newtons_to_a_normalised_command_and_back():
+    from mrac_altitude.core import ThrustCurve
+    curve = ThrustCurve(max_thrust=20.0, factor=0.3)
+    u = np.linspace(0.0, 1.0, 11)
+    np.testing.assert_allclose(curve.command(curve.thrust(u)), u, atol=1e-12)
+    assert curve.thrust(1.0) == pytest.approx(20.0)
+    assert curve.command(25.0) == 1.0 and curve.command(-1.0) == 0.0
+    assert ThrustCurve(20.0).command(5.0) == pytest.approx(0.25)
+    with pytest.raises(ValueError, match='THR_MDL_FAC'):
+        ThrustCurve(20.0, factor=1.5)
+    stack = ControllerStack(make_design(), 'thesis', thrust_curve=ThrustCurve(1000.0, 0.5))
+    out = stack.step(1.0, 0.0, 1.0, 0.004)
+    assert out.thrust_normalised == pytest.approx(ThrustCurve(1000.0, 0.5).command(out.thrust))
