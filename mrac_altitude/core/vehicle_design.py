@@ -511,7 +511,9 @@ def design_vehicle(spec: VehicleSpec) -> VehicleDesign:
         raise SpecError(f'latency: no Gamma down to {GAMMA_STEPS[-1]:g} x the scaled default '
                         "keeps the delay margin at the baseline alone's smallest minus one "
                         f'and above the stated {spec.latency_samples} samples (+ '
-                        f'{LATENCY_RESERVE}), with the thrust noise within {budget:.3g} N; '
+                        f'{LATENCY_RESERVE})'
+                        + (f', with the thrust noise within {budget:.3g} N' if budget else '')
+                        + '; '
                         f"the baseline alone's margin is {_margins_text(design, spec)}")
     gamma, factor, margins, noise = chosen
     choices = [
