@@ -41,7 +41,7 @@ class ThrustCurve:
             raise ValueError(f'factor (THR_MDL_FAC) must be within 0 .. 1, got {self.factor!r}')
 
     def thrust(self, command):
-        """Return the thrust (N) of a normalised command (clipped to 0..1); float or array."""
+        """Return the force made (N) by a normalised command, clipped to 0..1; float or array."""
         u = np.clip(command, 0.0, 1.0)
         return self.max_thrust * ((1.0 - self.factor) * u + self.factor * u * u)
 
