@@ -166,3 +166,14 @@ def test_live_values_that_would_wreck_the_loop_are_refused(nodes):
                                 WAIT) == ['thesis', 1.5]
     assert all(r.successful for r in probe.set_parameters(
         '/baseline', {'cascade.speed_p': 5.0}, WAIT))
+
+
+def test_live_values_a_check_of_the_design_refuses_name_the_check(nodes):
+    procs, probe = nodes
+    # With the thesis's reference model u_b settles at 60.4 N per metre: 20 m asks 1208 N.
+    assert "check 'reference-model thrust'" in refused(probe, '/baseline', {'setpoint': 20.0})
+    assert all(r.successful for r in probe.set_parameters('/baseline', {'setpoint': 10.0},
+                                                          WAIT))
+    # The thesis's K1 on a 0.5 kg design places a negative speed gain.
+    assert "check 'baseline gain sign'" in refused(probe, '/baseline', {'nominal_mass': 0.5})
+    assert "check 'baseline gain sign'" in refused(probe, '/augmenter', {'nominal_mass': 0.5})
