@@ -6,7 +6,10 @@ Four vehicle specs through ``design`` and flown on the nonlinear vehicle scaled 
 Per vehicle, rate (250, 100 Hz) and answer latency (0, 1, 2 samples late): the
 design's delay margins, and the peak altitude deviation after a 30 % mass ramp
 (5-7 s) and after a push of 20 % of the weight (10 s), adaptation off and on.
-Prints a Markdown table (docs/YOUR_VEHICLE.md quotes it) and the load.
+Then, per vehicle and rate, the design's delay margin at the nominal mass beside a
+delay sweep of ``simulate`` (the first count of late samples that diverges, on the
+linear vehicle the margin linearises).  Prints Markdown tables (docs/YOUR_VEHICLE.md
+quotes them) and the load.
 """
 
 import argparse
@@ -17,7 +20,8 @@ sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), '..'
 
 from mrac_altitude.core.vehicle_design import (design_vehicle,  # noqa: E402
                                                parse_vehicle_spec, SpecError)
-from mrac_altitude.core.vehicle_flights import fly_design, VEHICLE_SPECS  # noqa: E402
+from mrac_altitude.core.vehicle_flights import (diverges_late, fly_design,  # noqa: E402
+                                                VEHICLE_SPECS)
 
 
 def main() -> int:
@@ -47,6 +51,21 @@ def main() -> int:
                       f'{d.gamma:.4g} | {m_on} / {m_off} | {1e3 * f.ramp_off:.2f} / '
                       f'{1e3 * f.ramp_on:.2f} | {1e3 * f.push_off:.2f} / {1e3 * f.push_on:.2f} '
                       f'| {ratio:.2f} |', flush=True)
+    print('\n| vehicle | rate | margin at m_nom on / off | simulate: first late count that '
+          'diverges on / off |')
+    print('|---|---|---|---|')
+    for name, spec in VEHICLE_SPECS.items():
+        for rate in rates:
+            d = design_vehicle(parse_vehicle_spec(dict(spec, rate_hz=rate)))
+            m = [m for m in d.margins if m.mass == d.spec.nominal_mass][0]
+            first = []
+            for on, margin in ((True, m.adaptive), (False, m.baseline)):
+                late = max(margin - 1, 0)
+                while not diverges_late(d, late, m.mass, adaptation=on) and late < margin + 5:
+                    late += 1
+                first.append(late)
+            print(f'| {name} | {rate:g} Hz | {m.adaptive} / {m.baseline} | {first[0]} / '
+                  f'{first[1]} |', flush=True)
     print(f'\nload: {os.getloadavg()}')
     return 0
 

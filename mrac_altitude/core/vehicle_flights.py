@@ -78,3 +78,33 @@ def fly_design(design: VehicleDesign, substeps: int = 4) -> FlightPeaks:
                        push_off=_peaks(off, PUSH_WINDOW), push_on=_peaks(on, PUSH_WINDOW),
                        thrust_peak_on=float(np.max(-(on.thrust_baseline + on.thrust_adaptive))),
                        diverged_off=diverged(off), diverged_on=diverged(on))
+
+
+def diverges_late(design: VehicleDesign, late: int, mass: float, adaptation: bool = True,
+                  duration: float = 8.0) -> bool:
+    """
+    Whether the design's loop diverges with both answers ``late`` samples late (simulate).
+
+    The linear vehicle (what core.margins linearises) of this mass hovering at the
+    flight setpoint, nudged by a push of 1 % of the weight at 1 s; diverged: the
+    deviation still growing in the last second beyond the first second's after it.
+    """
+    spec = design.spec
+    h = design.flight_setpoint()
+    push = 0.01 * mass * GRAVITY
+    scenario = {'duration': duration, 'rate_hz': spec.rate_hz, 'setpoint': [[0.0, h]],
+                'mass': [[0.0, mass]], 'disturbance': [[0.0, 0.0], [1.0, 0.0], [1.0, -push]],
+                'thrust_limits': [0.0, 1.0e5], 'gamma': design.gamma_vector,
+                'reference_model': design.reference_model, 'design': design.loop.to_dict(),
+                'adaptation': adaptation, 'baseline_thrust_limits': 'unlimited'}
+    if late:
+        scenario['faults'] = {'adaptive_delay': late / spec.rate_hz,
+                              'baseline_delay': late / spec.rate_hz}
+    from .simulation import LoopConfig
+    run = simulate(parse_scenario(scenario), loop=LoopConfig(initial_altitude=h))
+    error = np.abs(run.x[:, 0] - run.setpoint_z)
+    if not np.all(np.isfinite(error)):
+        return True
+    early = error[(run.t >= 1.0) & (run.t < 2.0)].max()
+    late_peak = error[run.t >= duration - 1.0].max()
+    return bool(late_peak > early)

@@ -113,3 +113,11 @@ def test_thrust_effectiveness_sag_is_cancelled_and_refused_where_not_modelled():
         parse_scenario(dict(sag, thrust_effectiveness=[[0.0, 0.0]]))
     with pytest.raises(ValueError, match='thrust_effectiveness'):
         simulate_batch([BatchRun(parse_scenario(sag))])
+
+
+def test_the_reports_delay_margin_matches_a_delay_sweep_of_simulate():
+    from mrac_altitude.core.vehicle_flights import diverges_late
+    result = design_vehicle(parse_vehicle_spec(dict(VEHICLE_SPECS['0.5 kg, T/W 2.5'])))
+    nominal = [m for m in result.margins if m.mass == result.spec.nominal_mass][0]
+    assert not diverges_late(result, nominal.adaptive, nominal.mass)
+    assert diverges_late(result, nominal.adaptive + 1, nominal.mass)
