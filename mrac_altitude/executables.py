@@ -26,6 +26,7 @@ EXECUTABLES: Dict[str, str] = {
     'campaign': 'mrac_altitude.tools.campaign:main',
     'recover': 'mrac_altitude.tools.recover:main',
     'replay': 'mrac_altitude.tools.replay:main',
+    'design': 'mrac_altitude.tools.design:main',
 }
 """Executable name -> 'module:function' of its entry point (the function reads sys.argv)."""
 
