@@ -332,3 +332,24 @@ class SetpointIntake:
             return f'out of order by {ns_to_seconds(self.last_ns - t_ns):.6f} s'
         self.last_ns = int(t_ns)
         return None
+
+
+def offer_state(intake: StateIntake, t_ns: int, altitude: float, vertical_speed: float,
+                now_ns: int, tally, log) -> Optional[StateSample]:
+    """
+    Offer one parsed state sample (ENU, stamp in ns) to a controller's intake.
+
+    Returns the accepted StateSample (NEW or REPEAT), or None after counting and
+    logging (throttled, through ``tally``) the rejection; a re-anchor is logged
+    with its reason, a re-anchor and a gap are counted.
+    """
+    out = intake.offer(t_ns, altitude, vertical_speed, now_ns)
+    if isinstance(out, Rejection):
+        tally.reject(log, 'state_held' if out.held else 'state', out.reason)
+        return None
+    if out.reanchored:
+        tally.count('state_reanchored')
+        log.warn(f'state: {out.reanchored}')
+    if out.gap:
+        tally.count('state_gaps')
+    return out

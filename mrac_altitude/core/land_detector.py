@@ -19,6 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .design import GRAVITY
+from .frames import ned_to_force_up, ned_w_to_vertical_speed
 from .options import option
 
 
@@ -77,3 +78,18 @@ class LandDetector:
                                          self.params)
         self.landed, self.low_time = bool(landed), float(low)
         return self.landed
+
+
+def feed_land_detector(detector: LandDetector, thrust_baseline_ned: float,
+                       thrust_applied_ned, vertical_speed_ned: float, dt: float) -> bool:
+    """
+    Feed one sample to the detector as the simulator and the augmenter node do; True if landed.
+
+    The detector sees the thrust applied over the last interval (N, NED; None:
+    this sample's u_b, as at the first sample) and the measured vertical speed
+    (m/s, NED w).  dt is 0 at the first sample, which only delays a landing
+    verdict by one sample; the vehicle starts landed.
+    """
+    thrust_ned = thrust_baseline_ned if thrust_applied_ned is None else thrust_applied_ned
+    return detector.update(ned_to_force_up(thrust_ned),
+                           ned_w_to_vertical_speed(vertical_speed_ned), dt)

@@ -20,6 +20,7 @@ from .answers import AnswerRule, DEFAULT_ANSWER_LIMIT, DEFAULT_COMMAND_TIMEOUT
 from .augmenter import DEFAULT_GAMMA, MracObaAugmenter
 from .design import Design, true_matched_uncertainty
 from .frames import altitude_to_ned_z, force_up_to_ned
+from .land_detector import feed_land_detector
 from .models import (baseline_limits, make_baseline, make_land_detector,
                      make_scenario_plant, plant_step, scenario_robust, SensorChain)
 from .plant import SensorNoise
@@ -186,9 +187,7 @@ def simulate(scenario: Scenario, design: Optional[Design] = None,
         z_ref = altitude_to_ned_z(scenario.setpoint(t))
         u_b = baseline.step(y, z_ref, dt)
         if detector is not None:
-            # The detector sees the last thrust applied (this sample's u_b at the start).
-            thrust_up = -u_b if thrust_applied is None else -thrust_applied
-            rec_landed[k] = detector.update(thrust_up, -y[1], dt)
+            rec_landed[k] = feed_land_detector(detector, u_b, thrust_applied, y[1], dt)
             augmenter.set_frozen(bool(rec_landed[k]))
         out = augmenter.step(y, u_b + input_offset, dt,
                              thrust_applied_ned=(None if thrust_applied is None

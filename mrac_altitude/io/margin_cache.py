@@ -7,8 +7,10 @@ it is kept in ``$XDG_CACHE_HOME/mrac_altitude/delay_margins.json`` (default
 ``~/.cache``), keyed by a hash of those inputs, written atomically.
 """
 
+from concurrent.futures import Future, ProcessPoolExecutor
 import hashlib
 import json
+import multiprocessing
 import os
 from pathlib import Path
 import pickle
@@ -79,3 +81,34 @@ def worker_init() -> None:
     """Initialise a margin worker: low priority, SIGINT left to its parent."""
     os.nice(10)
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+class MarginWorker:
+    """
+    The delay margins of an augmenter runtime: the cache, else one (niced) worker process.
+
+    The worker is started only when a margin is not in the cache (and never
+    for a runtime whose margin is a parameter).
+    """
+
+    def __init__(self) -> None:
+        """No worker process yet."""
+        self.pool: Optional[ProcessPoolExecutor] = None
+
+    def lookup(self, design, rate_hz: float, gamma: Sequence[float], robust=None
+               ) -> Optional[float]:
+        """Return the cached margin (s), or None (a file read, no computing)."""
+        return lookup(margin_key(design, rate_hz, list(gamma), robust))
+
+    def submit(self, design, rate_hz: float, gamma: Sequence[float], robust=None) -> Future:
+        """Compute (and cache) the margin in the worker process; a Future of seconds or None."""
+        if self.pool is None:
+            self.pool = ProcessPoolExecutor(
+                max_workers=1, mp_context=multiprocessing.get_context('spawn'),
+                initializer=worker_init)
+        return self.pool.submit(compute_and_cache, design, rate_hz, list(gamma), robust)
+
+    def close(self) -> None:
+        """Stop the worker process, if one was started."""
+        if self.pool is not None:
+            self.pool.shutdown(wait=False, cancel_futures=True)

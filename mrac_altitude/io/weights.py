@@ -16,11 +16,12 @@ import json
 import os
 from pathlib import Path
 import tempfile
-from typing import Sequence, Tuple
+from typing import Optional, Sequence, Tuple
 
 import numpy as np
 
 from ..core.design import REGRESSOR_LABELS
+from ..core.units import ns_to_seconds
 
 FORMAT = 'mrac_altitude/weights'
 VERSION = 1
@@ -114,3 +115,32 @@ def load_weights(path: Path) -> Tuple[np.ndarray, int]:
     if not isinstance(stamp, int) or isinstance(stamp, bool):
         raise WeightsFileError(f'{path}: stamp_ns must be an integer, got {stamp!r}')
     return weights, stamp
+
+
+def warm_weights(path: str, overwrite: bool, log) -> Tuple[Optional[np.ndarray], str]:
+    """
+    Weights of a weights_file to warm-start from, and why it must not be saved to.
+
+    Returns (weights or None, refusal): None when there is no file (cold start)
+    or it does not load as weights; then the refusal is the reason, unless
+    ``overwrite`` lets a regular file be replaced at the first save ('' refusal).
+    Each case is logged.
+    """
+    if not path:
+        return None, ''
+    if not os.path.exists(path):
+        log.info(f'no weights file {path} yet: cold start')
+        return None, ''
+    try:
+        weights, stamp_ns = load_weights(path)
+    except (WeightsFileError, ValueError) as exc:
+        if overwrite and os.path.isfile(path) and not os.path.islink(path):
+            log.warn(f'weights file ignored: {exc}; it will be replaced at the first save '
+                     '(weights_overwrite is true)')
+            return None, ''
+        log.warn(f'weights file ignored: {exc}; it is left untouched and the weights are not '
+                 'saved (give a new weights_file, or weights_overwrite:=true to replace it)')
+        return None, str(exc)
+    log.info(f'warm start from {path} (saved at stamp {ns_to_seconds(stamp_ns):.3f} s): '
+             f'{list(weights)}')
+    return weights, ''

@@ -1,74 +1,19 @@
 """Counters, values and warnings of one node, published as diagnostic_msgs."""
 
-import math
-import time
-
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 
 from .messages import ns_to_stamp
+from ..core.runtime.tally import Tally
 
 
-class Health:
+class Health(Tally):
     """Counters and flags of one node, published as a DiagnosticStatus."""
 
     def __init__(self, name: str, hardware_id: str) -> None:
         """Health record named ``name`` (the node's fully qualified name)."""
+        super().__init__()
         self.name = name
         self.hardware_id = hardware_id
-        self.counters: dict = {}
-        self.values: dict = {}
-        self.warnings: dict = {}
-        self.errors: dict = {}
-        self._logged_at: dict = {}
-        self._processed_at = -math.inf
-        self._processed_since_report = 0
-
-    def count(self, key: str, n: int = 1) -> None:
-        """Increase a counter."""
-        self.counters[key] = self.counters.get(key, 0) + n
-
-    def put(self, key: str, value) -> None:
-        """Set a reported value."""
-        self.values[key] = value
-
-    def reject(self, logger, what: str, reason: str) -> None:
-        """
-        Count and log (at most once a second per input) a rejected message.
-
-        Own throttling rather than the logger's: rclpy's throttle inspects the
-        caller's frame on every call, which a flood of bad messages makes costly.
-        """
-        self.count(f'rejected_{what}')
-        self.put('last_rejection', f'{what}: {reason}')
-        now = time.monotonic()
-        if now - self._logged_at.get(what, -math.inf) >= 1.0:
-            self._logged_at[what] = now
-            logger.warn(f'rejected {what}: {reason}')
-
-    def sample_processed(self) -> None:
-        """Note one state sample answered (for rate and staleness)."""
-        self._processed_at = time.monotonic()
-        self._processed_since_report += 1
-
-    def report_samples(self, period: float, timeout: float, text: str) -> None:
-        """Put the answered-sample rate over ``period`` (s); warn if none within ``timeout``."""
-        self.put('rate_hz', round(self._processed_since_report / period, 1))
-        self._processed_since_report = 0
-        self.warn('state', time.monotonic() - self._processed_at > timeout, text)
-
-    def warn(self, key: str, active: bool, text: str = '') -> None:
-        """Raise or clear a warning condition."""
-        if active:
-            self.warnings[key] = text or key
-        else:
-            self.warnings.pop(key, None)
-
-    def error(self, key: str, active: bool, text: str = '') -> None:
-        """Raise or clear an error condition (ERROR level until cleared)."""
-        if active:
-            self.errors[key] = text or key
-        else:
-            self.errors.pop(key, None)
 
     def report_publishers(self, node, topic: str, expected: int = 1) -> None:
         """

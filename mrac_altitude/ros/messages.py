@@ -15,7 +15,7 @@ from std_msgs.msg import Bool, Float64, Float64MultiArray, MultiArrayDimension
 
 from .topics import BODY_FRAME, WORLD_FRAME
 from ..core.design import REGRESSOR_LABELS
-from ..core.intake import (check_stamp, check_value, Rejection, StateIntake, StateSample,
+from ..core.intake import (check_stamp, check_value, offer_state, StateIntake, StateSample,
                            THRUST_LIMIT)
 from ..core.units import NS_PER_S
 
@@ -92,16 +92,8 @@ def receive_state(node, msg: Odometry, intake: StateIntake, health) -> Optional[
         intake.refused()
         health.reject(node.get_logger(), 'state', str(exc))
         return None
-    out = intake.offer(t_ns, altitude, speed, node.get_clock().now().nanoseconds)
-    if isinstance(out, Rejection):
-        health.reject(node.get_logger(), 'state_held' if out.held else 'state', out.reason)
-        return None
-    if out.reanchored:
-        health.count('state_reanchored')
-        node.get_logger().warn(f'state: {out.reanchored}')
-    if out.gap:
-        health.count('state_gaps')
-    return out
+    return offer_state(intake, t_ns, altitude, speed, node.get_clock().now().nanoseconds,
+                       health, node.get_logger())
 
 
 def make_force(t_ns: int, force_up: float, frame_id: str,
