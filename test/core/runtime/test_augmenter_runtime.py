@@ -62,7 +62,7 @@ def make_runtime(lockstep=True, margins=None, warm_weights=None, **changes):
 
 
 def samples(n, mass=1.7, seed=3):
-    """A closed loop of the baseline alone: (t_ns, altitude, speed, u_b up, applied up) per k."""
+    """Fly the baseline alone: (t_ns, altitude, speed, u_b up, applied up) per sample."""
     design = make_design()
     baseline = BaselineController(design)
     rng = np.random.default_rng(seed)
