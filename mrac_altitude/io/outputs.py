@@ -137,6 +137,23 @@ def check_output_file(path: Path, force: bool = False) -> None:
     _writable_parent(path)
 
 
+def check_bag_output(path: Path) -> None:
+    """
+    Refuse a bag output that exists; an empty directory is removed (the bag is made there).
+
+    OutputError says why; rosbag2's own rule, and the recorder's.
+    """
+    path = Path(path)
+    if path.is_dir() and not path.is_symlink() and not any(path.iterdir()):
+        try:
+            path.rmdir()        # an empty directory: the bag is made in its place
+        except OSError as exc:
+            raise OutputError(f'output {path}: cannot use it ({exc.strerror})') from None
+    if path.exists() or path.is_symlink():
+        raise OutputError(f'output {path} exists already and is not an empty directory; '
+                          'not overwriting it')
+
+
 def _stage_root(target: Path) -> Path:
     target.parent.mkdir(parents=True, exist_ok=True)
     return Path(tempfile.mkdtemp(prefix=f'.{target.name}.partial-', dir=target.parent))

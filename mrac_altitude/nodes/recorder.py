@@ -23,8 +23,6 @@ durable, the error logged, exit code 1.
 """
 
 from collections import Counter
-import datetime
-import importlib
 from pathlib import Path
 import sys
 import time
@@ -34,18 +32,18 @@ from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import ParameterException
 from rclpy.node import Node
-from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy)
-from rosbags.interfaces import (Qos, QosDurability, QosHistory, QosLiveliness,
-                                QosReliability, QosTime)
+from rclpy.qos import HistoryPolicy, QoSProfile
 from rosbags.rosbag2 import WriterError
 from rosbags.rosbag2.enums import StoragePlugin
-from rosbags.typesys import get_types_from_msg, get_typestore, Stores
+from rosbags.typesys import get_typestore, Stores
 from std_msgs.msg import Bool
 
 from .main import EXIT_BAD_INPUT, EXIT_COULD_NOT_START, NodeStartError, run
-from ..core.units import NS_PER_S
 from ..io.bag_writer import BagWriteError, DurableWriter
+from ..io.outputs import check_bag_output, OutputError
 from ..ros.qos import LATCHED_QOS
+from ..ros.recording import (adapted_qos, default_output, message_class, qos_to_rosbags,
+                             register_type)
 from ..ros.topics import RECORDER_READY, TOPIC_TYPES
 
 STORAGES = {'mcap': StoragePlugin.MCAP, 'sqlite3': StoragePlugin.SQLITE3}
@@ -59,42 +57,6 @@ FLUSH_PERIOD_S = 0.25
 
 class RecorderError(NodeStartError):
     """A configuration the recorder refuses (the message says why)."""
-
-
-def default_output(now: Optional[datetime.datetime] = None) -> str:
-    """Return rosbag2's default bag folder name, rosbag2_YYYY_MM_DD-HH_MM_SS."""
-    return (now or datetime.datetime.now()).strftime('rosbag2_%Y_%m_%d-%H_%M_%S')
-
-
-def _qos_time(duration) -> QosTime:
-    return QosTime(*divmod(int(duration.nanoseconds), NS_PER_S))
-
-
-def qos_to_rosbags(q: QoSProfile) -> Qos:
-    """RCL QoS profile -> rosbags Qos (written as rosbag2's offered_qos_profiles)."""
-    return Qos(QosHistory[q.history.name], int(q.depth), QosReliability[q.reliability.name],
-               QosDurability[q.durability.name], _qos_time(q.deadline), _qos_time(q.lifespan),
-               QosLiveliness[q.liveliness.name], _qos_time(q.liveliness_lease_duration),
-               bool(q.avoid_ros_namespace_conventions))
-
-
-def adapted_qos(offered: List[QoSProfile]) -> QoSProfile:
-    """Subscription QoS matching every offered profile (as rosbag2 adapts it)."""
-    reliable = bool(offered) and all(q.reliability == ReliabilityPolicy.RELIABLE
-                                     for q in offered)
-    latched = bool(offered) and all(q.durability == DurabilityPolicy.TRANSIENT_LOCAL
-                                    for q in offered)
-    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
-                      reliability=(ReliabilityPolicy.RELIABLE if reliable
-                                   else ReliabilityPolicy.BEST_EFFORT),
-                      durability=(DurabilityPolicy.TRANSIENT_LOCAL if latched
-                                  else DurabilityPolicy.VOLATILE))
-
-
-def message_class(msgtype: str):
-    """Return the Python class of 'pkg/msg/Name'."""
-    pkg, kind, name = msgtype.split('/')
-    return getattr(importlib.import_module(f'{pkg}.{kind}'), name)
 
 
 class RecorderNode(Node):
@@ -114,7 +76,10 @@ class RecorderNode(Node):
             raise RecorderError(f"storage '{storage}' is not one of {', '.join(STORAGES)}",
                                 EXIT_BAD_INPUT)
         self.path = Path(output or default_output()).absolute()
-        self._check_output()
+        try:
+            check_bag_output(self.path)
+        except OutputError as exc:
+            raise RecorderError(str(exc), EXIT_BAD_INPUT) from None
         self._typestore = get_typestore(Stores.ROS2_JAZZY)
         # name in the bag -> type ('pkg/msg/Name'), None until discovered on the graph
         self._wanted: Dict[str, Optional[str]] = {}
@@ -151,19 +116,6 @@ class RecorderNode(Node):
         except BaseException:
             self.close()        # e.g. a signal during start-up: still a valid (empty) bag
             raise
-
-    def _check_output(self) -> None:
-        """Refuse an output that exists (an empty directory is used: replaced by the bag)."""
-        path = self.path
-        if path.is_dir() and not path.is_symlink() and not any(path.iterdir()):
-            try:
-                path.rmdir()        # an empty directory: the bag is made in its place
-            except OSError as exc:
-                raise RecorderError(f'output {path}: cannot use it ({exc.strerror})',
-                                    EXIT_BAD_INPUT) from None
-        if path.exists() or path.is_symlink():
-            raise RecorderError(f'output {path} exists already and is not an empty '
-                                'directory; not overwriting it', EXIT_BAD_INPUT)
 
     def _declare_parameters(self) -> tuple:
         """
@@ -250,7 +202,7 @@ class RecorderNode(Node):
         if not offered:
             offered = [qos_to_rosbags(self._subs[topic].qos_profile)]
         if msgtype not in self._typestore.fielddefs:
-            self._register(msgtype)
+            register_type(self._typestore, msgtype)
         msgdef, _ = self._typestore.generate_msgdef(msgtype, ros_version=2)
         return self._writer.add_connection(topic, msgtype, msgdef=msgdef,
                                            rihs01=self._typestore.hash_rihs01(msgtype),
@@ -271,13 +223,6 @@ class RecorderNode(Node):
             self.destroy_subscription(self._subs.pop(topic))
             self._skipped.add(topic)
         return conn
-
-    def _register(self, msgtype: str) -> None:
-        """Add a type outside the Jazzy typestore from its installed .msg file."""
-        from ament_index_python.packages import get_package_share_directory
-        pkg, kind, name = msgtype.split('/')
-        text = (Path(get_package_share_directory(pkg)) / kind / f'{name}.msg').read_text()
-        self._typestore.register(get_types_from_msg(text, msgtype))
 
     def _on_message(self, topic: str, data: bytes) -> None:
         """Write one serialized message (the subscription callback)."""
