@@ -1,9 +1,11 @@
 """
 MRAC-OBA augmenter node: (state, thrust/baseline) -> thrust/adaptive (u_a, N up).
 
-Thin shell around core.augmenter.MracObaAugmenter: the observer, the update
-law and u_a.  A state sample is processed once the baseline's answer with the
-same stamp has arrived; the sample time comes from the stamps.  The parameter
+Thin shell around core.runtime.augmenter.AugmenterRuntime (every rule it
+applies per message) and core.augmenter.MracObaAugmenter (the observer, the
+update law and u_a): parameters -> config -> runtime -> publish.  A state
+sample is processed once the baseline's answer with the same stamp has
+arrived; the sample time comes from the stamps.  The parameter
 ``adaptation_enabled`` switches the adaptive term at runtime
 (``ros2 param set /augmenter adaptation_enabled false``), fading u_a over
 ``transition_time``.

@@ -6,8 +6,9 @@ the linear point mass of core.plant, or with ``model: nonlinear`` the vehicle
 of core.vehicle), stepped per sample by ``core.models.plant_step`` as the
 offline simulator steps it, a core.scenario.Scenario and
 core.answers.AnswerRule, which decides which answers are applied over each
-interval (pairing, hold, ``command_timeout``, and the scenario's faults); the
-node only clocks it in one of two timing modes:
+interval (pairing, hold, ``command_timeout``, and the scenario's faults);
+core.runtime.plant.PlantRuntime clocks it in one of two timing modes, and the
+node publishes what it returns:
 
 * real time (default): the plant steps on the node's clock at the sample rate
   and applies what the rule selects from the answers received so far.
