@@ -96,3 +96,33 @@ def test_a_huge_file_is_not_read(tmp_path):
     path.write_bytes(b' ' * 100_000)
     with pytest.raises(WeightsFileError, match='not a weights file'):
         load_weights(path)
+
+
+class _Log:
+    """Collects log lines."""
+
+    def __init__(self):
+        self.lines = []
+
+    def info(self, text):
+        self.lines.append(text)
+
+    warn = info
+
+
+def test_warm_weights_says_what_it_did_with_the_file(tmp_path):
+    from mrac_altitude.io.weights import save_weights, warm_weights
+    log = _Log()
+    assert warm_weights('', False, log) == (None, '') and log.lines == []
+    assert warm_weights(str(tmp_path / 'none.json'), False, log) == (None, '')
+    assert 'cold start' in log.lines[-1]
+    good = tmp_path / 'w.json'
+    save_weights(good, [1.0, 2.0, 3.0, 4.0, 5.0], 7)
+    weights, refused = warm_weights(str(good), False, log)
+    assert list(weights) == [1.0, 2.0, 3.0, 4.0, 5.0] and refused == ''
+    foreign = tmp_path / 'passwd'
+    foreign.write_text('root:x:0:0\n')
+    weights, refused = warm_weights(str(foreign), False, log)
+    assert weights is None and 'is not JSON' in refused and 'left untouched' in log.lines[-1]
+    assert warm_weights(str(foreign), True, log) == (None, '')
+    assert 'replaced at the first save' in log.lines[-1]
