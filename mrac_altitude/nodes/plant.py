@@ -45,11 +45,10 @@ from std_msgs.msg import Bool, Float64
 
 from .main import EXIT_BAD_INPUT, finish, NodeStartError, run
 from ..core.answers import AnswerRule
-from ..core.models import make_scenario_plant, ModelOptions
-from ..core.plant import DEFAULT_THRUST_LIMITS, SensorNoise
+from ..core.plant import SensorNoise
 from ..core.runtime.plant import (Finish, Interval, PlantRuntime, Sample, scenario_key_notes,
-                                  StartWait)
-from ..core.scenario import Faults, load_scenario, Profile, Scenario, ScenarioError
+                                  scenario_plant, StartWait)
+from ..core.scenario import Faults, load_scenario, Scenario, ScenarioError
 from ..core.units import seconds_to_ns
 from ..ros import messages as msgs, qos, topics
 from ..ros.graph import PublisherGraph
@@ -89,7 +88,6 @@ class PlantNode(Node):
                                    '/clock itself (only the other nodes use sim time)')
             self.set_parameters([Parameter('use_sim_time', value=False)])
         self.scenario = self._load(p('scenario').value)
-        model = self.scenario.models if self.scenario else ModelOptions()
         if self.scenario is not None:
             refusals, notes = scenario_key_notes(self.scenario)
             if refusals:
@@ -98,26 +96,13 @@ class PlantNode(Node):
                     'the offline simulator): ' + '; '.join(refusals), code=EXIT_BAD_INPUT)
             for note in notes:
                 self.get_logger().warn(f'scenario {note}')
-        self.rate_hz = self.scenario.rate_hz if self.scenario else p('rate_hz').value
-        mass = self.scenario.mass if self.scenario else Profile([0.0], [p('mass').value])
-        disturbance = self.scenario.disturbance if self.scenario else Profile([0.0], [0.0])
-        limits = self.scenario.thrust_limits if self.scenario else None
-        if limits is None:
-            limits = (p('thrust_min').value, p('thrust_max').value)
-            if limits[0] >= limits[1]:
-                raise NodeStartError('plant: thrust_min must be below thrust_max, got '
-                                     f'{limits[0]:g} >= {limits[1]:g}', code=EXIT_BAD_INPUT)
-            if model.model == 'nonlinear' and limits != DEFAULT_THRUST_LIMITS:
-                self.get_logger().warn('thrust_min/thrust_max not applied with model: '
-                                       'nonlinear: the rotors bound the thrust (vehicle)')
         try:
-            self.plant = make_scenario_plant(model, mass, disturbance,
-                                             initial_altitude=p('initial_altitude').value,
-                                             substeps=p('substeps').value,
-                                             thrust_limits=limits)
+            self.rate_hz, self.plant, disturbance, self.model = scenario_plant(
+                self.scenario, p('rate_hz').value, p('mass').value,
+                (p('thrust_min').value, p('thrust_max').value), p('initial_altitude').value,
+                p('substeps').value, self.get_logger())
         except ValueError as exc:
             raise NodeStartError(f'plant: {exc}', code=EXIT_BAD_INPUT) from None
-        self.model = model.model
         noise = self.scenario.noise if self.scenario else None
         if noise is not None:
             self.noise = SensorNoise(noise.altitude_std, noise.vertical_speed_std, noise.seed)

@@ -17,8 +17,9 @@ from typing import Callable, List, NamedTuple, Optional, Tuple
 from .tally import NullLog, Tally
 from ..answers import AnswerRule, Verdict
 from ..frames import force_up_to_ned, ned_to_force_up, state_ned_to_enu
-from ..models import plant_step
-from ..scenario import Scenario
+from ..models import make_scenario_plant, ModelOptions, plant_step
+from ..plant import DEFAULT_THRUST_LIMITS
+from ..scenario import Profile, Scenario
 from ..units import NS_PER_S
 
 LOCKSTEP_T0_NS = NS_PER_S
@@ -97,6 +98,44 @@ def scenario_key_notes(scenario: Scenario) -> Tuple[List[str], List[str]]:
         notes.append('baseline_thrust_limits: unlimited is flown by the baseline node: start '
                      'it with thrust_limits_enabled:=false')
     return refusals, notes
+
+
+class PlantSetup(NamedTuple):
+    """The plant a flight flies, at its sample rate (Hz), and its disturbance (N up, of t)."""
+
+    rate_hz: float
+    plant: object
+    disturbance_up: Profile
+    model: str
+
+
+def scenario_plant(scenario: Optional[Scenario], rate_hz: float, mass: float,
+                   thrust_limits: Tuple[float, float], initial_altitude: float, substeps: int,
+                   log=None) -> PlantSetup:
+    """
+    Return the plant the scenario flies, or without one the parameters' (ValueError: why not).
+
+    Without a scenario: constant ``mass`` (kg), no disturbance, ``thrust_limits``
+    (N up; with ``model: nonlinear`` a scenario's rotors bound the thrust instead,
+    which ``log`` warns about when the limits are not the defaults).
+    """
+    log = NullLog() if log is None else log
+    model = scenario.models if scenario else ModelOptions()
+    rate = scenario.rate_hz if scenario else rate_hz
+    masses = scenario.mass if scenario else Profile([0.0], [mass])
+    disturbance = scenario.disturbance if scenario else Profile([0.0], [0.0])
+    limits = scenario.thrust_limits if scenario else None
+    if limits is None:
+        limits = tuple(thrust_limits)
+        if limits[0] >= limits[1]:
+            raise ValueError('thrust_min must be below thrust_max, got '
+                             f'{limits[0]:g} >= {limits[1]:g}')
+        if model.model == 'nonlinear' and limits != tuple(DEFAULT_THRUST_LIMITS):
+            log.warn('thrust_min/thrust_max not applied with model: nonlinear: the rotors '
+                     'bound the thrust (vehicle)')
+    plant = make_scenario_plant(model, masses, disturbance, initial_altitude=initial_altitude,
+                                substeps=substeps, thrust_limits=limits)
+    return PlantSetup(rate, plant, disturbance, model.model)
 
 
 class StartWait:

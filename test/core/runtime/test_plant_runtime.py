@@ -4,7 +4,7 @@ from mrac_altitude.core.answers import AnswerRule
 from mrac_altitude.core.models import make_scenario_plant, ModelOptions
 from mrac_altitude.core.plant import SensorNoise
 from mrac_altitude.core.runtime.plant import (Finish, Interval, LOCKSTEP_T0_NS, PlantRuntime,
-                                              Sample, StartWait)
+                                              Sample, scenario_plant, StartWait)
 from mrac_altitude.core.scenario import Faults, parse_scenario
 from mrac_altitude.core.units import NS_PER_S
 import pytest
@@ -134,3 +134,11 @@ def test_a_diverged_plant_finishes_with_code_3():
     runtime.plant.x[0] = float('nan')
     interval, end = runtime._step()
     assert end == Finish(3, 'plant state diverged; stopping')
+
+
+def test_scenario_plant_without_a_scenario_takes_the_parameters():
+    rate, plant, disturbance, model = scenario_plant(None, 100.0, 2.0, (0.0, 50.0), 1.0, 4)
+    assert (rate, model, plant.mass(0.0), disturbance(3.0)) == (100.0, 'linear', 2.0, 0.0)
+    with pytest.raises(ValueError, match='thrust_min must be below thrust_max, got 5 >= 5'):
+        scenario_plant(None, 100.0, 2.0, (5.0, 5.0), 0.0, 4)
+    assert scenario_plant(scenario(), 100.0, 2.0, (0.0, 50.0), 0.0, 4).rate_hz == 250.0
