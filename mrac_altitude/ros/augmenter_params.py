@@ -140,7 +140,7 @@ def checked_design(node, values: dict, rate_hz: float):
 
 
 def thrust_curve(node) -> Optional[ThrustCurve]:
-    """The thrust curve of thrust/command_normalised, None when thrust_curve_max is 0."""
+    """Return the thrust curve of thrust/command_normalised (None: thrust_curve_max is 0)."""
     curve_max = node.get_parameter('thrust_curve_max').value
     return (ThrustCurve(curve_max, node.get_parameter('thrust_curve_factor').value)
             if curve_max > 0.0 else None)
