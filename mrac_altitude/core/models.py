@@ -6,7 +6,13 @@ The scenario keys ``model``, ``vehicle``, ``baseline``, ``cascade``,
 the simulator and the nodes build from them.
 
     model: linear            # linear (thesis 3.1-3.2, default) | nonlinear (core.vehicle)
+                             # | rotorpy (RotorPy's 6-DoF multirotor, core.rotorpy_vehicle)
     vehicle: {...}           # nonlinear vehicle parameters (core.vehicle.VehicleParams)
+    rotorpy: {...}           # RotorPy airframe, parameters, wind, sensors (core.rotorpy_vehicle)
+    design: {nominal_mass: 0.5, k1: [20.0, 7.0], max_disturbance: 10.0}
+                             # optional: the design for another vehicle than the thesis's:
+                             # m_nom (kg), K1 (N/m, N s/m) and the robust law's largest
+                             # disturbance (N); defaults: the thesis's 1.51 kg, 60 N
     baseline: thesis         # thesis (integral state feedback, default) | cascade (PX4-style)
     cascade: {...}           # cascade gains (core.cascade.CascadeGains)
     state_filter: {...}      # optional: Kalman filter between sensors and controllers
@@ -47,7 +53,7 @@ import numpy as np
 from .adaptive_law import RobustConfig
 from .baseline import BaselineController
 from .cascade import CascadeController, CascadeGains
-from .design import Design, GRAVITY, make_design
+from .design import Design, GRAVITY, make_design, THESIS_K1, THESIS_NOMINAL_MASS
 from .frames import altitude_to_ned_z
 from .land_detector import LandDetector, LandDetectorParams
 from .options import OptionError, options_to_dict, parse_options
@@ -55,13 +61,17 @@ from .plant import DEFAULT_THRUST_LIMITS, NedForce, VerticalPlant
 from .state_filter import accelerometer_noise, StateFilter, StateFilterParams
 from .vehicle import NonlinearVehicle, VehicleParams
 
-MODELS = ('linear', 'nonlinear')
+MODELS = ('linear', 'nonlinear', 'rotorpy')
+ROTOR_MODELS = ('nonlinear', 'rotorpy')
+"""Models whose rotors bound the thrust (the scenario's thrust_limits do not apply)."""
 BASELINES = ('thesis', 'cascade')
 REFERENCE_MODELS = ('thesis', 'nominal')
 BASELINE_THRUST_LIMITS = ('vehicle', 'unlimited')
 """Values of the scenario key ``baseline_thrust_limits``: the vehicle's, or none (thesis)."""
 MODEL_KEYS = ('model', 'vehicle', 'baseline', 'cascade', 'state_filter', 'land_detector',
-              'reference_model', 'baseline_thrust_limits')
+              'reference_model', 'baseline_thrust_limits', 'rotorpy', 'design')
+DESIGN_KEYS = ('nominal_mass', 'k1', 'max_disturbance')
+MAX_DESIGN_VALUE = 1.0e6
 
 
 @dataclass(frozen=True)
@@ -78,10 +88,24 @@ class ModelOptions:
     baseline_thrust_limits: str = 'vehicle'
     """'vehicle': the baseline clamps u_b to the vehicle's thrust limits (anti-windup);
     'unlimited': the thesis's baseline, unclamped."""
+    rotorpy: Optional[Any] = None
+    """``model: rotorpy``: core.rotorpy_vehicle.RotorpyOptions."""
+    nominal_mass: float = THESIS_NOMINAL_MASS
+    """m_nom (kg) of the design (scenario ``design.nominal_mass``)."""
+    k1: Tuple[float, float] = THESIS_K1
+    """K1 (scenario ``design.k1``; the nominal reference model uses 0)."""
+    max_disturbance: float = RobustConfig.max_disturbance
+    """Largest external force (N) the robust law's bound covers (``design.max_disturbance``)."""
+
+    @property
+    def rotor_bounded(self) -> bool:
+        """Return True if the vehicle's rotors bound the thrust (nonlinear, rotorpy)."""
+        return self.model in ROTOR_MODELS
 
     def design(self) -> Design:
-        """Return the default design of this reference model (nominal: K1 = 0)."""
-        return make_design(k1=(0.0, 0.0)) if self.reference_model == 'nominal' else make_design()
+        """Return the design of the scenario (``design`` keys; nominal: K1 = 0)."""
+        k1 = (0.0, 0.0) if self.reference_model == 'nominal' else self.k1
+        return make_design(nominal_mass=self.nominal_mass, k1=k1)
 
     def augmenter_input_offset(self, design: Design) -> float:
         """Add this to u_b (NED) before the augmenter: m_nom g for the nominal model, else 0."""
@@ -97,6 +121,10 @@ class ModelOptions:
                                  else options_to_dict(self.land_detector))}
         if self.state_filter is not None:
             out['state_filter'] = options_to_dict(self.state_filter)
+        if self.rotorpy is not None:
+            out['rotorpy'] = self.rotorpy.to_dict()
+        out['design'] = {'nominal_mass': self.nominal_mass, 'k1': list(self.k1),
+                         'max_disturbance': self.max_disturbance}
         return out
 
 
@@ -133,11 +161,13 @@ def vehicle_thrust_limits(options: ModelOptions,
     """
     [min, max] total thrust (N, up) the vehicle can make: what the plant clips to.
 
-    The nonlinear vehicle's rotor range; else ``thrust_limits`` (a scenario's), or
-    ``DEFAULT_THRUST_LIMITS``.
+    The nonlinear vehicle's (or RotorPy airframe's) rotor range; else
+    ``thrust_limits`` (a scenario's), or ``DEFAULT_THRUST_LIMITS``.
     """
     if options.model == 'nonlinear':
         return options.vehicle.thrust_min_up, options.vehicle.thrust_max_up
+    if options.model == 'rotorpy':
+        return options.rotorpy.thrust_min_up, options.rotorpy.thrust_max_up
     lo, hi = thrust_limits or DEFAULT_THRUST_LIMITS
     return float(lo), float(hi)
 
@@ -153,6 +183,7 @@ def scenario_robust(options: ModelOptions, design: Design,
     ``thrust_min``/``thrust_max`` parameters.
     """
     return augmenter_robust(options.augmenter_input_offset(design),
+                            RobustConfig(max_disturbance=options.max_disturbance),
                             thrust_limits=vehicle_thrust_limits(options, thrust_limits))
 
 
@@ -178,6 +209,12 @@ def parse_model_options(data: Mapping[str, Any]) -> ModelOptions:
                                      else state_filter, StateFilterParams)
     else:
         state_filter = None
+    try:
+        from .rotorpy_vehicle import parse_rotorpy
+    except ImportError as exc:   # pragma: no cover - the module itself imports numpy only
+        raise OptionError(f'rotorpy: {exc}') from None
+    rotorpy = parse_rotorpy(data.get('rotorpy'), model)
+    design = _design_keys(data.get('design'))
     detector = data.get('land_detector', model == 'nonlinear')
     if detector is False or detector is None:
         detector = None
@@ -188,7 +225,45 @@ def parse_model_options(data: Mapping[str, Any]) -> ModelOptions:
                         vehicle=parse_options('vehicle', data.get('vehicle'), VehicleParams),
                         cascade=parse_options('cascade', data.get('cascade'), CascadeGains),
                         land_detector=detector, reference_model=reference,
-                        baseline_thrust_limits=baseline_thrust_limits)
+                        baseline_thrust_limits=baseline_thrust_limits, rotorpy=rotorpy,
+                        **design)
+
+
+def _design_keys(value: Any) -> dict:
+    """Read the scenario's ``design`` section (m_nom, K1, max_disturbance); OptionError."""
+    if value is None:
+        return {}
+    if not isinstance(value, Mapping):
+        raise OptionError(f'design: must be a mapping with keys {", ".join(DESIGN_KEYS)}, '
+                          f'got {value!r}')
+    unknown = sorted(set(map(str, value)) - set(DESIGN_KEYS))
+    if unknown:
+        raise OptionError(f'design.{unknown[0]}: unknown key; allowed: {", ".join(DESIGN_KEYS)}')
+
+    def number(key: str, v: Any, positive: bool) -> float:
+        ok = isinstance(v, (int, float)) and not isinstance(v, bool)
+        if not ok or not np.isfinite(v) or abs(v) > MAX_DESIGN_VALUE or (
+                v <= 0.0 if positive else v < 0.0):
+            kind = 'positive' if positive else '>= 0'
+            raise OptionError(f'design.{key}: must be a finite number {kind} (at most '
+                              f'{MAX_DESIGN_VALUE:g}), got {v!r}')
+        return float(v)
+
+    out = {}
+    if 'nominal_mass' in value:
+        out['nominal_mass'] = number('nominal_mass', value['nominal_mass'], True)
+    if 'k1' in value:
+        k1 = value['k1']
+        if not isinstance(k1, list) or len(k1) != 2:
+            raise OptionError(f'design.k1: must be [k_z, k_w], got {k1!r}')
+        out['k1'] = tuple(number(f'k1[{i}]', v, True) for i, v in enumerate(k1))
+    if 'max_disturbance' in value:
+        out['max_disturbance'] = number('max_disturbance', value['max_disturbance'], False)
+    try:
+        make_design(**{k: v for k, v in out.items() if k != 'max_disturbance'})
+    except ValueError as exc:
+        raise OptionError(f'design: {exc}') from None
+    return out
 
 
 def make_plant(options: ModelOptions, mass, disturbance_ned, x0_ned=(0.0, 0.0),
@@ -197,6 +272,9 @@ def make_plant(options: ModelOptions, mass, disturbance_ned, x0_ned=(0.0, 0.0),
     """Plant of the scenario's model (the nonlinear one starts landed, ignoring x0)."""
     if options.model == 'nonlinear':
         return NonlinearVehicle(mass, disturbance_ned, options.vehicle, substeps=substeps)
+    if options.model == 'rotorpy':
+        from .rotorpy_vehicle import RotorpyVehicle
+        return RotorpyVehicle(mass, disturbance_ned, options.rotorpy)
     return VerticalPlant(mass, disturbance_ned, x0_ned=x0_ned, substeps=substeps,
                          thrust_min_up=thrust_min_up, thrust_max_up=thrust_max_up)
 
@@ -216,9 +294,10 @@ def make_scenario_plant(options: ModelOptions, mass: Callable[[float], float],
     other ``initial_altitude`` is a ValueError, not ignored) and its rotors
     bound its thrust (``vehicle``), so ``thrust_limits`` do not apply to it.
     """
-    if options.model == 'nonlinear' and initial_altitude != 0.0:
+    if options.rotor_bounded and initial_altitude != 0.0:
         raise ValueError(f'initial_altitude: {initial_altitude:g} m cannot be flown with '
-                         'model: nonlinear, whose vehicle starts landed at altitude 0')
+                         f'model: {options.model}, whose vehicle starts as the scenario '
+                         'says (landed at altitude 0; rotorpy.start: hover at the setpoint)')
     thrust_min_up, thrust_max_up = thrust_limits or DEFAULT_THRUST_LIMITS
     return make_plant(options, mass, NedForce(disturbance_up),
                       x0_ned=(altitude_to_ned_z(initial_altitude), 0.0), substeps=substeps,
@@ -244,9 +323,20 @@ def plant_step(plant: Union[VerticalPlant, NonlinearVehicle], thrust_baseline_ne
     """
     thrust = plant.applied_thrust(thrust_baseline_ned, thrust_adaptive_ned)
     plant.step(thrust, dt)
-    if isinstance(plant, NonlinearVehicle):
-        return -plant.delivered_thrust_up
-    return thrust
+    delivered = getattr(plant, 'delivered_thrust_up', None)
+    return thrust if delivered is None else -delivered
+
+
+def measure(plant, noise) -> np.ndarray:
+    """
+    The measured state [z, w] (NED) of this sample: the simulator's and the plant node's.
+
+    The plant's own sensors when it has them (``rotorpy.sensors.mocap``), else
+    its true state, then the scenario's additive ``noise`` (core.plant.SensorNoise).
+    """
+    sensed = getattr(plant, 'sensed', None)
+    reading = sensed() if sensed is not None else None
+    return noise.measure(plant.x if reading is None else reading)
 
 
 def baseline_limits(options: ModelOptions,
@@ -265,7 +355,7 @@ def baseline_limits(options: ModelOptions,
     """
     if options.baseline_thrust_limits == 'unlimited':
         return None, None
-    if options.model != 'nonlinear' and loop_limits is not None:
+    if not options.rotor_bounded and loop_limits is not None:
         lo, hi = loop_limits
         return float(lo), float(hi)
     return vehicle_thrust_limits(options, thrust_limits)
@@ -298,8 +388,14 @@ class SensorChain:
         self._last_w: Optional[float] = None
         self._k = 0
 
-    def observe(self, x_true_ned: np.ndarray, measured_ned: np.ndarray) -> np.ndarray:
-        """Return what the controllers see, [z, w] (NED), from the true and measured states."""
+    def observe(self, x_true_ned: np.ndarray, measured_ned: np.ndarray,
+                accelerometer_ned: Optional[float] = None) -> np.ndarray:
+        """
+        Return what the controllers see, [z, w] (NED), from the true and measured states.
+
+        ``accelerometer_ned`` (m/s^2, NED), when given, is the plant's own IMU
+        (``rotorpy.sensors.imu``) and replaces the modelled accelerometer.
+        """
         k = self._k
         self._k += 1
         if self.filter is None:
@@ -307,6 +403,8 @@ class SensorChain:
         w = float(x_true_ned[1])
         accel = 0.0 if self._last_w is None else (w - self._last_w) / self.dt
         self._last_w = w
+        if accelerometer_ned is not None:
+            return self.filter.step(measured_ned[0], accelerometer_ned)
         return self.filter.step(measured_ned[0], accel + self.accel_noise[k])
 
 

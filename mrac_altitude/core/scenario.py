@@ -35,6 +35,7 @@ How faults act (pairing, hold, timeout, delay, drop) is ``core.answers``.
 """
 
 import bisect
+import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Mapping, Optional, Sequence, Tuple, Union
@@ -331,10 +332,17 @@ def parse_scenario(data: Any) -> Scenario:
         models = parse_model_options(data)
     except OptionError as exc:
         raise ScenarioError(str(exc)) from exc
+    setpoint = _profile('setpoint', data['setpoint'], (-MAX_ALTITUDE_M, MAX_ALTITUDE_M))
+    mass = _profile('mass', data['mass'], MASS_RANGE_KG)
+    if models.rotorpy is not None:
+        from .rotorpy_vehicle import for_scenario
+        try:
+            models = dataclasses.replace(models, rotorpy=for_scenario(
+                models.rotorpy, rate_hz, setpoint(0.0), mass(0.0)))
+        except OptionError as exc:
+            raise ScenarioError(str(exc)) from exc
     return Scenario(duration=duration, rate_hz=rate_hz, models=models,
-                    setpoint=_profile('setpoint', data['setpoint'],
-                                      (-MAX_ALTITUDE_M, MAX_ALTITUDE_M)),
-                    mass=_profile('mass', data['mass'], MASS_RANGE_KG),
+                    setpoint=setpoint, mass=mass,
                     disturbance=_profile('disturbance', data['disturbance'],
                                          (-MAX_THRUST_N, MAX_THRUST_N)),
                     adaptation=adaptation, gamma=gamma,

@@ -21,7 +21,7 @@ from .augmenter import DEFAULT_GAMMA, MracObaAugmenter
 from .design import Design, true_matched_uncertainty
 from .frames import altitude_to_ned_z, force_up_to_ned
 from .models import (baseline_limits, make_baseline, make_land_detector,
-                     make_scenario_plant, plant_step, scenario_robust, SensorChain)
+                     make_scenario_plant, measure, plant_step, scenario_robust, SensorChain)
 from .plant import SensorNoise
 from .scenario import Scenario
 from .units import NS_PER_S, ns_to_seconds
@@ -181,7 +181,8 @@ def simulate(scenario: Scenario, design: Optional[Design] = None,
         while switches and switches[0][0] <= t + 1e-12:
             augmenter.set_enabled(switches.pop(0)[1])
         x = plant.x.copy()
-        y = sensors.observe(x, noise.measure(x))
+        imu = getattr(plant, 'accelerometer_ned', None)
+        y = sensors.observe(x, measure(plant, noise), None if imu is None else imu())
         rule.publish(t_ns)
         z_ref = altitude_to_ned_z(scenario.setpoint(t))
         u_b = baseline.step(y, z_ref, dt)
