@@ -35,14 +35,17 @@ from typing import Any, Dict, List, Mapping, Sequence, Tuple, Union
 
 import numpy as np
 
-from .batch import BatchRun, METRICS, simulate_batch
+from .batch import BatchRun, METRICS, scalar_metrics, simulate_batch
 from .scenario import MAX_DURATION_S, MAX_SEED, parse_scenario, ScenarioError
+from .simulation import simulate
 from .yamlload import read_yaml, YamlInputError
 
 SPEC_KEYS = ('base', 'base_file', 'runs', 'seed', 'tolerance', 'metrics_start', 'batch_size',
              'distributions')
 DISTRIBUTIONS = ('uniform', 'normal', 'choice')
 SEEDED_SECTIONS = ('noise', 'state_filter', 'faults')
+SCALAR_MODELS = ('rotorpy',)
+"""Models the batch simulator does not fly: their runs go through ``simulate``."""
 MAX_RUNS = 10_000_000
 MAX_SPEC_SEED = 2 ** 63 - 1
 MAX_BATCH_SIZE = 100_000
@@ -274,6 +277,15 @@ def draw_scenario(spec: CampaignSpec, draw_id: int) -> Tuple[dict, Dict[str, Any
     for section in SEEDED_SECTIONS:
         if isinstance(data.get(section), dict):
             data[section]['seed'] = run_seed
+    rotorpy = data.get('rotorpy')
+    if isinstance(rotorpy, dict):
+        # RotorPy's random models (sensors, Dryden gusts, random ladders) get the draw's seed.
+        wind = rotorpy.get('wind')
+        seeded = [spec for name, spec in wind.items() if name in ('dryden', 'ladder')] \
+            if isinstance(wind, dict) else []
+        for section in [rotorpy.get('sensors')] + seeded:
+            if isinstance(section, dict):
+                section['seed'] = run_seed
     try:
         parse_scenario(data)
     except ScenarioError as exc:
@@ -287,15 +299,22 @@ def run_task(draws: Sequence[Tuple[int, int, dict]], metrics_start: float) -> Li
     Run draws [(id, seed, scenario mapping)], each with adaptation on and off.
 
     Every run goes through the batch simulator (one pass per duration and
-    rate).  Returns one row per run: id, seed, adaptation (1/0) and the metrics
-    of ``core.batch``.
+    rate), but a ``model: rotorpy`` run, which the batch does not vectorise, goes
+    through the scalar ``simulate`` and ``scalar_metrics``.  Returns one row per
+    run: id, seed, adaptation (1/0) and the metrics of ``core.batch``.
     """
     rows: List[dict] = []
     batch, batch_keys = [], []
     for draw_id, seed, data in draws:
         scenario = parse_scenario(data)
         for on in (True, False):
-            batch.append(BatchRun(dataclasses.replace(scenario, adaptation=on)))
+            run = dataclasses.replace(scenario, adaptation=on)
+            if scenario.models.model in SCALAR_MODELS:
+                row = dict(zip(('id', 'seed', 'adaptation'), (draw_id, seed, int(on))))
+                row.update(scalar_metrics(simulate(run), run, metrics_start))
+                rows.append(row)
+                continue
+            batch.append(BatchRun(run))
             batch_keys.append((draw_id, seed, int(on)))
     groups: Dict[Tuple, List[int]] = {}
     for i, run in enumerate(batch):

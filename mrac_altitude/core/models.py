@@ -53,7 +53,8 @@ import numpy as np
 from .adaptive_law import RobustConfig
 from .baseline import BaselineController
 from .cascade import CascadeController, CascadeGains
-from .design import Design, GRAVITY, make_design, THESIS_K1, THESIS_NOMINAL_MASS
+from .design import (Design, GRAVITY, make_design, THESIS_BASELINE_POLES, THESIS_K1,
+                     THESIS_NOMINAL_MASS)
 from .frames import altitude_to_ned_z
 from .land_detector import LandDetector, LandDetectorParams
 from .options import OptionError, options_to_dict, parse_options
@@ -70,7 +71,7 @@ BASELINE_THRUST_LIMITS = ('vehicle', 'unlimited')
 """Values of the scenario key ``baseline_thrust_limits``: the vehicle's, or none (thesis)."""
 MODEL_KEYS = ('model', 'vehicle', 'baseline', 'cascade', 'state_filter', 'land_detector',
               'reference_model', 'baseline_thrust_limits', 'rotorpy', 'design')
-DESIGN_KEYS = ('nominal_mass', 'k1', 'max_disturbance')
+DESIGN_KEYS = ('nominal_mass', 'k1', 'baseline_poles', 'max_disturbance')
 MAX_DESIGN_VALUE = 1.0e6
 
 
@@ -96,6 +97,8 @@ class ModelOptions:
     """K1 (scenario ``design.k1``; the nominal reference model uses 0)."""
     max_disturbance: float = RobustConfig.max_disturbance
     """Largest external force (N) the robust law's bound covers (``design.max_disturbance``)."""
+    baseline_poles: Tuple[float, ...] = THESIS_BASELINE_POLES
+    """Closed-loop poles (1/s) of the thesis baseline (``design.baseline_poles``)."""
 
     @property
     def rotor_bounded(self) -> bool:
@@ -105,7 +108,8 @@ class ModelOptions:
     def design(self) -> Design:
         """Return the design of the scenario (``design`` keys; nominal: K1 = 0)."""
         k1 = (0.0, 0.0) if self.reference_model == 'nominal' else self.k1
-        return make_design(nominal_mass=self.nominal_mass, k1=k1)
+        return make_design(nominal_mass=self.nominal_mass, k1=k1,
+                           baseline_poles=self.baseline_poles)
 
     def augmenter_input_offset(self, design: Design) -> float:
         """Add this to u_b (NED) before the augmenter: m_nom g for the nominal model, else 0."""
@@ -124,6 +128,7 @@ class ModelOptions:
         if self.rotorpy is not None:
             out['rotorpy'] = self.rotorpy.to_dict()
         out['design'] = {'nominal_mass': self.nominal_mass, 'k1': list(self.k1),
+                         'baseline_poles': list(self.baseline_poles),
                          'max_disturbance': self.max_disturbance}
         return out
 
@@ -257,6 +262,14 @@ def _design_keys(value: Any) -> dict:
         if not isinstance(k1, list) or len(k1) != 2:
             raise OptionError(f'design.k1: must be [k_z, k_w], got {k1!r}')
         out['k1'] = tuple(number(f'k1[{i}]', v, True) for i, v in enumerate(k1))
+    if 'baseline_poles' in value:
+        poles = value['baseline_poles']
+        if not isinstance(poles, list) or len(poles) != 3:
+            raise OptionError(f'design.baseline_poles: must be 3 poles (1/s), got {poles!r}')
+        for i, v in enumerate(poles):
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v):
+                raise OptionError(f'design.baseline_poles[{i}]: must be a number, got {v!r}')
+        out['baseline_poles'] = tuple(float(v) for v in poles)
     if 'max_disturbance' in value:
         out['max_disturbance'] = number('max_disturbance', value['max_disturbance'], False)
     try:
@@ -329,7 +342,7 @@ def plant_step(plant: Union[VerticalPlant, NonlinearVehicle], thrust_baseline_ne
 
 def measure(plant, noise) -> np.ndarray:
     """
-    The measured state [z, w] (NED) of this sample: the simulator's and the plant node's.
+    Return the measured state [z, w] (NED) of this sample, as the simulator and the plant node.
 
     The plant's own sensors when it has them (``rotorpy.sensors.mocap``), else
     its true state, then the scenario's additive ``noise`` (core.plant.SensorNoise).

@@ -38,11 +38,11 @@ How the package drives it:
 - RotorPy's world is z up (ENU-like); the conversion to the core's NED is
   ``core.frames`` in ``_ned_state`` and ``_force_up``, nowhere else.
 
-Every random draw RotorPy makes (Dryden gusts, sensor noise, motor noise) uses
-numpy's global generator; here each vehicle keeps its own state of it, seeded
-from ``sensors.seed`` / ``wind.dryden.seed``, and swaps it in only around those
-calls, so a run repeats exactly (offline and in the plant node) and nothing
-else sees the global generator move.
+Every random draw RotorPy makes (Dryden gusts, random ladders, sensor and motor
+noise) calls numpy.random's global functions; here each vehicle keeps its own
+generators, seeded from ``sensors.seed`` and the wind's ``seed``, and points
+those functions at them only around RotorPy's calls, so a run repeats exactly
+(offline and in the plant node) and the global generator never moves.
 
 rotorpy is imported only here, and only when a scenario needs it.
 """
@@ -131,7 +131,7 @@ class RotorpyOptions:
     """``start: hover``: the altitude (m, up) it hovers at, the scenario's first setpoint."""
 
     def quad_params(self) -> dict:
-        """RotorPy's parameter dictionary of the airframe with the overrides."""
+        """Return RotorPy's parameter dictionary of the airframe, with the overrides."""
         base = importlib.import_module(AIRFRAMES[self.airframe]).quad_params
         return {**base, **dict(self.params)}
 
@@ -341,16 +341,16 @@ def parse_rotorpy(value: Any, model: str) -> Optional[RotorpyOptions]:
                                thrust_max_up=n * k * qp['rotor_speed_max'] ** 2)
 
 
-def hover_rotor_speed(options: RotorpyOptions, mass: float) -> float:
-    """Rotor speed (rad/s) at which the airframe hovers with a mass (kg)."""
+def hover_rotor_speed(options: RotorpyOptions, mass: float, force_up: float = 0.0) -> float:
+    """Rotor speed (rad/s) at which the airframe hovers with a mass (kg) and a force (N, up)."""
     qp = options.quad_params()
-    return math.sqrt(mass * GRAVITY / (qp['num_rotors'] * qp['k_eta']))
+    return math.sqrt(max(mass * GRAVITY - force_up, 0.0) / (qp['num_rotors'] * qp['k_eta']))
 
 
 def for_scenario(options: RotorpyOptions, rate_hz: float, first_setpoint: float,
-                 first_mass: float) -> RotorpyOptions:
-    """The options told the scenario's rate and start; OptionError if it cannot hover there."""
-    check_start(options, first_mass)
+                 first_mass: float, first_force_up: float = 0.0) -> RotorpyOptions:
+    """Return the options told the scenario's rate and start; OptionError if it cannot hover."""
+    check_start(options, first_mass, first_force_up)
     if options.start == 'hover' and first_setpoint <= 0.0:
         raise OptionError(f'rotorpy.start: hover needs a first setpoint above the ground, '
                           f'got {first_setpoint:g} m')
@@ -358,12 +358,12 @@ def for_scenario(options: RotorpyOptions, rate_hz: float, first_setpoint: float,
         float(first_setpoint) if options.start == 'hover' else 0.0))
 
 
-def check_start(options: RotorpyOptions, mass0: float) -> None:
-    """OptionError if ``start: hover`` needs a rotor speed outside the airframe's range."""
+def check_start(options: RotorpyOptions, mass0: float, force_up: float = 0.0) -> None:
+    """Raise OptionError if ``start: hover`` needs a rotor speed outside the rotors' range."""
     if options.start != 'hover':
         return
     qp = options.quad_params()
-    omega = hover_rotor_speed(options, mass0)
+    omega = hover_rotor_speed(options, mass0, force_up)
     if not qp['rotor_speed_min'] <= omega <= qp['rotor_speed_max']:
         raise OptionError(f'rotorpy.start: hover at {mass0:g} kg needs {omega:.0f} rad/s, '
                           f'outside the rotors\' {qp["rotor_speed_min"]:g} .. '
@@ -382,7 +382,7 @@ _VEHICLE_CLASS = None
 
 
 def _vehicle_class():
-    """RotorPy's Multirotor with a time-varying weight plus external force (built once)."""
+    """Return RotorPy's Multirotor with a time-varying weight and external force (once)."""
     global _VEHICLE_CLASS
     if _VEHICLE_CLASS is not None:
         return _VEHICLE_CLASS
@@ -450,7 +450,7 @@ def _multirotor(qp: Mapping, state: dict, options: RotorpyOptions):
 
 
 def _dryden_class():
-    """RotorPy's DrydenWind; rotorpy 3.0.0's module imports torch only for its batched model."""
+    """Return RotorPy's DrydenWind (rotorpy 3.0.0 imports torch for its batched model only)."""
     try:
         return importlib.import_module('rotorpy.wind.dryden_utils').DrydenWind
     except ImportError:
@@ -462,7 +462,7 @@ def _dryden_class():
     try:
         return importlib.import_module('rotorpy.wind.dryden_utils').DrydenWind
     except Exception as exc:  # noqa: B902 - any failure means the model is unavailable
-        raise OptionError(f'rotorpy.wind.dryden: RotorPy\'s Dryden model cannot be '
+        raise OptionError("rotorpy.wind.dryden: RotorPy's Dryden model cannot be "
                           f'loaded: {exc}') from None
     finally:
         if sys.modules.get('torch') is stand_in:
@@ -470,7 +470,7 @@ def _dryden_class():
 
 
 def _wind_model(options: RotorpyOptions, dt: float):
-    """The scenario's wind as an object with RotorPy's ``update(t, position)``."""
+    """Return the scenario's wind: an object with RotorPy's ``update(t, position)``."""
     name, items = options.wind
     spec = dict(items)
     if name == 'none':
@@ -488,6 +488,7 @@ def _wind_model(options: RotorpyOptions, dt: float):
     dryden = _dryden_class()(*spec['mean'], *spec['sigma'], spec['altitude'])
 
     class Gust:
+
         def update(self, t, position):
             return dryden.getWind(dt)
 
@@ -519,9 +520,10 @@ class RotorpyVehicle:
         self.thrust_min_up = options.thrust_min_up
         self.thrust_max_up = options.thrust_max_up
         if options.start == 'hover':
-            check_start(options, float(mass(self.t)))
+            mass0, force0 = float(mass(self.t)), self._force_up(disturbance_ned(self.t))
+            check_start(options, mass0, force0)
             state = _initial_state(qp, start_altitude,
-                                   hover_rotor_speed(options, float(mass(self.t))))
+                                   hover_rotor_speed(options, mass0, force0))
         else:
             state = _initial_state(qp, 0.0, qp['rotor_speed_min'])
         self.vehicle = _multirotor(qp, state, options)

@@ -334,17 +334,16 @@ def parse_scenario(data: Any) -> Scenario:
         raise ScenarioError(str(exc)) from exc
     setpoint = _profile('setpoint', data['setpoint'], (-MAX_ALTITUDE_M, MAX_ALTITUDE_M))
     mass = _profile('mass', data['mass'], MASS_RANGE_KG)
+    disturbance = _profile('disturbance', data['disturbance'], (-MAX_THRUST_N, MAX_THRUST_N))
     if models.rotorpy is not None:
         from .rotorpy_vehicle import for_scenario
         try:
             models = dataclasses.replace(models, rotorpy=for_scenario(
-                models.rotorpy, rate_hz, setpoint(0.0), mass(0.0)))
+                models.rotorpy, rate_hz, setpoint(0.0), mass(0.0), disturbance(0.0)))
         except OptionError as exc:
             raise ScenarioError(str(exc)) from exc
     return Scenario(duration=duration, rate_hz=rate_hz, models=models,
-                    setpoint=setpoint, mass=mass,
-                    disturbance=_profile('disturbance', data['disturbance'],
-                                         (-MAX_THRUST_N, MAX_THRUST_N)),
+                    setpoint=setpoint, mass=mass, disturbance=disturbance,
                     adaptation=adaptation, gamma=gamma,
                     noise=_noise(data['noise']) if 'noise' in data else None,
                     thrust_limits=(_thrust_limits(data['thrust_limits'])

@@ -122,6 +122,10 @@ class AugmenterNode(Node):
         declare(self, 'thrust_max', DEFAULT_THRUST_LIMITS[1],
                 "Vehicle's highest total thrust (N, up), as thrust_min; more than thrust_min",
                 read_only=True, float_range=(0.0, THRUST_LIMIT))
+        declare(self, 'max_disturbance', RobustConfig.max_disturbance,
+                'Largest external force |d| (N) the projection bound W_max must cover (the '
+                "scenario's design.max_disturbance)", read_only=True,
+                float_range=(0.0, THRUST_LIMIT))
         declare(self, 'state_timeout', 0.1,
                 'A gap between samples longer than this (s) restarts the observer at the '
                 'measured state (weights kept) and is reported as stale; in real time so '
@@ -260,6 +264,7 @@ class AugmenterNode(Node):
         """Return the default robust law with the vehicle's thrust limits (input frame)."""
         p = self.get_parameter
         return augmenter_robust(self._input_offset(design),
+                                RobustConfig(max_disturbance=p('max_disturbance').value),
                                 thrust_limits=(p('thrust_min').value, p('thrust_max').value))
 
     def _input_offset(self, design) -> float:

@@ -47,7 +47,8 @@ from .main import EXIT_BAD_INPUT, finish, NodeStartError, run
 from ..core.answers import (AnswerRule, DEFAULT_ANSWER_LIMIT, DEFAULT_COMMAND_TIMEOUT,
                             Verdict)
 from ..core.frames import force_up_to_ned, ned_to_force_up, state_ned_to_enu
-from ..core.models import make_scenario_plant, ModelOptions, plant_step
+from ..core.models import (make_scenario_plant, measure, ModelOptions, plant_step,
+                           vehicle_thrust_limits)
 from ..core.plant import DEFAULT_THRUST_LIMITS, SensorNoise
 from ..core.scenario import Faults, load_scenario, MAX_THRUST_N, Profile, Scenario, \
     ScenarioError
@@ -109,20 +110,24 @@ def scenario_key_notes(scenario: Scenario) -> Tuple[List[str], List[str]]:
     if scenario.gamma is not None:
         notes.append(f'gamma is flown by the augmenter node: start it with '
                      f'gamma:={list(scenario.gamma)!r}')
-    if models.model == 'nonlinear':
-        vehicle = models.vehicle
-        limits = f'{vehicle.thrust_min_up:g}..{vehicle.thrust_max_up:g} N'
-        notes.append(f'model: nonlinear: the rotors bound the thrust to {limits} (vehicle); '
+    design = ModelOptions()
+    if models.to_dict()['design'] != design.to_dict()['design']:
+        notes.append(f'design is flown by the baseline and augmenter nodes: start both with '
+                     f'nominal_mass:={models.nominal_mass!r} "k1:={list(models.k1)!r}", the '
+                     f'baseline with "poles:={list(models.baseline_poles)!r}", the augmenter '
+                     f'with max_disturbance:={models.max_disturbance!r}')
+    if models.rotor_bounded:
+        lo, hi = vehicle_thrust_limits(models)
+        limits = f'{lo:g}..{hi:g} N'
+        notes.append(f'model: {models.model}: the rotors bound the thrust to {limits}; '
                      'offline the baseline knows that range for its anti-windup: start the '
                      'baseline node with thrust_limits_enabled:=true '
-                     f'thrust_min:={vehicle.thrust_min_up!r} '
-                     f'thrust_max:={vehicle.thrust_max_up!r}, and the augmenter node with '
-                     f'thrust_min:={vehicle.thrust_min_up!r} '
-                     f'thrust_max:={vehicle.thrust_max_up!r} (its saturation awareness)')
+                     f'thrust_min:={lo!r} thrust_max:={hi!r}, and the augmenter node with '
+                     f'thrust_min:={lo!r} thrust_max:={hi!r} (its saturation awareness)')
         if scenario.thrust_limits is not None:
             notes.append(f'thrust_limits {list(scenario.thrust_limits)!r} not applied with '
-                         f'model: nonlinear (nor offline): the rotors bound the thrust to '
-                         f'{limits}')
+                         f'model: {models.model} (nor offline): the rotors bound the thrust '
+                         f'to {limits}')
     elif scenario.thrust_limits is not None:
         lo, hi = scenario.thrust_limits
         notes.append(f'thrust_limits {list(scenario.thrust_limits)!r} are applied here; the '
@@ -321,9 +326,9 @@ class PlantNode(Node):
             if limits[0] >= limits[1]:
                 raise NodeStartError('plant: thrust_min must be below thrust_max, got '
                                      f'{limits[0]:g} >= {limits[1]:g}', code=EXIT_BAD_INPUT)
-            if model.model == 'nonlinear' and limits != DEFAULT_THRUST_LIMITS:
-                self.get_logger().warn('thrust_min/thrust_max not applied with model: '
-                                       'nonlinear: the rotors bound the thrust (vehicle)')
+            if model.rotor_bounded and limits != DEFAULT_THRUST_LIMITS:
+                self.get_logger().warn(f'thrust_min/thrust_max not applied with model: '
+                                       f'{model.model}: the rotors bound the thrust')
         try:
             self.plant = make_scenario_plant(model, mass, disturbance,
                                              initial_altitude=p('initial_altitude').value,
@@ -470,7 +475,7 @@ class PlantNode(Node):
             self.pub_clock.publish(Clock(clock=msgs.ns_to_stamp(t_ns)))
             self.next_clock_ns = t_ns + self.clock_period_ns
         if not repeat:
-            self.measured = self.noise.measure(self.plant.x)
+            self.measured = measure(self.plant, self.noise)
         self.answers.publish(t_ns)
         if self.setpoint_profile is not None and self.publish_setpoint:
             setpoint = self.setpoint_profile(t)
@@ -619,7 +624,7 @@ class PlantNode(Node):
         self.rate_mark = (max(self.k, 0), wall)
         self.health.put('mode', 'lockstep' if self.lockstep else 'real time')
         self.health.put('model', self.model)
-        if self.model == 'nonlinear':
+        if hasattr(self.plant, 'rotor_speed'):
             self.health.put('rotor_speed_rad_s', round(self.plant.rotor_speed, 3))
         for key, n in self.answers.counts.items():
             self.health.put(f'answers_{key}', n)
