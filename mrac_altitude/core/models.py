@@ -308,9 +308,10 @@ def make_scenario_plant(options: ModelOptions, mass: Callable[[float], float],
     bound its thrust (``vehicle``), so ``thrust_limits`` do not apply to it.
     """
     if options.rotor_bounded and initial_altitude != 0.0:
+        start = ('starts landed at altitude 0' if options.model == 'nonlinear' else
+                 'starts landed at altitude 0 or, with rotorpy.start: hover, at the setpoint')
         raise ValueError(f'initial_altitude: {initial_altitude:g} m cannot be flown with '
-                         f'model: {options.model}, whose vehicle starts as the scenario '
-                         'says (landed at altitude 0; rotorpy.start: hover at the setpoint)')
+                         f'model: {options.model}, whose vehicle {start}')
     thrust_min_up, thrust_max_up = thrust_limits or DEFAULT_THRUST_LIMITS
     return make_plant(options, mass, NedForce(disturbance_up),
                       x0_ned=(altitude_to_ned_z(initial_altitude), 0.0), substeps=substeps,
