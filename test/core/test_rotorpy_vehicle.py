@@ -180,3 +180,18 @@ def test_scenario_round_trips_through_to_dict():
     again = parse_scenario(data)
     assert again.models == sc.models
     assert dataclasses.replace(again.models.rotorpy) == sc.models.rotorpy
+
+
+def test_imu_and_mocap_through_the_state_filter_keep_hover_thrust_quiet():
+    # RotorPy's IMU feeds the state filter's accelerometer, its motion capture the
+    # altitude: the controllers see the estimate; adaptation adds little thrust noise.
+    data = dict(hover('hummingbird', 0.5, 0.0, sensors={'seed': 1, 'imu': {}, 'mocap': {}}),
+                duration=2.0, state_filter={}, design={'nominal_mass': 0.5, 'k1': [20.0, 7.0]})
+    on = simulate(parse_scenario(data))
+    off = simulate(parse_scenario(dict(data, adaptation=False)))
+    assert 1e-4 < np.std(on.x_measured[:, 0] - on.x[:, 0]) < 0.003
+    hover_on = np.std(on.thrust_applied[on.t >= 1.0])
+    hover_off = np.std(off.thrust_applied[off.t >= 1.0])
+    assert hover_on <= 1.5 * hover_off
+    raw = simulate(parse_scenario({k: v for k, v in data.items() if k != 'state_filter'}))
+    assert hover_on < 0.2 * np.std(raw.thrust_applied[raw.t >= 1.0])
