@@ -36,12 +36,12 @@ GUSTS = {'dryden': {'mean': [2.0, 0.0, 0.0], 'sigma': [1.5, 1.5, 1.5], 'seed': 1
 
 
 def load(name: str) -> dict:
-    """A shipped scenario mapping."""
+    """Return a shipped scenario mapping."""
     return yaml.safe_load((ROOT / 'config' / 'scenarios' / SCENARIOS[name]).read_text())
 
 
 def with_rotorpy(data: dict, **keys) -> dict:
-    """The mapping with keys set in its rotorpy section."""
+    """Return the mapping with keys set in its rotorpy section."""
     out = copy.deepcopy(data)
     out['rotorpy'].update(keys)
     return out
@@ -56,7 +56,7 @@ def fly(data: dict, adaptation: bool = True):
 
 
 def load_line() -> str:
-    """The machine's load averages (1, 5, 15 min) and core count."""
+    """Return the machine's load averages (1, 5, 15 min) and core count."""
     one, five, fifteen = os.getloadavg()
     return f'load average {one:.2f}, {five:.2f}, {fifteen:.2f} on {os.cpu_count()} cores'
 
@@ -89,8 +89,8 @@ def accuracy() -> None:
           'wall time (s) |\n|---|---:|---:|---:|')
     for label, spec in (('rk4, 1 step per sample (default)', {'method': 'rk4', 'steps': 1}),
                         ('rk4, 4 steps per sample', {'method': 'rk4', 'steps': 4}),
-                        ('RK45, rtol 1e-3, atol 1e-6', {'method': 'RK45', 'rtol': 1e-3,
-                                                         'atol': 1e-6})):
+                        ('RK45, rtol 1e-3, atol 1e-6',
+                         {'method': 'RK45', 'rtol': 1e-3, 'atol': 1e-6})):
         result, seconds = fly(with_rotorpy(data, integrator=spec))
         dz = np.max(np.abs(result.x[:, 0] - reference.x[:, 0]))
         du = np.max(np.abs(result.thrust_applied - reference.thrust_applied))

@@ -28,7 +28,7 @@ SCENARIOS = Path(__file__).resolve().parents[2] / 'config' / 'scenarios'
 
 
 def short(name: str, **changes) -> dict:
-    """A shipped scenario compressed in time: ramp at 4-5 s, push at 7 s, 9 s long."""
+    """Return a shipped scenario compressed in time: ramp at 4-5 s, push at 7 s, 9 s long."""
     data = read_yaml(SCENARIOS / name)
     m0, m1 = data['mass'][0][1], data['mass'][-1][1]
     push = data['disturbance'][-1][1]
