@@ -410,12 +410,15 @@ def test_plant_refuses_a_bad_scenario_key_with_exit_2(loop, extra, params, named
     ({'model': 'nonlinear', 'land_detector': False, 'thrust_limits': [0.0, 50.0]}, [],
      ['thrust_limits_enabled:=true thrust_min:=0.6 thrust_max:=79.35',
       'thrust_limits [0.0, 50.0] not applied']),
+    ({'model': 'rotorpy', 'mass': [[0.0, 0.5]],
+      'design': {'nominal_mass': 0.5, 'k1': [20.0, 7.0], 'max_disturbance': 10.0}}, [],
+     ['nominal_mass:=0.5 "k1:=[20.0, 7.0]"', 'thrust_min:=0.0 thrust_max:=50.13']),
 ])
 def test_scenario_keys_the_plant_does_not_fly_are_refused_or_logged(keys, refused, noted):
     # No ROS here: which keys refuse the scenario (no node flies them) and which are noted.
-    refusals, notes = scenario_key_notes(parse_scenario(dict(
+    refusals, notes = scenario_key_notes(parse_scenario(
         {'duration': 1.0, 'rate_hz': 250.0, 'setpoint': [[0.0, 1.0]], 'mass': [[0.0, 1.51]],
-         'disturbance': [[0.0, 0.0]]}, **keys)))
+         'disturbance': [[0.0, 0.0]], **keys}))
     assert [r.split(' (')[0] for r in refusals] == refused
     assert len(notes) == len(noted) and all(n in note for n, note in zip(noted, notes))
 
