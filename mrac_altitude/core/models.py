@@ -57,7 +57,7 @@ from .design import (Design, GRAVITY, make_design, THESIS_BASELINE_POLES, THESIS
                      THESIS_NOMINAL_MASS)
 from .frames import altitude_to_ned_z
 from .land_detector import LandDetector, LandDetectorParams
-from .options import OptionError, options_to_dict, parse_options
+from .options import check_mapping, OptionError, options_to_dict, parse_options
 from .plant import DEFAULT_THRUST_LIMITS, NedForce, VerticalPlant
 from .state_filter import accelerometer_noise, StateFilter, StateFilterParams
 from .vehicle import NonlinearVehicle, VehicleParams
@@ -236,14 +236,7 @@ def parse_model_options(data: Mapping[str, Any]) -> ModelOptions:
 
 def _design_keys(value: Any) -> dict:
     """Read the scenario's ``design`` section (m_nom, K1, max_disturbance); OptionError."""
-    if value is None:
-        return {}
-    if not isinstance(value, Mapping):
-        raise OptionError(f'design: must be a mapping with keys {", ".join(DESIGN_KEYS)}, '
-                          f'got {value!r}')
-    unknown = sorted(set(map(str, value)) - set(DESIGN_KEYS))
-    if unknown:
-        raise OptionError(f'design.{unknown[0]}: unknown key; allowed: {", ".join(DESIGN_KEYS)}')
+    value = check_mapping('design', value, DESIGN_KEYS)
 
     def number(key: str, v: Any, positive: bool) -> float:
         ok = isinstance(v, (int, float)) and not isinstance(v, bool)

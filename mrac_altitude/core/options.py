@@ -55,6 +55,19 @@ def _check(key: str, value: Any, meta: Mapping) -> Any:
     return v
 
 
+def check_mapping(key: str, value: Any, allowed) -> Mapping:
+    """Return a scenario sub-section (None: empty) with only ``allowed`` keys; OptionError."""
+    if value is None:
+        return {}
+    if not isinstance(value, Mapping):
+        raise OptionError(f'{key}: must be a mapping with keys {", ".join(allowed)}, '
+                          f'got {value!r}')
+    unknown = sorted(set(map(str, value)) - set(allowed))
+    if unknown:
+        raise OptionError(f'{key}.{unknown[0]}: unknown key; allowed: {", ".join(allowed)}')
+    return value
+
+
 def parse_options(key: str, data: Any, cls: Type[T]) -> T:
     """Validate a mapping into the option dataclass ``cls``; missing keys keep defaults."""
     if data is None:

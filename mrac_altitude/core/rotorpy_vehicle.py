@@ -60,7 +60,7 @@ import numpy as np
 
 from .design import GRAVITY
 from .frames import force_up_to_ned, ned_to_force_up, state_enu_to_ned
-from .options import OptionError
+from .options import check_mapping, OptionError
 
 Profile = Callable[[float], float]
 
@@ -188,21 +188,9 @@ def _seed(key: str, value: Any) -> int:
     return int(value)
 
 
-def _mapping(key: str, value: Any, allowed) -> Mapping:
-    if value is None:
-        return {}
-    if not isinstance(value, Mapping):
-        raise OptionError(f'{key}: must be a mapping with keys {", ".join(allowed)}, '
-                          f'got {value!r}')
-    unknown = sorted(set(map(str, value)) - set(allowed))
-    if unknown:
-        raise OptionError(f'{key}.{unknown[0]}: unknown key; allowed: {", ".join(allowed)}')
-    return value
-
-
 def _params(airframe: str, value: Any) -> Tuple[Tuple[str, float], ...]:
     base = importlib.import_module(AIRFRAMES[airframe]).quad_params
-    overrides = _mapping('rotorpy.params', value, sorted(base))
+    overrides = check_mapping('rotorpy.params', value, sorted(base))
     out = []
     for name in sorted(overrides):
         key = f'rotorpy.params.{name}'
@@ -221,7 +209,7 @@ def _params(airframe: str, value: Any) -> Tuple[Tuple[str, float], ...]:
 
 
 def _integrator(value: Any) -> Dict[str, Any]:
-    data = _mapping('rotorpy.integrator', value, ('method', 'steps', 'rtol', 'atol'))
+    data = check_mapping('rotorpy.integrator', value, ('method', 'steps', 'rtol', 'atol'))
     method = data.get('method', 'rk4')
     if method not in INTEGRATOR_METHODS:
         raise OptionError(f'rotorpy.integrator.method: must be one of '
@@ -244,7 +232,7 @@ def _integrator(value: Any) -> Dict[str, Any]:
 def _wind(value: Any) -> Tuple[str, Tuple[Tuple[str, Any], ...]]:
     if value is None:
         return ('none', ())
-    data = _mapping('rotorpy.wind', value, sorted(WIND_MODELS))
+    data = check_mapping('rotorpy.wind', value, sorted(WIND_MODELS))
     if len(data) != 1:
         raise OptionError(f'rotorpy.wind: give exactly one model of '
                           f'{", ".join(WIND_MODELS)}, got {sorted(data)}')
@@ -255,7 +243,7 @@ def _wind(value: Any) -> Tuple[str, Tuple[Tuple[str, Any], ...]]:
     if name == 'constant':
         return (name, (('velocity', _vector(key, spec, *speed)),))
     if name == 'sinusoid':
-        m = _mapping(key, spec, ('amplitudes', 'frequencies', 'phase'))
+        m = check_mapping(key, spec, ('amplitudes', 'frequencies', 'phase'))
         return (name, (('amplitudes', _vector(f'{key}.amplitudes', m.get('amplitudes', [1, 1, 1]),
                                               0.0, MAX_WIND_SPEED)),
                        ('frequencies', _vector(f'{key}.frequencies',
@@ -263,7 +251,7 @@ def _wind(value: Any) -> Tuple[str, Tuple[Tuple[str, Any], ...]]:
                        ('phase', _vector(f'{key}.phase', m.get('phase', [0, 0, 0]),
                                          -1.0e3, 1.0e3))))
     if name == 'ladder':
-        m = _mapping(key, spec, ('min', 'max', 'duration', 'steps', 'random', 'seed'))
+        m = check_mapping(key, spec, ('min', 'max', 'duration', 'steps', 'random', 'seed'))
         lo = _vector(f'{key}.min', m.get('min', [-1, -1, -1]), *speed)
         hi = _vector(f'{key}.max', m.get('max', [1, 1, 1]), *speed)
         if any(a > b for a, b in zip(lo, hi)):
@@ -281,7 +269,7 @@ def _wind(value: Any) -> Tuple[str, Tuple[Tuple[str, Any], ...]]:
         return (name, (('min', lo), ('max', hi), ('duration', duration),
                        ('steps', tuple(steps)), ('random', random_flag),
                        ('seed', _seed(f'{key}.seed', m.get('seed', 0)))))
-    m = _mapping(key, spec, ('mean', 'sigma', 'altitude', 'seed'))
+    m = check_mapping(key, spec, ('mean', 'sigma', 'altitude', 'seed'))
     return (name, (('mean', _vector(f'{key}.mean', m.get('mean', [0, 0, 0]), *speed)),
                    ('sigma', _vector(f'{key}.sigma', m.get('sigma', [1, 1, 1]), 0.0,
                                      MAX_WIND_SPEED)),
@@ -290,11 +278,11 @@ def _wind(value: Any) -> Tuple[str, Tuple[Tuple[str, Any], ...]]:
 
 
 def _sensors(value: Any) -> Tuple[Tuple[str, Any], ...]:
-    data = _mapping('rotorpy.sensors', value, SENSOR_KEYS)
+    data = check_mapping('rotorpy.sensors', value, SENSOR_KEYS)
     out = [('seed', _seed('rotorpy.sensors.seed', data.get('seed', 0)))] if data else []
     for name, keys in (('imu', IMU_KEYS), ('mocap', MOCAP_KEYS)):
         if name in data:
-            m = _mapping(f'rotorpy.sensors.{name}', data[name] or {}, keys)
+            m = check_mapping(f'rotorpy.sensors.{name}', data[name] or {}, keys)
             out.append((name, tuple(
                 (k, _number(f'rotorpy.sensors.{name}.{k}', m[k], 0.0, MAX_NOISE_DENSITY))
                 for k in keys if k in m)))
@@ -314,7 +302,7 @@ def parse_rotorpy(value: Any, model: str) -> Optional[RotorpyOptions]:
             raise OptionError(f'rotorpy: only with model: rotorpy, got model: {model}')
         return None
     _import_rotorpy()
-    data = _mapping('rotorpy', value, ROTORPY_KEYS)
+    data = check_mapping('rotorpy', value, ROTORPY_KEYS)
     airframe = data.get('airframe', 'hummingbird')
     if airframe not in AIRFRAMES:
         raise OptionError(f'rotorpy.airframe: must be one of {", ".join(AIRFRAMES)}, '
