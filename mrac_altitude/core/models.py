@@ -6,7 +6,9 @@ The scenario keys ``model``, ``vehicle``, ``baseline``, ``cascade``,
 the simulator and the nodes build from them.
 
     model: linear            # linear (thesis 3.1-3.2, default) | nonlinear (core.vehicle)
+                             # | rotorpy (RotorPy's 6-DoF multirotor, core.rotorpy_vehicle)
     vehicle: {...}           # nonlinear vehicle parameters (core.vehicle.VehicleParams)
+    rotorpy: {...}           # RotorPy airframe, parameters, wind, sensors (core.rotorpy_vehicle)
     baseline: thesis         # thesis (integral state feedback, default) | cascade (PX4-style)
     cascade: {...}           # cascade gains (core.cascade.CascadeGains)
     state_filter: {...}      # optional: Kalman filter between sensors and controllers
@@ -58,13 +60,15 @@ from .plant import DEFAULT_THRUST_LIMITS, NedForce, VerticalPlant
 from .state_filter import accelerometer_noise, StateFilter, StateFilterParams
 from .vehicle import NonlinearVehicle, VehicleParams
 
-MODELS = ('linear', 'nonlinear')
+MODELS = ('linear', 'nonlinear', 'rotorpy')
+ROTOR_MODELS = ('nonlinear', 'rotorpy')
+"""Models whose rotors bound the thrust (the scenario's thrust_limits do not apply)."""
 BASELINES = ('thesis', 'cascade')
 REFERENCE_MODELS = ('thesis', 'nominal')
 BASELINE_THRUST_LIMITS = ('vehicle', 'unlimited')
 """Values of the scenario key ``baseline_thrust_limits``: the vehicle's, or none (thesis)."""
 MODEL_KEYS = ('model', 'vehicle', 'baseline', 'cascade', 'state_filter', 'land_detector',
-              'reference_model', 'baseline_thrust_limits', 'design')
+              'reference_model', 'baseline_thrust_limits', 'rotorpy', 'design')
 
 
 @dataclass(frozen=True)
@@ -83,6 +87,13 @@ class ModelOptions:
     'unlimited': the thesis's baseline, unclamped."""
     loop_design: Optional[LoopDesign] = None
     """The scenario's ``design`` key (core.loop_design); None: the thesis's design."""
+    rotorpy: Optional[Any] = None
+    """``model: rotorpy``: core.rotorpy_vehicle.RotorpyOptions."""
+
+    @property
+    def rotor_bounded(self) -> bool:
+        """Return True if the vehicle's rotors bound the thrust (nonlinear, rotorpy)."""
+        return self.model in ROTOR_MODELS
 
     def design(self) -> Design:
         """Return the scenario's design, else its reference model's default (nominal: K1 0)."""
@@ -108,6 +119,8 @@ class ModelOptions:
                                  else options_to_dict(self.land_detector))}
         if self.state_filter is not None:
             out['state_filter'] = options_to_dict(self.state_filter)
+        if self.rotorpy is not None:
+            out['rotorpy'] = self.rotorpy.to_dict()
         if self.loop_design is not None:
             out['design'] = self.loop_design.to_dict()
         return out
@@ -146,11 +159,13 @@ def vehicle_thrust_limits(options: ModelOptions,
     """
     [min, max] total thrust (N, up) the vehicle can make: what the plant clips to.
 
-    The nonlinear vehicle's rotor range; else ``thrust_limits`` (a scenario's), or
-    ``DEFAULT_THRUST_LIMITS``.
+    The nonlinear vehicle's (or RotorPy airframe's) rotor range; else
+    ``thrust_limits`` (a scenario's), or ``DEFAULT_THRUST_LIMITS``.
     """
     if options.model == 'nonlinear':
         return options.vehicle.thrust_min_up, options.vehicle.thrust_max_up
+    if options.model == 'rotorpy':
+        return options.rotorpy.thrust_min_up, options.rotorpy.thrust_max_up
     lo, hi = thrust_limits or DEFAULT_THRUST_LIMITS
     return float(lo), float(hi)
 
@@ -197,6 +212,11 @@ def parse_model_options(data: Mapping[str, Any]) -> ModelOptions:
     else:
         detector = parse_options('land_detector', {} if detector is True else detector,
                                  LandDetectorParams)
+    try:
+        from .rotorpy_vehicle import parse_rotorpy
+    except ImportError as exc:   # pragma: no cover - the module itself imports numpy only
+        raise OptionError(f'rotorpy: {exc}') from None
+    rotorpy = parse_rotorpy(data.get('rotorpy'), model)
     loop_design = parse_loop_design(data.get('design'))
     if loop_design is not None and reference == 'nominal' and any(loop_design.k1):
         raise OptionError(f'design.k1: reference_model nominal is the nominal vehicle (K1 = 0), '
@@ -206,7 +226,7 @@ def parse_model_options(data: Mapping[str, Any]) -> ModelOptions:
                         vehicle=parse_options('vehicle', data.get('vehicle'), VehicleParams),
                         cascade=parse_options('cascade', data.get('cascade'), CascadeGains),
                         land_detector=detector, reference_model=reference,
-                        baseline_thrust_limits=baseline_thrust_limits)
+                        baseline_thrust_limits=baseline_thrust_limits, rotorpy=rotorpy)
 
 
 def make_plant(options: ModelOptions, mass, disturbance_ned, x0_ned=(0.0, 0.0),
@@ -216,6 +236,12 @@ def make_plant(options: ModelOptions, mass, disturbance_ned, x0_ned=(0.0, 0.0),
     if options.model == 'nonlinear':
         return NonlinearVehicle(mass, disturbance_ned, options.vehicle, substeps=substeps,
                                 effectiveness=effectiveness)
+    if options.model == 'rotorpy':
+        if effectiveness is not None:
+            raise ValueError('thrust_effectiveness: not modelled with model: rotorpy (its '
+                             "rotors' own thrust coefficient is the airframe's)")
+        from .rotorpy_vehicle import RotorpyVehicle
+        return RotorpyVehicle(mass, disturbance_ned, options.rotorpy)
     return VerticalPlant(mass, disturbance_ned, x0_ned=x0_ned, substeps=substeps,
                          thrust_min_up=thrust_min_up, thrust_max_up=thrust_max_up,
                          effectiveness=effectiveness)
@@ -239,9 +265,11 @@ def make_scenario_plant(options: ModelOptions, mass: Callable[[float], float],
     ``effectiveness(t)`` (the scenario's ``thrust_effectiveness``) scales the force the
     thrust makes.
     """
-    if options.model == 'nonlinear' and initial_altitude != 0.0:
+    if options.rotor_bounded and initial_altitude != 0.0:
+        start = ('starts landed at altitude 0' if options.model == 'nonlinear' else
+                 'starts landed at altitude 0 or, with rotorpy.start: hover, at the setpoint')
         raise ValueError(f'initial_altitude: {initial_altitude:g} m cannot be flown with '
-                         'model: nonlinear, whose vehicle starts landed at altitude 0')
+                         f'model: {options.model}, whose vehicle {start}')
     thrust_min_up, thrust_max_up = thrust_limits or DEFAULT_THRUST_LIMITS
     return make_plant(options, mass, NedForce(disturbance_up),
                       x0_ned=(altitude_to_ned_z(initial_altitude), 0.0), substeps=substeps,
@@ -268,9 +296,20 @@ def plant_step(plant: Union[VerticalPlant, NonlinearVehicle], thrust_baseline_ne
     """
     thrust = plant.applied_thrust(thrust_baseline_ned, thrust_adaptive_ned)
     plant.step(thrust, dt)
-    if isinstance(plant, NonlinearVehicle):
-        return -plant.delivered_thrust_up
-    return thrust
+    delivered = getattr(plant, 'delivered_thrust_up', None)
+    return thrust if delivered is None else -delivered
+
+
+def measure(plant, noise) -> np.ndarray:
+    """
+    Return the measured state [z, w] (NED) of this sample, as the simulator and the plant node.
+
+    The plant's own sensors when it has them (``rotorpy.sensors.mocap``), else
+    its true state, then the scenario's additive ``noise`` (core.plant.SensorNoise).
+    """
+    sensed = getattr(plant, 'sensed', None)
+    reading = sensed() if sensed is not None else None
+    return noise.measure(plant.x if reading is None else reading)
 
 
 def baseline_limits(options: ModelOptions,
@@ -289,7 +328,7 @@ def baseline_limits(options: ModelOptions,
     """
     if options.baseline_thrust_limits == 'unlimited':
         return None, None
-    if options.model != 'nonlinear' and loop_limits is not None:
+    if not options.rotor_bounded and loop_limits is not None:
         lo, hi = loop_limits
         return float(lo), float(hi)
     return vehicle_thrust_limits(options, thrust_limits)
@@ -322,8 +361,14 @@ class SensorChain:
         self._last_w: Optional[float] = None
         self._k = 0
 
-    def observe(self, x_true_ned: np.ndarray, measured_ned: np.ndarray) -> np.ndarray:
-        """Return what the controllers see, [z, w] (NED), from the true and measured states."""
+    def observe(self, x_true_ned: np.ndarray, measured_ned: np.ndarray,
+                accelerometer_ned: Optional[float] = None) -> np.ndarray:
+        """
+        Return what the controllers see, [z, w] (NED), from the true and measured states.
+
+        ``accelerometer_ned`` (m/s^2, NED), when given, is the plant's own IMU
+        (``rotorpy.sensors.imu``) and replaces the modelled accelerometer.
+        """
         k = self._k
         self._k += 1
         if self.filter is None:
@@ -331,6 +376,8 @@ class SensorChain:
         w = float(x_true_ned[1])
         accel = 0.0 if self._last_w is None else (w - self._last_w) / self.dt
         self._last_w = w
+        if accelerometer_ned is not None:
+            return self.filter.step(measured_ned[0], accelerometer_ned)
         return self.filter.step(measured_ned[0], accel + self.accel_noise[k])
 
 

@@ -281,7 +281,7 @@ class PlantNode(Node):
             self.get_clock().now().nanoseconds
         runtime.report()
         self.health.put('model', self.model)
-        if self.model == 'nonlinear':
+        if hasattr(self.plant, 'rotor_speed'):
             self.health.put('rotor_speed_rad_s', round(self.plant.rotor_speed, 3))
         for topic in (topics.THRUST_BASELINE, topics.THRUST_ADAPTIVE):
             self.health.report_publishers(self, topic)

@@ -17,7 +17,8 @@ from typing import Callable, List, NamedTuple, Optional, Tuple
 from .tally import NullLog, Tally
 from ..answers import AnswerRule, Verdict
 from ..frames import force_up_to_ned, ned_to_force_up, state_ned_to_enu
-from ..models import make_scenario_plant, ModelOptions, plant_step
+from ..models import (make_scenario_plant, measure, ModelOptions, plant_step,
+                      vehicle_thrust_limits)
 from ..plant import DEFAULT_THRUST_LIMITS
 from ..scenario import Profile, Scenario
 from ..units import NS_PER_S
@@ -61,9 +62,17 @@ def scenario_key_notes(scenario: Scenario) -> Tuple[List[str], List[str]]:
         notes.append(f'reference_model: {models.reference_model} is flown by the augmenter '
                      f'node: start it with reference_model:={models.reference_model} '
                      "k1:='[0.0, 0.0]'")
-    if models.loop_design is not None:
-        notes.append('design is flown by the baseline and augmenter nodes: start them with '
-                     'the parameters the design tool wrote beside the scenario')
+    loop = models.loop_design
+    if loop is not None:
+        bounds = (f'max_disturbance:={loop.max_disturbance!r} '
+                  f'adaptive_thrust_limit:={loop.adaptive_thrust_limit!r}'
+                  + ('' if loop.mass_range is None
+                     else f' "mass_range:={list(loop.mass_range)!r}"'))
+        notes.append(f'design is flown by the baseline and augmenter nodes (the design tool '
+                     f'writes their parameter file beside the scenario): start both with '
+                     f'nominal_mass:={loop.nominal_mass!r} "k1:={list(loop.k1)!r}", the '
+                     f'baseline with "poles:={list(loop.baseline_poles)!r}", the augmenter '
+                     f'with "observer_gain:={list(loop.observer_gain)!r}" {bounds}')
     if models.state_filter is not None:
         refusals.append('state_filter (no node filters the state: the controllers see the '
                         "plant's state)")
@@ -77,20 +86,18 @@ def scenario_key_notes(scenario: Scenario) -> Tuple[List[str], List[str]]:
     if scenario.gamma is not None:
         notes.append(f'gamma is flown by the augmenter node: start it with '
                      f'gamma:={list(scenario.gamma)!r}')
-    if models.model == 'nonlinear':
-        vehicle = models.vehicle
-        limits = f'{vehicle.thrust_min_up:g}..{vehicle.thrust_max_up:g} N'
-        notes.append(f'model: nonlinear: the rotors bound the thrust to {limits} (vehicle); '
+    if models.rotor_bounded:
+        lo, hi = vehicle_thrust_limits(models)
+        limits = f'{lo:g}..{hi:g} N'
+        notes.append(f'model: {models.model}: the rotors bound the thrust to {limits}; '
                      'offline the baseline knows that range for its anti-windup: start the '
                      'baseline node with thrust_limits_enabled:=true '
-                     f'thrust_min:={vehicle.thrust_min_up!r} '
-                     f'thrust_max:={vehicle.thrust_max_up!r}, and the augmenter node with '
-                     f'thrust_min:={vehicle.thrust_min_up!r} '
-                     f'thrust_max:={vehicle.thrust_max_up!r} (its saturation awareness)')
+                     f'thrust_min:={lo!r} thrust_max:={hi!r}, and the augmenter node with '
+                     f'thrust_min:={lo!r} thrust_max:={hi!r} (its saturation awareness)')
         if scenario.thrust_limits is not None:
             notes.append(f'thrust_limits {list(scenario.thrust_limits)!r} not applied with '
-                         f'model: nonlinear (nor offline): the rotors bound the thrust to '
-                         f'{limits}')
+                         f'model: {models.model} (nor offline): the rotors bound the thrust '
+                         f'to {limits}')
     elif scenario.thrust_limits is not None:
         lo, hi = scenario.thrust_limits
         notes.append(f'thrust_limits {list(scenario.thrust_limits)!r} are applied here; the '
@@ -133,9 +140,9 @@ def scenario_plant(scenario: Optional[Scenario], rate_hz: float, mass: float,
         if limits[0] >= limits[1]:
             raise ValueError('thrust_min must be below thrust_max, got '
                              f'{limits[0]:g} >= {limits[1]:g}')
-        if model.model == 'nonlinear' and limits != tuple(DEFAULT_THRUST_LIMITS):
-            log.warn('thrust_min/thrust_max not applied with model: nonlinear: the rotors '
-                     'bound the thrust (vehicle)')
+        if model.rotor_bounded and limits != tuple(DEFAULT_THRUST_LIMITS):
+            log.warn(f'thrust_min/thrust_max not applied with model: {model.model}: the '
+                     'rotors bound the thrust')
     plant = make_scenario_plant(model, masses, disturbance, initial_altitude=initial_altitude,
                                 substeps=substeps, thrust_limits=limits,
                                 effectiveness=(scenario.thrust_effectiveness
@@ -326,7 +333,7 @@ class PlantRuntime:
         if clock:
             self.next_clock_ns = t_ns + self.clock_period_ns
         if not repeat:
-            self.measured = self.noise.measure(self.plant.x)
+            self.measured = measure(self.plant, self.noise)
         self.answers.publish(t_ns)
         setpoint = None
         if self.setpoint_profile is not None and self.publish_setpoint:
