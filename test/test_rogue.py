@@ -3,13 +3,14 @@ A rogue node during a flight: future-stamped answers, an ahead-of-time state, a 
 
 In lockstep the flight must still equal the offline simulator to 1e-6 m; in real
 time the peak deviation after the thesis's 50 N step must stay within 10 % of a
-clean real-time run; the rogue publisher must show in /diagnostics by name.
+clean real-time run; the rogue publisher must show in /diagnostics by name.  A
+few seeded cases of single messages (test/rogue_flights.py) run here;
+bench/rogue_sweep.py flies the wide sweep.
 """
 
 import os
 
 from diagnostic_msgs.msg import DiagnosticArray
-from geometry_msgs.msg import PointStamped, WrenchStamped
 from mrac_altitude.core.frames import ned_z_to_altitude
 from mrac_altitude.core.scenario import load_scenario
 from mrac_altitude.core.simulation import simulate
@@ -18,20 +19,12 @@ from mrac_altitude.ros import messages as msgs, qos, topics
 from nav_msgs.msg import Odometry
 import numpy as np
 import pytest
+from rogue_flights import (by_stamp, describe, FAR_FUTURE, fly, ISSUE_ROGUE, ROGUE, Rogue,
+                           rogue_case, SCENARIO, start, write_scenario)
 from ros_harness import new_domain, Probe, Processes
 from std_msgs.msg import Bool
 
 pytestmark = [pytest.mark.dds, pytest.mark.slow]
-
-SCENARIO = """\
-duration: {duration}
-rate_hz: {rate}
-setpoint: [[0.0, 1.0]]
-mass: [[0.0, 1.51], [1.0, 1.51], [2.0, 1.90]]
-disturbance: [[0.0, 0.0], [{step}, 0.0], [{step}, -50.0]]
-"""
-FAR_FUTURE = 2 ** 31 - 1       # s: the largest stamp a builtin_interfaces/Time can hold
-ROGUE = 'rogue'
 
 
 @pytest.fixture
@@ -45,76 +38,18 @@ def graph(tmp_path):
     procs.close()
 
 
-class Rogue:
-    """The attacks, published from the probe node (so /diagnostics must name it)."""
-
-    def __init__(self, probe: Probe, ns: str = '') -> None:
-        node = probe.node
-        self.state = node.create_publisher(Odometry, ns + '/' + topics.STATE, qos.LOOP_QOS)
-        self.baseline = node.create_publisher(WrenchStamped, ns + '/' + topics.THRUST_BASELINE,
-                                              qos.LOOP_QOS)
-        self.adaptive = node.create_publisher(WrenchStamped, ns + '/' + topics.THRUST_ADAPTIVE,
-                                              qos.LOOP_QOS)
-        self.setpoint = node.create_publisher(PointStamped, ns + '/' + topics.SETPOINT,
-                                              qos.SETPOINT_QOS)
-        self.stamps = set()
-
-    def matched(self) -> bool:
-        """Whether the loop's subscribers matched every rogue publisher (writer side)."""
-        return (self.state.get_subscription_count() >= 2           # baseline, augmenter
-                and self.baseline.get_subscription_count() >= 2     # plant, augmenter
-                and self.adaptive.get_subscription_count() >= 1     # plant
-                and self.setpoint.get_subscription_count() >= 1)    # baseline
-
-    def unmatched(self, procs: Processes) -> str:
-        """Failure message: the subscribers each rogue publisher has, and the nodes' logs."""
-        counts = {p.topic_name: p.get_subscription_count()
-                  for p in (self.state, self.baseline, self.adaptive, self.setpoint)}
-        return f'the rogue was never matched within 60 s: subscribers {counts}\n' + procs.stacks()
-
-    def attack(self, last_state_ns: int) -> None:
-        """Publish each attack once, relative to the newest state the probe has seen."""
-        future = msgs.make_force(0, 0.0, topics.BODY_FRAME)
-        future.header.stamp.sec = FAR_FUTURE
-        self.baseline.publish(future)
-        self.adaptive.publish(future)
-        # off the grid, within max_future (0.5 s), and far enough ahead that a fast lockstep
-        # flight has not passed it when it arrives (112 samples at 250 Hz)
-        ahead = last_state_ns + seconds_to_ns(0.4511)
-        self.stamps.add(ahead)
-        self.state.publish(msgs.make_state(ahead, 5.0, 0.0))
-        self.setpoint.publish(msgs.make_setpoint(last_state_ns, 1e300))
-
-
-def start(procs: Processes, scenario: str, lockstep: bool, ns: str = '',
-          wait_for_go: bool = False):
-    """
-    Start plant, baseline and augmenter (in namespace ``ns``); returns the plant.
-
-    ``wait_for_go``: the plant flies only once ``recorder/ready`` says true (its
-    wait_for_recorder gate), which the test publishes when the rogue is matched.
-    """
-    remap = ['-r', f'__ns:={ns}'] if ns else []
-    go = ['-p', 'wait_for_recorder:=true'] if wait_for_go else []
-    sim = ['-p', 'use_sim_time:=true'] if lockstep else []
-    gamma = [] if lockstep else ['-p', 'gamma:=[100.0, 100.0, 100.0, 100.0, 100.0]']
-    label = ns.strip('/') or 'loop'
-    # Lockstep climbs from 0 m as test_nodes.py does: starting at the setpoint, the first
-    # samples ask for less than 0 N, and the offline augmenter sees the clipped thrust.
-    altitude = [] if lockstep else ['-p', 'initial_altitude:=1.0']
-    plant = procs.start('plant', '-p', f'scenario:={scenario}', '-p',
-                        f'lockstep:={str(lockstep).lower()}', '-p', 'wait_subscribers:=3',
-                        '-p', 'exit_at_end:=true', *altitude, *go, *remap,
-                        name=f'plant_{label}')
-    procs.start('baseline', *sim, *remap, name=f'baseline_{label}')
-    procs.start('augmenter', *sim, *gamma, *remap, name=f'augmenter_{label}')
-    return plant
-
-
-def by_stamp(states: list, skip=()) -> dict:
-    """{stamp ns: altitude} of recorded states, without the rogue's stamps."""
-    return {msgs.stamp_to_ns(m.header.stamp): m.pose.pose.position.z for m in states
-            if msgs.stamp_to_ns(m.header.stamp) not in skip}
+def attack(rogue: Rogue, last_state_ns: int) -> None:
+    """Publish each of the issue's attacks once, relative to the newest state seen."""
+    future = msgs.make_force(0, 0.0, topics.BODY_FRAME)
+    future.header.stamp.sec = FAR_FUTURE
+    rogue.baseline.publish(future)
+    rogue.adaptive.publish(future)
+    # off the grid, within max_future (0.5 s), and far enough ahead that a fast lockstep
+    # flight has not passed it when it arrives (112 samples at 250 Hz)
+    ahead = last_state_ns + seconds_to_ns(0.4511)
+    rogue.stamps.add(ahead)
+    rogue.state.publish(msgs.make_state(ahead, 5.0, 0.0))
+    rogue.setpoint.publish(msgs.make_setpoint(last_state_ns, 1e300))
 
 
 def rogue_reported(diags, ns: str = '') -> dict:
@@ -155,7 +90,7 @@ def test_lockstep_flight_with_a_rogue_equals_the_offline_run(graph):
     assert not states, 'the plant flew before its go'
     go.publish(Bool(data=True))
     assert probe.spin_until(lambda: len(states) > 0.4 * n, 120.0), procs.log('plant_loop')
-    rogue.attack(max(msgs.stamp_to_ns(m.header.stamp) for m in states))
+    attack(rogue, max(msgs.stamp_to_ns(m.header.stamp) for m in states))
     assert probe.spin_until(lambda: plant.poll() is not None, 120.0), procs.log('plant_loop')
     probe.spin_for(1.5)
     flight = by_stamp(states, rogue.stamps)
@@ -193,7 +128,7 @@ def test_real_time_flight_with_a_rogue_keeps_its_peak_deviation(graph):
     attacked = states['/attacked']
     assert probe.spin_until(rogue.matched, 60.0), rogue.unmatched(procs)
     assert probe.spin_until(lambda: len(attacked) > 0.4 * n, 60.0), procs.log('plant_attacked')
-    rogue.attack(max(msgs.stamp_to_ns(m.header.stamp) for m in attacked))
+    attack(rogue, max(msgs.stamp_to_ns(m.header.stamp) for m in attacked))
     assert probe.spin_until(lambda: all(p.poll() is not None for p in plants), 60.0)
     probe.spin_for(1.5)
     flights = {ns: by_stamp(states[ns], rogue.stamps) for ns in states}
@@ -214,82 +149,19 @@ def test_real_time_flight_with_a_rogue_keeps_its_peak_deviation(graph):
     assert rogue_reported(diags, '/clean') == {}
 
 
-PERIOD_NS = seconds_to_ns(1.0 / 250.0)
-SINGLE_OFFSETS = {
-    # stamp relative to the newest state the rogue saw (ns); the plant's next sample
-    # (+1 period) and, for the answers, the sample being answered (0) are left out: a
-    # message with that stamp is the plant's or a controller's own as far as its stamp
-    # tells (only the publisher's identity could refuse it).
-    'state': [-3 * PERIOD_NS, -seconds_to_ns(0.001), 0, seconds_to_ns(0.001),
-              2 * PERIOD_NS, seconds_to_ns(0.4511), FAR_FUTURE * 10 ** 9],
-    'thrust/baseline': [-3 * PERIOD_NS, -seconds_to_ns(0.001), seconds_to_ns(0.001),
-                        2 * PERIOD_NS, FAR_FUTURE * 10 ** 9],
-    'thrust/adaptive': [-3 * PERIOD_NS, -seconds_to_ns(0.001), seconds_to_ns(0.001),
-                        2 * PERIOD_NS, FAR_FUTURE * 10 ** 9],
-    # A plausible setpoint with a newer stamp is a setpoint command: only implausible ones.
-    'altitude_setpoint': [-3 * PERIOD_NS, 0, seconds_to_ns(0.001), FAR_FUTURE * 10 ** 9],
-}
+CASES = {'issue': ISSUE_ROGUE, 'seed 1': rogue_case(1, 3), 'seed 2': rogue_case(2, 3)}
+"""The issue's rogue, then two seeded cases of three single messages each at their own
+moments (bench/rogue_sweep.py flies the wide sweep)."""
 
 
-def single_messages(seed: int) -> list:
-    """Return the messages of one flight: the issue's rogue (seed 0), else one drawn."""
-    if seed == 0:
-        return [('thrust/baseline', 'far'), ('thrust/adaptive', 'far'),
-                ('state', seconds_to_ns(0.001)), ('altitude_setpoint', 0)]
-    rng = np.random.default_rng(seed)
-    topic = sorted(SINGLE_OFFSETS)[rng.integers(len(SINGLE_OFFSETS))]
-    offsets = SINGLE_OFFSETS[topic]
-    return [(topic, int(offsets[rng.integers(len(offsets))]))]
-
-
-def publish_single(rogue: Rogue, topic: str, offset, newest) -> None:
-    """Publish one rogue message stamped relative to the newest state seen (``newest``)."""
-    if offset == 'far':
-        stamp = FAR_FUTURE * 10 ** 9
-    else:
-        stamp = msgs.stamp_to_ns(newest.header.stamp) + int(offset)
-        stamp = min(stamp, FAR_FUTURE * 10 ** 9)
-    if topic == 'state':
-        if stamp == msgs.stamp_to_ns(newest.header.stamp):
-            rogue.state.publish(newest)                 # a true duplicate
-            return
-        rogue.stamps.add(stamp)
-        rogue.state.publish(msgs.make_state(stamp, 5.0, 0.0))
-    elif topic == 'altitude_setpoint':
-        rogue.setpoint.publish(msgs.make_setpoint(stamp, 1e300))
-    else:
-        out = rogue.baseline if topic == 'thrust/baseline' else rogue.adaptive
-        msg = msgs.make_force(0, 40.0, topics.BODY_FRAME)
-        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp, 10 ** 9)
-        out.publish(msg)
-
-
-@pytest.mark.parametrize('seed', [0, 1, 2, 3])
-def test_no_single_message_stops_a_lockstep_flight_or_changes_it(graph, seed):
-    """A seeded sweep of rogue messages (topic, stamp, moment) over DDS in lockstep."""
+@pytest.mark.parametrize('case', sorted(CASES))
+def test_no_single_message_stops_a_lockstep_flight_or_changes_it(graph, case):
+    """Seeded single messages (topic, stamp, moment) over DDS in lockstep."""
     procs, probe, tmp = graph
-    path = tmp / 'single.yaml'
-    path.write_text(SCENARIO.format(duration=2.0, rate=250.0, step=1.5))
-    rogue = Rogue(probe)
-    states = probe.record(Odometry, topics.STATE, qos.LOOP_QOS)
-    go = probe.node.create_publisher(Bool, topics.RECORDER_READY, qos.LATCHED_QOS)
-    plant = start(procs, str(path), True, wait_for_go=True)
-    n = load_scenario(path).num_samples
-    assert probe.spin_until(rogue.matched, 60.0), rogue.unmatched(procs)
-    go.publish(Bool(data=True))
-    moment = 0.2 + 0.6 * np.random.default_rng(100 + seed).random()
-    assert probe.spin_until(lambda: len(states) > moment * n, 120.0), procs.log('plant_loop')
-    messages = single_messages(seed)
-    newest = max(states, key=lambda m: msgs.stamp_to_ns(m.header.stamp))
-    for topic, offset in messages:
-        publish_single(rogue, topic, offset, newest)
-    finished = probe.spin_until(lambda: plant.poll() is not None, 90.0)
-    assert finished, f'{messages} at {moment:.2f}: the flight stopped\n' + procs.stacks()
-    probe.spin_for(1.0)
-    flight = by_stamp(states, rogue.stamps)
-    offline = simulate(load_scenario(path))
-    altitude = np.array([flight[t] for t in sorted(flight)])
-    assert altitude.shape == (len(offline.t),), (messages, procs.log('plant_loop')[-3000:])
-    error = np.max(np.abs(altitude - ned_z_to_altitude(offline.x[:, 0])))
-    assert error < 1e-6, (messages, moment, error)
-    assert plant.returncode == 0
+    messages = CASES[case]
+    result = fly(procs, probe, write_scenario(tmp), messages)
+    what = describe(messages)
+    assert result.finished, f'{what}: the flight stopped\n' + procs.stacks()
+    assert result.error is not None, (what, result.samples, procs.log('plant_loop')[-3000:])
+    assert result.error < 1e-6, (what, result.error)
+    assert result.returncode == 0

@@ -36,15 +36,24 @@ The rule, for the interval that starts at t:
    ``command_timeout``.  With it goes the u_a of the last pair applied, held
    in full while no newer u_b is in effect (the baseline is silent too: a
    stalled baseline, plant link or machine; the pair is held as a whole, as
-   the baseline alone would hold its u_b), and faded out linearly over
-   ``adaptive_fade`` of u_b answers newer than that pair (the augmenter is
-   silent and the baseline flies on: it takes over the load u_a carried
-   without a step); ``held_adaptive_share`` is that factor.  Dropping u_a to 0
-   at once instead made a 0.5 s stall of the baseline after the 50 N push lose
-   50 N for the whole stall (530 mm, against 128 mm for the baseline alone
-   stalled alike).  The timeout counts from the sample's stamp, so an
-   injected delay beyond it never pairs: u_a fades out from the first
-   sample's answer on, as over a link that slow.
+   the baseline alone would hold its u_b); while the augmenter alone is
+   silent and the baseline flies on, held whole over ``adaptive_hold`` of u_b
+   answers newer than that pair, then faded out linearly over
+   ``adaptive_fade`` more (the baseline takes over the load u_a carried);
+   ``held_adaptive_share`` is that factor.  A held u_a is a constant thrust:
+   the baseline's loop flies as it does alone (its integrator takes any
+   constant), whereas a fade is a ramp the baseline must follow, about
+   ramp / Ki of altitude error (Ki = 1510 N/(m s) in the thesis design): the
+   thesis's u_a carries 42-46 N at a 1 m hover (it cancels K1 x and gravity),
+   and fading that over 1 s during a 0.5 s augmenter stall before the push
+   cost 25 mm where the baseline alone moved 1.2 mm (bench/stalls_offline.py).
+   The hold covers a stall of up to 2 s and the backlog after it; an
+   augmenter that stays silent (killed, its link cut) is faded out after it.
+   Dropping u_a to 0 at once instead made a 0.5 s stall of the baseline after
+   the 50 N push lose 50 N for the whole stall (530 mm, against 128 mm for the
+   baseline alone stalled alike).  The timeout counts from the sample's
+   stamp, so an injected delay beyond it never pairs: the first sample's u_a
+   is held, then fades out, as over a link that slow.
 
 Lockstep readiness (``ready``) counts answers *received* for a stamp, whatever
 their value or fate (implausible, dropped): a lost or refused answer never
@@ -76,6 +85,8 @@ DEFAULT_ANSWER_LIMIT = 1.0e5
 """Default largest plausible |answer| (N): the largest total thrust a scenario may allow."""
 DEFAULT_ADAPTIVE_FADE = 1.0
 """Default ``adaptive_fade`` (s): a held u_a fades out over this much newer u_b (rule 4)."""
+DEFAULT_ADAPTIVE_HOLD = 2.5
+"""Default ``adaptive_hold`` (s): a held u_a is held whole over this much newer u_b first."""
 HISTORY_MARGIN_NS = seconds_to_ns(0.25)
 """Answers are kept this long beyond the longest delay or timeout (late real-time answers)."""
 
@@ -122,6 +133,8 @@ class AppliedAnswer:
     """No pair within ``command_timeout``: u_a is the last pair's, held or fading (rule 4)."""
     adaptive_share: float = 1.0
     """Share (0..1) of the last pair's u_a applied (1 for a pair; rule 4 when stale)."""
+    baseline_ahead: bool = False
+    """Without a pair: the u_b applied is newer than the last pair's (the baseline flies on)."""
 
     @property
     def paired(self) -> bool:
@@ -131,7 +144,7 @@ class AppliedAnswer:
     @property
     def held_pair(self) -> bool:
         """Return True when the last pair is held whole (no newer u_b: the loop is stalled)."""
-        return not self.paired and self.adaptive_share >= 1.0
+        return not self.paired and not self.baseline_ahead and self.adaptive_share >= 1.0
 
     @property
     def source(self) -> str:
@@ -167,15 +180,16 @@ def _youngest(age_ns: np.ndarray, mask: np.ndarray) -> np.ndarray:
     return np.where(mask.any(axis=-1), index, -1)
 
 
-def held_adaptive_share(baseline_ahead_ns, fade_ns):
+def held_adaptive_share(baseline_ahead_ns, fade_ns, hold_ns=0):
     """
     Share (0..1, per element) of the last pair's u_a the plant applies without a pair.
 
     ``baseline_ahead_ns``: the stamp of the u_b in effect minus that pair's
-    (0 while the baseline is silent too: held in full); ``fade_ns``: the fade
-    (0: u_a counts as 0 at once).  Rule 4 of the module doc.
+    (0 while the baseline is silent too: held in full); ``hold_ns``: held in
+    full up to this far ahead; ``fade_ns``: then the fade (0: u_a counts as 0
+    at once).  Rule 4 of the module doc.
     """
-    ahead = np.asarray(baseline_ahead_ns, dtype=float)
+    ahead = np.asarray(baseline_ahead_ns, dtype=float) - float(hold_ns)
     if not fade_ns:
         return np.where(ahead <= 0, 1.0, 0.0)
     return np.clip(1.0 - ahead / float(fade_ns), 0.0, 1.0)
@@ -207,8 +221,9 @@ class AnswerRule:
     The plant's answer bookkeeping: publish stamps, offer answers, select per interval.
 
     ``faults`` (delays in s, drop share, seed), ``command_timeout`` (s),
-    ``wait_adaptive`` (lockstep also waits for u_a) and ``answer_limit`` (N,
-    the largest plausible |answer|).  Counts of every verdict and of stale
+    ``adaptive_hold`` and ``adaptive_fade`` (s, rule 4), ``wait_adaptive``
+    (lockstep also waits for u_a) and ``answer_limit`` (N, the largest
+    plausible |answer|).  Counts of every verdict and of stale
     intervals are kept in ``counts`` (keys ``baseline_<verdict>``,
     ``adaptive_<verdict>``, ``stale_baseline_samples``, ``stale_adaptive_samples``).
     """
@@ -217,11 +232,14 @@ class AnswerRule:
                  command_timeout: float = DEFAULT_COMMAND_TIMEOUT,
                  wait_adaptive: bool = True,
                  answer_limit: float = DEFAULT_ANSWER_LIMIT,
-                 adaptive_fade: float = DEFAULT_ADAPTIVE_FADE) -> None:
+                 adaptive_fade: float = DEFAULT_ADAPTIVE_FADE,
+                 adaptive_hold: float = DEFAULT_ADAPTIVE_HOLD) -> None:
         """Validate the settings; raises ValueError naming the bad one."""
-        if not (math.isfinite(adaptive_fade) and adaptive_fade >= 0.0):
-            raise ValueError(f'adaptive_fade must be finite and >= 0 s, got {adaptive_fade!r}')
+        for name, value in (('adaptive_fade', adaptive_fade), ('adaptive_hold', adaptive_hold)):
+            if not (math.isfinite(value) and value >= 0.0):
+                raise ValueError(f'{name} must be finite and >= 0 s, got {value!r}')
         self._fade_ns = seconds_to_ns(adaptive_fade)
+        self._hold_ns = seconds_to_ns(adaptive_hold)
         self._pair: Optional[tuple] = None          # (stamp, u_a) of the last pair applied
         for name, value in (('adaptive_delay', faults.adaptive_delay),
                             ('baseline_delay', faults.baseline_delay)):
@@ -370,11 +388,13 @@ class AnswerRule:
         else:
             b_stamp, u_b = self._held if self._held is not None else (None, 0.0)
             stale = b_stamp is None or t_ns - b_stamp > self._timeout_ns
-            share, u_a = 0.0, 0.0
+            share, u_a, ahead = 0.0, 0.0, False
             if self._pair is not None and b_stamp is not None:
-                share = float(held_adaptive_share(b_stamp - self._pair[0], self._fade_ns))
+                share = float(held_adaptive_share(b_stamp - self._pair[0], self._fade_ns,
+                                                  self._hold_ns))
                 u_a = share * self._pair[1]
-            applied = AppliedAnswer(u_b, u_a, b_stamp, None, stale, True, share)
+                ahead = b_stamp > self._pair[0]
+            applied = AppliedAnswer(u_b, u_a, b_stamp, None, stale, True, share, ahead)
             self.counts['stale_adaptive_samples'] += 1
         if applied.baseline_stale:
             self.counts['stale_baseline_samples'] += 1

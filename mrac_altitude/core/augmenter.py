@@ -53,12 +53,28 @@ autopilot's reported setpoint); without it, the commanded u_a is assumed.
 Enable / disable, freeze, faults
 --------------------------------
 Disabled means u_a = 0: ``set_enabled`` moves the authority (the factor on u_a)
-linearly to 0 or 1 over ``transition_time`` (0: at once).  ``set_held`` moves it
-to 0 as well but leaves the switch (and so the adaptation) as it is.  The observer keeps
+linearly to 0 or 1 over ``transition_time`` (0: at once).  The observer keeps
 running; the weights are frozen while disabled (or fading out), or, with
 ``on_disable='reset'``, reset to their initial values once u_a has faded out.
 The first enabled sample does not adapt, so with transition_time 0 it outputs
 exactly -What_frozen^T f.  ``set_frozen`` holds the weights with u_a applied.
+
+Held out, and back without a bump
+---------------------------------
+``set_held`` (the timing guard's hand-over to the baseline) leaves the switch
+(and so the adaptation) as it is and holds u_a at the value it had: a constant
+thrust, with no feedback through the late loop the guard distrusts, so the
+vehicle flies as the baseline alone flies (its integrator takes any constant).
+Released, u_a goes on from that value: an offset (``offset``, N, NED) keeps
+u_a = authority (-What^T f + offset) continuous, and from then on u_a moves
+as -What^T f moves.  Fading u_a out and in instead is a ramp the baseline
+must follow, about ramp / Ki of altitude error: the thesis's u_a carries
+42-46 N at a 1 m hover (it cancels K1 x and gravity), and a fade over
+``transition_time`` 0.5 s cost 50-70 mm where the baseline alone holds its
+hover to 1.3 mm (bench/stalls_offline.py, bench/stalls_dds.py).  The offset
+stays until u_a is disabled (it fades out with it) or a fault.
+``limit_authority`` makes the next u_a continue a share of the last one (what
+the plant applied while it did not hear this augmenter), in the same way.
 
 Fault rule: if e leaves ``error_limit``, |What| the projection bound, or e,
 What or u_a turn non-finite, ``step`` resets the weights to the initial ones,
@@ -330,6 +346,10 @@ class MracObaAugmenter:
         self._last_u_b = 0.0
         self._last_u_a = 0.0
         self._last_matched = 0.0
+        self.offset = 0.0
+        """Offset (N, NED) on -What^T f that continued u_a after a hold (module doc)."""
+        self._held_value: Optional[float] = None    # u_a (N, NED) held while held
+        self._resume_from: Optional[float] = None   # u_a the next output continues
 
     # --- configuration ---------------------------------------------------------
     def _configure(self, design: Design) -> None:
@@ -388,13 +408,20 @@ class MracObaAugmenter:
 
     def limit_authority(self, share: float) -> None:
         """
-        Lower the authority to ``share`` (0..1) at once if it is above it; never raise it.
+        Continue from ``share`` (0..1) of the last u_a: the next u_a (or the held one) is that.
 
         After an interruption: the share of u_a the plant applied meanwhile
         (core.answers rule 4), so the next u_a continues it without a step
-        (0 where the plant flew on without u_a; an enabled term fades back in).
+        (0 where the plant flew on without u_a); 1 changes nothing.
         """
-        self.authority = min(self.authority, float(np.clip(share, 0.0, 1.0)))
+        share = float(np.clip(share, 0.0, 1.0))
+        if share >= 1.0:
+            return
+        if self.held:
+            last = self._last_u_a if self._held_value is None else self._held_value
+            self._held_value = share * last
+        else:
+            self._resume_from = share * self._last_u_a
 
     def resume_after_fault(self, weights: Sequence[float]) -> None:
         """
@@ -414,9 +441,16 @@ class MracObaAugmenter:
         Unlike ``set_enabled(False)`` the switch stays as it is, so the weights keep
         adapting unless frozen (``set_frozen``) and ``on_disable='reset'`` does not
         apply: the timing guard's warm-up, where the weights catch up with what
-        changed while u_a was out before u_a fades back in.
+        changed while u_a was out before it goes on.  While held u_a keeps the value
+        it had (``limit_authority`` may lower it); released, it goes on from there
+        (module doc: held out, and back without a bump).
         """
-        self.held = bool(held)
+        held = bool(held)
+        if self.held and not held and self._held_value is not None:
+            self._resume_from = self._held_value
+        if held and not self.held:
+            self._held_value = None         # taken at the next sample: the last u_a
+        self.held = held
 
     def set_frozen(self, frozen: bool) -> None:
         """Hold the weights (True) or let them adapt again (False); u_a stays applied."""
@@ -489,8 +523,11 @@ class MracObaAugmenter:
                                dt)
         saturated = out.push != 0.0 or saturation_push(u_b, out.raw, self._lim) != 0.0
         weights, u_a, matched = out.weights, out.thrust_adaptive, out.matched
+        u_a = self._continued(u_b, out.raw, u_a)
         fault = self._fault_reason(out)
         if fault:
+            self.offset = 0.0
+            self._held_value = self._resume_from = None
             weights, _, u_a, matched = after_fault(True, out, tuple(self.initial_weights))
             self.enabled = False
             self.authority = 0.0
@@ -510,9 +547,26 @@ class MracObaAugmenter:
             authority=self.authority,
             frozen=not adapting and (self.frozen or not self.enabled))
 
+    def _continued(self, u_b: float, raw: float, u_a: float) -> float:
+        """Return u_a held, or continued with the offset (module doc); else ``u_a`` as is."""
+        if self.held:
+            if self._held_value is None:
+                self._held_value = self._last_u_a
+            # Disabled while held: the held value fades out with the authority.
+            value = self._held_value if self.enabled else self.authority * self._held_value
+            return float(limit_adaptive(u_b, value, self._lim)) if value else 0.0
+        if self._resume_from is not None:
+            # Continue from the held (or plant's) value: the offset makes up the difference.
+            self.offset = (self._resume_from / self.authority - raw
+                           if self.authority > 0.0 else 0.0)
+            self._resume_from = self._held_value = None
+        if self.offset == 0.0 or self.authority <= 0.0:
+            return u_a
+        return float(limit_adaptive(u_b, self.authority * (raw + self.offset), self._lim))
+
     def _fade(self, dt: float) -> None:
         """Move the authority towards 1 (enabled) or 0 over transition_time."""
-        target = 1.0 if self.enabled and not self.held else 0.0
+        target = 1.0 if self.enabled else 0.0
         if self.authority != target:
             if self.transition_time <= 0.0:
                 self.authority = target
@@ -520,6 +574,8 @@ class MracObaAugmenter:
                 move = dt / self.transition_time
                 self.authority = (min(target, self.authority + move) if target > self.authority
                                   else max(target, self.authority - move))
+        if self.authority == 0.0:
+            self.offset = 0.0
         if self._reset_pending and self.authority == 0.0:
             self.weights = self.initial_weights.copy()
             self._reset_pending = False

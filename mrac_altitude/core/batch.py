@@ -40,8 +40,9 @@ from typing import Dict, List, Optional, Sequence
 import numpy as np
 
 from .adaptive_law import law_step, NormalisedGradientLaw
-from .answers import (choose_answers, DEFAULT_ADAPTIVE_FADE, DEFAULT_ANSWER_LIMIT,
-                      DEFAULT_COMMAND_TIMEOUT, held_adaptive_share, plausible)
+from .answers import (choose_answers, DEFAULT_ADAPTIVE_FADE, DEFAULT_ADAPTIVE_HOLD,
+                      DEFAULT_ANSWER_LIMIT, DEFAULT_COMMAND_TIMEOUT, held_adaptive_share,
+                      plausible)
 from .augmenter import (after_fault, augmenter_answer, augmenter_limits, DEFAULT_GAMMA,
                         discretise_observer, observer_matched_input)
 from .baseline import thesis_baseline_step
@@ -347,6 +348,7 @@ def _simulate(runs: List[BatchRun], substeps: int, record: bool,
     period_ns = sample_period_ns(sc0.rate_hz)
     timeout_ns = seconds_to_ns(DEFAULT_COMMAND_TIMEOUT)
     fade_ns = seconds_to_ns(DEFAULT_ADAPTIVE_FADE)
+    hold_ns = seconds_to_ns(DEFAULT_ADAPTIVE_HOLD)
     faults = [r.scenario.faults for r in runs]
     delay_b_ns = np.array([seconds_to_ns(f.baseline_delay) for f in faults], dtype=np.int64)
     delay_a_ns = np.array([seconds_to_ns(f.adaptive_delay) for f in faults], dtype=np.int64)
@@ -563,7 +565,8 @@ def _simulate(runs: List[BatchRun], substeps: int, record: bool,
             pair_k = np.where(paired, slot_k[i_pair], pair_k)
             pair_a = np.where(paired, value_a[i_pair, rows], pair_a)
             held_share = np.where((pair_k >= 0) & (held_k >= 0),
-                                  held_adaptive_share((held_k - pair_k) * period_ns, fade_ns),
+                                  held_adaptive_share((held_k - pair_k) * period_ns, fade_ns,
+                                                      hold_ns),
                                   0.0)
             applied_a = np.where(paired, pair_a, held_share * pair_a)
 

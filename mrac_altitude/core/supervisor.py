@@ -52,7 +52,7 @@ from typing import Deque, Optional, Sequence, Tuple
 
 import numpy as np
 
-from .answers import DEFAULT_ADAPTIVE_FADE, held_adaptive_share
+from .answers import DEFAULT_ADAPTIVE_FADE, DEFAULT_ADAPTIVE_HOLD, held_adaptive_share
 from .units import ns_to_seconds
 
 NEVER_APPLIED = math.inf
@@ -210,16 +210,18 @@ class PlantShare:
     The share of u_a the plant applied, followed from its reports (``plant/applied_answer``).
 
     The plant's rule (core.answers rule 4): a pair applies u_a in full; without
-    one the last pair's u_a is held whole while no newer u_b is in effect and
-    fades over ``fade_s`` of newer u_b.  After an interruption the augmenter
-    resumes from this share (``share``), so its next u_a continues what the
-    plant applied, without a step either way: whole after a stalled baseline
-    or plant, partly or fully faded after its own stall or a cut link.
+    one the last pair's u_a is held whole while no newer u_b is in effect, and
+    over ``hold_s`` of newer u_b, then fades over ``fade_s`` more.  After an
+    interruption the augmenter resumes from this share (``share``), so its
+    next u_a continues what the plant applied, without a step either way:
+    whole after a stalled baseline or plant or a short stall of its own,
+    partly or fully faded after a longer one or a cut link.
     """
 
-    def __init__(self, fade_s: float) -> None:
-        """Follow a plant whose held u_a fades over ``fade_s`` (s)."""
+    def __init__(self, fade_s: float, hold_s: float = DEFAULT_ADAPTIVE_HOLD) -> None:
+        """Follow a plant whose held u_a is held ``hold_s``, then fades over ``fade_s`` (s)."""
         self._fade_ns = int(round(fade_s * 1e9))
+        self._hold_ns = int(round(hold_s * 1e9))
         self._pair_ns: Optional[int] = None
         self.share = 1.0
         """Share (0..1) of u_a applied over the latest interval reported."""
@@ -232,13 +234,14 @@ class PlantShare:
             self.share = 1.0
         elif source == 'baseline':
             self.share = (0.0 if self._pair_ns is None else float(
-                held_adaptive_share(int(time_ref_ns) - self._pair_ns, self._fade_ns)))
+                held_adaptive_share(int(time_ref_ns) - self._pair_ns, self._fade_ns,
+                                    self._hold_ns)))
         return self.share
 
 
 def resumed_share(plant_share: float, starved_s: float, stamp_gap_s: float,
                   timeout_s: float, interval_s: float = 0.0,
-                  fade_s: Optional[float] = None) -> float:
+                  fade_s: Optional[float] = None, hold_s: Optional[float] = None) -> float:
     """
     Return the authority (0..1) u_a resumes from after an interruption.
 
@@ -247,7 +250,8 @@ def resumed_share(plant_share: float, starved_s: float, stamp_gap_s: float,
     ``timeout_s`` when this augmenter itself was frozen or its link cut (not
     when it only waited for a stalled baseline: states kept coming); then the
     reports of the interruption may not have arrived yet, and the plant's
-    fade over the ``stamp_gap_s`` it flew without this augmenter is assumed,
+    hold and fade (``hold_s``, ``fade_s``: core.answers' defaults when None)
+    over the ``stamp_gap_s`` it flew without this augmenter is assumed,
     as if the baseline flew on (the smaller of the two wins).  The stamp gap
     counts beyond one sample ``interval_s``: a plant that froze steps on by one
     sample, with nothing flown without this augmenter meanwhile.
@@ -256,7 +260,8 @@ def resumed_share(plant_share: float, starved_s: float, stamp_gap_s: float,
     if starved_s > timeout_s:
         fade_ns = int(round((DEFAULT_ADAPTIVE_FADE if fade_s is None else fade_s) * 1e9))
         missed_ns = int(round(max(0.0, stamp_gap_s - interval_s) * 1e9))
-        share = min(share, float(held_adaptive_share(missed_ns, fade_ns)))
+        hold_ns = int(round((DEFAULT_ADAPTIVE_HOLD if hold_s is None else hold_s) * 1e9))
+        share = min(share, float(held_adaptive_share(missed_ns, fade_ns, hold_ns)))
     return share
 
 

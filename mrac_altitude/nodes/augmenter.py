@@ -742,16 +742,14 @@ class AugmenterNode(Node):
         if reason:
             self.health.count('state_gaps' if gap else 'answer_gaps')
             self.interrupted_ns = t_ns
-            # u_a continues from the share the plant applied meanwhile (core.answers
-            # rule 4: the pair held whole while the baseline or the plant stalled,
-            # fading while the baseline flew on without this augmenter).
+            # u_a is held at the share the plant applied meanwhile (core.answers rule 4)
+            # while the weights catch up (the guard), then goes on without a step
+            # (core.augmenter: held out, and back without a bump).
             interval = self.intake.interval_ns
             share = resumed_share(self.plant_share.share, self.starved_s,
                                   dt if last is not None else 0.0, timeout,
                                   ns_to_seconds(interval) if interval else 0.0)
-            if share < 1.0:
-                # The plant flew on without this u_a: the weights catch up (guard) first.
-                self._interrupt_guard(t_ns, reason)
+            self._interrupt_guard(t_ns, reason)
             if not self.lockstep_inputs:
                 self.augmenter.limit_authority(share)
         if restart or gap or dt <= 0.0:

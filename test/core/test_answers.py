@@ -1,6 +1,7 @@
 """The plant's answer rule: pairing, hold, timeout, delay, drop and stamps it never published."""
 
-from mrac_altitude.core.answers import AnswerRule, choose_answers, HISTORY_MARGIN_NS, Verdict
+from mrac_altitude.core.answers import (AnswerRule, choose_answers, DEFAULT_ADAPTIVE_HOLD,
+                                        HISTORY_MARGIN_NS, Verdict)
 from mrac_altitude.core.scenario import Faults
 from mrac_altitude.core.units import NS_PER_S, ns_to_seconds
 import numpy as np
@@ -59,8 +60,8 @@ def test_a_late_u_a_holds_the_previous_pair_not_a_mixed_one():
 
 def test_u_a_times_out_to_zero_and_u_b_is_held_then_flagged_stale():
     # Timeout 50 ms = 12.5 periods: a pair 12 periods old still counts, 13 does not.
-    # adaptive_fade 0: the rule before the fade, u_a counts as 0 at once.
-    rule = AnswerRule(command_timeout=0.05, adaptive_fade=0.0)
+    # adaptive_hold and adaptive_fade 0: the rule before the hold, u_a counts as 0 at once.
+    rule = AnswerRule(command_timeout=0.05, adaptive_fade=0.0, adaptive_hold=0.0)
     applied = run(rule, 40, answer_a=lambda k: k <= 10, answer_b=lambda k: k <= 20)
     for k in range(11, 23):
         assert applied[k].paired and sample_of(applied[k].baseline_stamp_ns) == 10, k
@@ -76,10 +77,11 @@ def test_u_a_times_out_to_zero_and_u_b_is_held_then_flagged_stale():
     assert rule.adaptive_seen
 
 
-def test_without_a_pair_the_last_u_a_fades_over_newer_u_b_only():
+def test_without_a_pair_the_last_u_a_is_held_then_fades_over_newer_u_b_only():
     # The augmenter stops after sample 10, the baseline after 20 (u_b 40 ms past the
-    # pair): u_a(10) is held at 1 - 40 ms / 1 s of it, whatever the wall time since.
-    rule = AnswerRule(command_timeout=0.05)
+    # pair): without a hold u_a(10) is held at 1 - 40 ms / 1 s of it, whatever the
+    # wall time since.
+    rule = AnswerRule(command_timeout=0.05, adaptive_hold=0.0)
     applied = run(rule, 300, answer_a=lambda k: k <= 10, answer_b=lambda k: k <= 20)
     for k in range(23, 300):
         a = applied[k]
@@ -87,9 +89,19 @@ def test_without_a_pair_the_last_u_a_fades_over_newer_u_b_only():
         assert a.adaptive_share == pytest.approx(0.96)
         assert a.thrust_adaptive == pytest.approx(0.96 * u_a(10))
     # The augmenter flies on, the baseline answers 500 ms more: faded to half.
-    rule = AnswerRule(command_timeout=0.05)
+    rule = AnswerRule(command_timeout=0.05, adaptive_hold=0.0)
     applied = run(rule, 200, answer_a=lambda k: k <= 10, answer_b=lambda k: k <= 135)
     assert applied[199].thrust_adaptive == pytest.approx(0.5 * u_a(10))
+    # The default holds it whole over 2.5 s of newer u_b (a stall of the augmenter),
+    # then fades it over 1 s: at 3 s of newer u_b half is left.
+    assert DEFAULT_ADAPTIVE_HOLD == 2.5
+    rule = AnswerRule(command_timeout=0.05)
+    held = run(rule, 900, answer_a=lambda k: k <= 10, answer_b=lambda k: k <= 10 + 625)
+    assert held[10 + 625].thrust_adaptive == u_a(10)
+    assert held[10 + 625].source == 'baseline'       # the baseline flies on: u_a is late
+    rule = AnswerRule(command_timeout=0.05)
+    fading = run(rule, 900, answer_a=lambda k: k <= 10, answer_b=lambda k: k <= 10 + 750)
+    assert fading[899].thrust_adaptive == pytest.approx(0.5 * u_a(10))
     # Both silent after sample 10 (a stalled baseline: the augmenter waits for it):
     # the pair is held whole, as the baseline alone holds its u_b.
     rule = AnswerRule(command_timeout=0.05)
@@ -132,13 +144,15 @@ def test_a_slow_u_a_link_delays_the_pair_and_beyond_the_timeout_u_b_flies_alone(
     assert [sample_of(a.baseline_stamp_ns) for a in applied[3:]] == list(range(17))
     assert all(a.paired for a in applied)
     # u_a 60 ms late with a 50 ms timeout: never a pair but the first sample's, whose u_a
-    # fades out over the fresh u_b applied (rule 4).
-    rule = AnswerRule(Faults(adaptive_delay=0.06), command_timeout=0.05)
-    applied = run(rule, 40)
-    for k in range(15, 40):
-        a = applied[k]
-        assert a.thrust_baseline == u_b(k) and not a.paired and a.source == 'baseline', k
-        assert a.thrust_adaptive == pytest.approx(u_a(0) * (1.0 - k * PERIOD / NS_PER_S))
+    # is held over adaptive_hold, then fades out over the fresh u_b applied (rule 4).
+    for hold, share in ((0.0, lambda k: 1.0 - k * PERIOD / NS_PER_S), (2.5, lambda k: 1.0)):
+        rule = AnswerRule(Faults(adaptive_delay=0.06), command_timeout=0.05,
+                          adaptive_hold=hold)
+        applied = run(rule, 40)
+        for k in range(15, 40):
+            a = applied[k]
+            assert a.thrust_baseline == u_b(k) and not a.paired and a.source == 'baseline', k
+            assert a.thrust_adaptive == pytest.approx(u_a(0) * share(k))
 
 
 def test_drop_loses_the_stated_share_repeatably_per_seed():

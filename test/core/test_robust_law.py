@@ -266,23 +266,40 @@ def test_set_weights_is_validated_and_set_frozen_holds_the_weights():
     assert not out.frozen and not np.array_equal(out.weights, [1.0, 2.0, 0, 0, 0])
 
 
-def test_held_u_a_fades_out_while_the_weights_keep_adapting_and_fades_back_in():
+def test_held_u_a_keeps_its_value_while_the_weights_adapt_and_goes_on_without_a_step():
     d = make_design()
     aug = MracObaAugmenter(d, transition_time=0.04, on_disable='reset')
     aug.set_weights([1.0, 2.0, 0, 0, 0])
-    aug.step([0.0, 0.0], -20.0, 0.004)
+    first = aug.step([0.0, 0.0], -20.0, 0.004)
     aug.set_held(True)
     outs = [aug.step([0.01 * k, 0.1], -20.0, 0.004) for k in range(1, 16)]
-    assert [o.authority for o in outs[:3]] == pytest.approx([0.9, 0.8, 0.7])
-    assert outs[-1].authority == 0.0 and outs[-1].thrust_adaptive == 0.0
-    assert all(o.enabled and not o.frozen for o in outs)
+    # held: a constant thrust, the value it had (no feedback), authority untouched
+    assert all(o.thrust_adaptive == first.thrust_adaptive for o in outs)
+    assert all(o.authority == 1.0 and o.enabled and not o.frozen for o in outs)
     # still adapting (a disabled term would hold them, and 'reset' would reset them)
     assert not np.array_equal(outs[-1].weights, outs[-2].weights)
     assert np.linalg.norm(outs[-1].weights - [1.0, 2.0, 0, 0, 0]) > 1e-3
+    assert outs[-1].matched_uncertainty != pytest.approx(-first.thrust_adaptive)
     aug.set_held(False)
     back = [aug.step([0.15, 0.1], -20.0, 0.004) for _ in range(12)]
-    assert back[0].authority == pytest.approx(0.1) and back[-1].authority == 1.0
-    assert back[-1].thrust_adaptive == pytest.approx(-back[-1].matched_uncertainty)
+    # on from the held value: the offset makes up the difference, then u_a moves
+    # as -What^T f moves
+    offset = aug.offset
+    assert offset != 0.0
+    for prev, out in zip([outs[-1]] + back[:-1], back):
+        assert abs(out.thrust_adaptive - prev.thrust_adaptive) < 0.5
+    assert back[-1].thrust_adaptive == pytest.approx(-back[-1].matched_uncertainty + offset)
+    # the plant applied only a share of it meanwhile: held at that share
+    aug.set_held(True)
+    aug.step([0.15, 0.1], -20.0, 0.004)
+    aug.limit_authority(0.5)
+    held = aug.step([0.15, 0.1], -20.0, 0.004)
+    assert held.thrust_adaptive == pytest.approx(0.5 * back[-1].thrust_adaptive)
+    # disabled: the held value and the offset fade out with the authority, to 0 exactly
+    aug.set_enabled(False)
+    gone = [aug.step([0.15, 0.1], -20.0, 0.004) for _ in range(12)]
+    assert gone[0].thrust_adaptive == pytest.approx(0.9 * held.thrust_adaptive)
+    assert gone[-1].thrust_adaptive == 0.0 and aug.offset == 0.0
 
 
 def test_leakage_pulls_weights_back_and_dead_zone_ignores_noise_sized_errors():

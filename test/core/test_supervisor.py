@@ -142,12 +142,17 @@ def test_interruption_is_a_stamp_gap_or_idle_wall_time_never_an_offset_clock():
 
 
 def test_plant_share_follows_the_plants_hold_and_fade():
-    share = PlantShare(1.0)
+    share = PlantShare(1.0, hold_s=0.0)
     assert share.report(0, 'baseline') == 0.0               # no pair yet: nothing held
     assert share.report(10 ** 9, 'pair') == 1.0
     assert share.report(10 ** 9, 'held') == 1.0              # the whole pair held
     assert share.report(10 ** 9 + 250_000_000, 'baseline') == pytest.approx(0.75)
     assert share.report(10 ** 9 + 2 * 10 ** 9, 'baseline') == 0.0
+    # The default holds it whole over 2.5 s of newer u_b, then fades it over 1 s.
+    share = PlantShare(1.0)
+    assert share.report(10 ** 9, 'pair') == 1.0
+    assert share.report(10 ** 9 + 2 * 10 ** 9, 'baseline') == 1.0
+    assert share.report(10 ** 9 + 3 * 10 ** 9, 'baseline') == pytest.approx(0.5)
 
 
 def test_u_a_resumes_from_what_the_plant_applied():
@@ -155,8 +160,12 @@ def test_u_a_resumes_from_what_the_plant_applied():
     assert resumed_share(1.0, starved_s=0.01, stamp_gap_s=0.5, timeout_s=0.1) == 1.0
     # A frozen plant: one sample further, nothing flown meanwhile.
     assert resumed_share(1.0, 2.0, 0.004, 0.1, interval_s=0.004) == 1.0
-    # This augmenter frozen (no states) for 0.5 s while the baseline flew on.
-    assert resumed_share(1.0, 0.5, 0.504, 0.1, interval_s=0.004) == pytest.approx(0.5)
+    # This augmenter frozen (no states) for 0.5 s while the baseline flew on: the plant
+    # held u_a whole (its hold, 2.5 s); without the hold it faded to half.
+    assert resumed_share(1.0, 0.5, 0.504, 0.1, interval_s=0.004) == 1.0
+    assert resumed_share(1.0, 0.5, 0.504, 0.1, interval_s=0.004,
+                         hold_s=0.0) == pytest.approx(0.5)
+    assert resumed_share(1.0, 3.0, 3.004, 0.1, interval_s=0.004) == pytest.approx(0.5)
     # The plant's reports win when they say less.
     assert resumed_share(0.2, 0.5, 0.104, 0.1, interval_s=0.004) == pytest.approx(0.2)
 
