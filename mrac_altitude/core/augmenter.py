@@ -350,6 +350,7 @@ class MracObaAugmenter:
         """Offset (N, NED) on -What^T f that continued u_a after a hold (module doc)."""
         self._held_value: Optional[float] = None    # u_a (N, NED) held while held
         self._resume_from: Optional[float] = None   # u_a the next output continues
+        self._fault_u_a = 0.0                        # u_a before the last fault
 
     # --- configuration ---------------------------------------------------------
     def _configure(self, design: Design) -> None:
@@ -428,11 +429,14 @@ class MracObaAugmenter:
         Undo the fault rule's switch-off: weights back to ``weights``, switched on again.
 
         For a fault the caller has taken for a stall's (core.supervisor.stall_made):
-        the authority stays where the fault left it (0) and fades in as usual.
+        u_a goes on from its value before the fault (or is held there, ``set_held``),
+        so only the fault's own sample flew without it.
         """
         self.weights = self._check_weights(weights)
         self.enabled = True
         self._enabled_last_sample = False      # the first sample back does not adapt
+        self.authority = 1.0
+        self._last_u_a = self._resume_from = self._fault_u_a
 
     def set_held(self, held: bool) -> None:
         """
@@ -526,6 +530,7 @@ class MracObaAugmenter:
         u_a = self._continued(u_b, out.raw, u_a)
         fault = self._fault_reason(out)
         if fault:
+            self._fault_u_a = self._last_u_a if self._held_value is None else self._held_value
             self.offset = 0.0
             self._held_value = self._resume_from = None
             weights, _, u_a, matched = after_fault(True, out, tuple(self.initial_weights))

@@ -41,8 +41,8 @@ after ``trip_count`` late observations among the last ``window`` (one late
 sample now and then is harmless; a run of them is what diverges), and
 re-engages after ``resume_after`` seconds (sample time) without a late
 observation.  An interruption (no samples for longer than the state timeout:
-a link down, the plant paused) disengages it at once, so u_a fades back in
-rather than jumping back when samples return.
+a link down, the plant paused) disengages it at once: u_a is held at its
+value (core.augmenter) while the weights catch up, and goes on without a step.
 """
 
 from collections import deque
@@ -278,10 +278,12 @@ def stall_made(since_interruption_s: Optional[float], grace_s: float = STALL_GRA
     makes the vehicle, the observer and the answers part ways for a moment: the
     observer restarts at the gap, but the samples just around it (a backlog
     answered late, a u_b the plant no longer keeps) can still throw e out of
-    bounds once.  Within ``grace_s`` after an interruption that fault restarts
-    the observer and hands u_a to the guard (held out, re-engaged once timing
-    is good) with the weights it had; a fault later than that, or a second one
-    within the grace, is the law's and switches adaptation off for good.
+    bounds, and a vehicle that fell metres while its baseline was stalled keeps
+    doing so while it recovers.  Within ``grace_s`` after an interruption every
+    such fault restarts the observer and hands u_a to the guard (held at its
+    value before the fault, going on once timing is good) with the weights it
+    had; a fault later than that is the law's and switches adaptation off for
+    good.
     """
     return since_interruption_s is not None and 0.0 <= since_interruption_s <= grace_s
 

@@ -313,7 +313,6 @@ class AugmenterNode(Node):
         self.last_authority: Optional[float] = None
         self.plant_share = PlantShare(DEFAULT_ADAPTIVE_FADE)
         self.interrupted_ns: Optional[int] = None
-        self.forgiven_ns: Optional[int] = None
         self.good_weights: Optional[np.ndarray] = None
         self.state_seen_at: Optional[float] = None      # monotonic s of the last state
         self.retried_ns: Optional[int] = None   # a lockstep retry of an unprocessed sample
@@ -486,15 +485,13 @@ class AugmenterNode(Node):
         since = (None if self.interrupted_ns is None
                  else ns_to_seconds(t_ns - self.interrupted_ns))
         if (not self.lockstep_inputs and self.good_weights is not None
-                and self.forgiven_ns != self.interrupted_ns and stall_made(since)):
-            # The stall's error, not the law's (core.supervisor.stall_made): once per
-            # interruption, the weights it had, u_a held out until timing is good.
-            self.forgiven_ns = self.interrupted_ns
+                and stall_made(since)):
+            # The stall's error, not the law's (core.supervisor.stall_made): the weights
+            # it had, u_a held at its value until timing is good.
             self.health.count('stall_faults')
             self.augmenter.resume_after_fault(self.good_weights)
             self.get_logger().warn(f'{fault} {since:.3f} s after an interruption: taken for '
-                                   "the stall's, weights kept, u_a held out until timing is "
-                                   'good')
+                                   "the stall's, weights kept, u_a held until timing is good")
             self._interrupt_guard(t_ns, 'estimation error after an interruption')
             self._apply_enabled()
             return

@@ -361,3 +361,17 @@ def test_report_prints_the_bound_and_bad_config_is_refused():
         RobustConfig(mass_range=(2.0, 1.0)).weight_bound(make_design())
     with pytest.raises(ValueError, match='projection bound'):
         MracObaAugmenter(make_design(), initial_weights=[500.0, 0, 0, 0, 0])
+
+
+def test_a_fault_taken_for_a_stalls_goes_on_from_u_a_before_it():
+    d = make_design()
+    aug = MracObaAugmenter(d, robust=RobustConfig(error_limit=(0.5, 10.0)))
+    aug.set_weights([1.0, 2.0, 0, 0, 0])
+    before = aug.step([0.0, 0.0], -20.0, 0.004)
+    good = before.weights.copy()
+    out = aug.step([0.9, 0.0], -20.0, 0.004)          # e beyond 0.5 m: the fault rule
+    assert out.fault and out.thrust_adaptive == 0.0 and not aug.enabled
+    aug.resume_after_fault(good)
+    aug.set_held(True)
+    held = aug.step([0.9, 0.0], -20.0, 0.004)
+    assert aug.enabled and held.thrust_adaptive == pytest.approx(before.thrust_adaptive)
