@@ -12,8 +12,11 @@ with, from ``at`` for ``seconds`` of sample time, one of:
   last pair's u_a;
 * ``guard``: the augmenter answers but its timing guard holds u_a out
   (core.augmenter ``set_held``; the weights frozen the first half, as
-  core.supervisor's warm-up), as after a late start or a stalled plant in real
-  time, then releases it.
+  core.supervisor's warm-up), as after a stalled plant in real time, then
+  releases it;
+* ``late start``: the guard holds u_a out from the first sample until the end
+  of the stall, as a real-time augmenter that waits for good timing at its
+  start under load (the weights learn at the hover, not in the climb).
 
 A stalled plant freezes the vehicle and its clock with it: in sample time
 nothing happens, so offline it is the ``guard`` case (what the augmenter's
@@ -42,7 +45,7 @@ from mrac_altitude.core.simulation import sample_period_ns  # noqa: E402
 from mrac_altitude.core.supervisor import GuardConfig  # noqa: E402
 import numpy as np  # noqa: E402
 
-KINDS = ('baseline', 'augmenter', 'guard')
+KINDS = ('baseline', 'augmenter', 'guard', 'late start')
 MOMENTS = {'early': 3.0, 'mass change': 6.0, 'after push': 10.5}
 PUSH_AT = 10.0
 
@@ -60,6 +63,8 @@ def fly(scenario, kind: str, at: float, seconds: float, adaptation: bool) -> np.
                                  robust=scenario_robust(models, design, scenario.thrust_limits))
     rule = AnswerRule()
     k0, k1 = int(round(at / dt)), int(round((at + seconds) / dt))
+    if kind == 'late start':
+        kind, k0 = 'guard', 0
     warm = k0 + (k1 - k0) // 2
     resume = int(round(GuardConfig(delay_margin=1.0).resume_after / dt))
     error = np.zeros(scenario.num_samples)
@@ -127,7 +132,7 @@ def main(args=None) -> None:
                 sel = (t >= t0) & (t < t1)
                 peaks = []
                 for adaptation in (False, True):
-                    if kind == 'guard' and not adaptation:
+                    if kind in ('guard', 'late start') and not adaptation:
                         error = fly(scenario, 'guard', at, 0.0, False)
                     else:
                         error = fly(scenario, kind, at, seconds, adaptation)

@@ -252,7 +252,8 @@ class AugmenterAnswer(NamedTuple):
 
 
 def augmenter_answer(weights: tuple, norm2, y: tuple, x_ref: tuple, u_b, adapting,
-                     authority, lim: AugmenterLimits, law, dt: float) -> AugmenterAnswer:
+                     authority, lim: AugmenterLimits, law, dt: float,
+                     offset=0.0) -> AugmenterAnswer:
     """
     One sample of the augmenter after its observer; floats or arrays over runs.
 
@@ -262,15 +263,16 @@ def augmenter_answer(weights: tuple, norm2, y: tuple, x_ref: tuple, u_b, adaptin
     ``law(weights, f, e, dt, push, norm2) -> (new, kappa, |new|^2 or None)``
     (``core.adaptive_law.law_step`` with its parameters; only called, and so only
     needed, where ``adapting``).  ``norm2`` is |What|^2
-    (None: computed).  The weights adapt (saturation-aware), u_a = -What^T f
-    is faded and limited, and the fault rule is evaluated; the caller applies
-    its consequence (``after_fault``).
+    (None: computed).  The weights adapt (saturation-aware, judged on the u_a
+    commanded: -What^T f + ``offset``), u_a = -What^T f + ``offset`` is faded
+    and limited, and the fault rule is evaluated; the caller applies its
+    consequence (``after_fault``).
     """
     e = (y[0] - x_ref[0], y[1] - x_ref[1])
     f = (GRAVITY, y[0], y[1], u_b, 1.0)
     matched = dot(weights, f)
     raw = -matched
-    push = saturation_push(u_b, raw, lim)
+    push = saturation_push(u_b, raw + offset, lim)
     kappa = 0.0
     if any_(adapting):
         new, kappa, new_norm2 = law(weights, f, e, dt, push, norm2)
@@ -286,7 +288,9 @@ def augmenter_answer(weights: tuple, norm2, y: tuple, x_ref: tuple, u_b, adaptin
         raw = -matched
     if norm2 is None:
         norm2 = dot(weights, weights)
-    u_a = raw if isinstance(authority, float) and authority == 1.0 else authority * raw
+    commanded = raw + offset
+    u_a = (commanded if isinstance(authority, float) and authority == 1.0
+           else authority * commanded)
     # Disabled means u_a == 0 exactly: the limits only ever shrink an active u_a.
     u_a = where(authority > 0.0, limit_adaptive(u_b, u_a, lim), 0.0)
     return AugmenterAnswer(weights, norm2, u_a, matched, raw, push, kappa,
@@ -521,13 +525,18 @@ class MracObaAugmenter:
         self._fade(dt if started else 0.0)
         adapting = (started and self.enabled and self._enabled_last_sample
                     and not self.frozen)
-        out = augmenter_answer(tuple(self.weights.tolist()), None, (y0, y1),
-                               (float(x_ref[0]), float(x_ref[1])), u_b, adapting,
-                               self.authority, self._lim, self._law(dt) if adapting else None,
-                               dt)
-        saturated = out.push != 0.0 or saturation_push(u_b, out.raw, self._lim) != 0.0
+        weights = tuple(self.weights.tolist())
+        offset = self._offset(-dot(weights, (GRAVITY, y0, y1, u_b, 1.0)))
+        out = augmenter_answer(weights, None, (y0, y1), (float(x_ref[0]), float(x_ref[1])),
+                               u_b, adapting, self.authority, self._lim,
+                               self._law(dt) if adapting else None, dt, offset)
+        saturated = (out.push != 0.0
+                     or saturation_push(u_b, out.raw + offset, self._lim) != 0.0)
         weights, u_a, matched = out.weights, out.thrust_adaptive, out.matched
-        u_a = self._continued(u_b, out.raw, u_a)
+        if self.held:
+            # Disabled while held: the held value fades out with the authority.
+            value = self._held_value if self.enabled else self.authority * self._held_value
+            u_a = float(limit_adaptive(u_b, value, self._lim)) if value else 0.0
         fault = self._fault_reason(out)
         if fault:
             self._fault_u_a = self._last_u_a if self._held_value is None else self._held_value
@@ -552,22 +561,23 @@ class MracObaAugmenter:
             authority=self.authority,
             frozen=not adapting and (self.frozen or not self.enabled))
 
-    def _continued(self, u_b: float, raw: float, u_a: float) -> float:
-        """Return u_a held, or continued with the offset (module doc); else ``u_a`` as is."""
+    def _offset(self, raw: float) -> float:
+        """
+        Return the offset on -What^T f (``raw``, before this sample's update) for this sample.
+
+        Held: the one that gives the held value (the law judges saturation on it);
+        released (or told a share by ``limit_authority``): the one that continues
+        the value it goes on from, kept from then on (module doc).
+        """
         if self.held:
             if self._held_value is None:
                 self._held_value = self._last_u_a
-            # Disabled while held: the held value fades out with the authority.
-            value = self._held_value if self.enabled else self.authority * self._held_value
-            return float(limit_adaptive(u_b, value, self._lim)) if value else 0.0
+            return (self._held_value / self.authority - raw) if self.authority > 0.0 else 0.0
         if self._resume_from is not None:
-            # Continue from the held (or plant's) value: the offset makes up the difference.
             self.offset = (self._resume_from / self.authority - raw
                            if self.authority > 0.0 else 0.0)
             self._resume_from = self._held_value = None
-        if self.offset == 0.0 or self.authority <= 0.0:
-            return u_a
-        return float(limit_adaptive(u_b, self.authority * (raw + self.offset), self._lim))
+        return self.offset if self.authority > 0.0 else 0.0
 
     def _fade(self, dt: float) -> None:
         """Move the authority towards 1 (enabled) or 0 over transition_time."""
