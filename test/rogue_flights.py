@@ -106,6 +106,17 @@ def by_stamp(states: list, skip=()) -> dict:
             if msgs.stamp_to_ns(m.header.stamp) not in skip}
 
 
+ROGUE_ALTITUDE = 5.0
+"""Altitude (m) of every rogue state: the loop's own never reads exactly this here."""
+
+
+def own_states(states: list) -> dict:
+    """{stamp ns: altitude} of the loop's own states (a rogue may share a stamp with one)."""
+    return {msgs.stamp_to_ns(m.header.stamp): m.pose.pose.position.z for m in states
+            if not (m.pose.pose.position.z == ROGUE_ALTITUDE
+                    and m.twist.twist.linear.z == 0.0)}
+
+
 @dataclass(frozen=True)
 class RogueMessage:
     """One rogue message: when (share of the flight), where, and its stamp."""
@@ -168,7 +179,7 @@ class LoopTap:
         self.setpoint = probe.record(PointStamped, topics.SETPOINT, qos.SETPOINT_QOS)
 
     def newest(self, topic: str):
-        """The newest message (by stamp) recorded on ``topic`` so far, or None."""
+        """Return the newest message (by stamp) recorded on ``topic`` so far, or None."""
         got = {'state': self.states, 'thrust/baseline': self.baseline,
                'thrust/adaptive': self.adaptive, 'altitude_setpoint': self.setpoint}[topic]
         got = [m for m in got if msgs.stamp_to_ns(m.header.stamp) < FAR_FUTURE * 10 ** 9]
@@ -192,7 +203,7 @@ def publish(rogue: Rogue, tap: LoopTap, message: RogueMessage) -> None:
             out.publish(tap.newest('state'))            # a true duplicate
             return
         rogue.stamps.add(stamp)
-        out.publish(msgs.make_state(stamp, 5.0, 0.0))
+        out.publish(msgs.make_state(stamp, ROGUE_ALTITUDE, 0.0))
     elif message.topic == 'altitude_setpoint':
         out.publish(msgs.make_setpoint(stamp, 1e300))
     else:
@@ -232,7 +243,7 @@ def fly(procs: Processes, probe: Probe, scenario_path: str,
         publish(rogue, tap, message)
     finished = probe.spin_until(lambda: plant.poll() is not None, timeout)
     probe.spin_for(1.0)
-    flight = by_stamp(tap.states, rogue.stamps)
+    flight = own_states(tap.states)
     offline = simulate(load_scenario(scenario_path))
     error = None
     if finished and len(flight) == len(offline.t):
@@ -242,7 +253,7 @@ def fly(procs: Processes, probe: Probe, scenario_path: str,
 
 
 def describe(messages: List[RogueMessage]) -> str:
-    """The messages of a case, one line."""
+    """Return the messages of a case in one line."""
     return '; '.join(str(m) for m in messages)
 
 
