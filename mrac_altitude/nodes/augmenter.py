@@ -740,13 +740,15 @@ class AugmenterNode(Node):
             self.health.count('state_gaps' if gap else 'answer_gaps')
             self.interrupted_ns = t_ns
             # u_a is held at the share the plant applied meanwhile (core.answers rule 4)
-            # while the weights catch up (the guard), then goes on without a step
-            # (core.augmenter: held out, and back without a bump).
+            # while the weights catch up with the samples this augmenter missed (the
+            # guard), then goes on without a step (core.augmenter: held out, and back
+            # without a bump); a frozen plant (one sample further) missed nothing.
             interval = self.intake.interval_ns
             share = resumed_share(self.plant_share.share, self.starved_s,
                                   dt if last is not None else 0.0, timeout,
                                   ns_to_seconds(interval) if interval else 0.0)
-            self._interrupt_guard(t_ns, reason)
+            if share < 1.0 or gap:
+                self._interrupt_guard(t_ns, reason)
             if not self.lockstep_inputs:
                 self.augmenter.limit_authority(share)
         if restart or gap or dt <= 0.0:
