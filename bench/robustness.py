@@ -128,7 +128,9 @@ def delay_table(rate_hz: float, samples: range) -> dict:
                  'answer (`faults: {adaptive_delay: d/rate, baseline_delay: d/rate}`); '
                  "peak altitude deviation (mm) after the thesis's 50 N step, or why there is "
                  "none (not back within 5 cm in the last 2 s). The plant's command_timeout "
-                 '(50 ms) still applies: a pair older than that counts u_a as 0.'),
+                 '(50 ms) still applies: without a pair within it the plant flies the '
+                 "newest u_b with the last pair's u_a, held, then faded (core.answers rule "
+                 "4).'),
         'header': 'delay (samples)', 'rows': rows,
         'cell': f'rate_hz: {rate_hz:g}\nfaults: {{adaptive_delay: D, baseline_delay: D}}',
     }
@@ -145,8 +147,9 @@ def drop_table(shares=(0.0, 0.1, 0.2, 0.3, 0.4, 0.5)) -> dict:
         'title': 'u_a answers lost',
         'what': ('A share of the u_a answers is lost (`faults: {adaptive_drop: p, seed: 1}`); '
                  'the plant then holds the previous pair (u_b included) until the next '
-                 'complete one, or flies u_b alone after command_timeout. Peak deviation '
-                 '(mm) after the 50 N step.'),
+                 'complete one, or, after command_timeout, the newest u_b with that u_a '
+                 'held, then faded (core.answers rule 4). Peak deviation (mm) after the '
+                 '50 N step.'),
         'header': 'lost', 'rows': rows,
         'cell': 'faults: {adaptive_drop: P, seed: 1}',
     }

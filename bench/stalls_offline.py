@@ -12,15 +12,17 @@ with, from ``at`` for ``seconds`` of sample time, one of:
   last pair's u_a;
 * ``guard``: the augmenter answers but its timing guard holds u_a out
   (core.augmenter ``set_held``; the weights frozen the first half, as
-  core.supervisor's warm-up), as after a stalled plant in real time, then
+  core.supervisor's warm-up), as on answers later than the delay margin, then
   releases it;
 * ``late start``: the guard holds u_a out from the first sample until the end
   of the stall, as a real-time augmenter that waits for good timing at its
   start under load (the weights learn at the hover, not in the climb).
 
-A stalled plant freezes the vehicle and its clock with it: in sample time
-nothing happens, so offline it is the ``guard`` case (what the augmenter's
-rules make of the pause).  Prints the peak |altitude - setpoint| (mm) over
+After a baseline or augmenter stall the augmenter, back, holds u_a while
+its weights catch up (the guard's warm-up, as the node does after a gap in
+the samples).  A stalled plant freezes the vehicle and its clock with it: in
+sample time nothing happens, and the augmenter node goes on as if it had not
+stalled (nothing missed), so it has no row here.  Prints the peak |altitude - setpoint| (mm) over
 3 s from the stall (ending at the 10 s push for a stall before it) for the
 baseline alone and the default, and whether the default is within the
 baseline alone's + 10 %.
