@@ -130,7 +130,7 @@ def delay_table(rate_hz: float, samples: range) -> dict:
                  "none (not back within 5 cm in the last 2 s). The plant's command_timeout "
                  '(50 ms) still applies: without a pair within it the plant flies the '
                  "newest u_b with the last pair's u_a, held, then faded (core.answers rule "
-                 "4).'),
+                 '4).'),
         'header': 'delay (samples)', 'rows': rows,
         'cell': f'rate_hz: {rate_hz:g}\nfaults: {{adaptive_delay: D, baseline_delay: D}}',
     }
