@@ -61,12 +61,17 @@ class Rogue:
         self.stamps = set()
         """Stamps of the rogue states (left out of the recorded flight)."""
 
-    def matched(self) -> bool:
-        """Whether the loop's subscribers matched every rogue publisher (writer side)."""
-        return (self.state.get_subscription_count() >= 2           # baseline, augmenter
-                and self.baseline.get_subscription_count() >= 2     # plant, augmenter
-                and self.adaptive.get_subscription_count() >= 1     # plant
-                and self.setpoint.get_subscription_count() >= 1)    # baseline
+    def matched(self, own: int = 0) -> bool:
+        """
+        Whether the loop's subscribers matched every rogue publisher (writer side).
+
+        ``own``: subscriptions of the probe itself on each topic (a ``LoopTap``: 1),
+        which count too.
+        """
+        return (self.state.get_subscription_count() >= 2 + own      # baseline, augmenter
+                and self.baseline.get_subscription_count() >= 2 + own   # plant, augmenter
+                and self.adaptive.get_subscription_count() >= 1 + own   # plant
+                and self.setpoint.get_subscription_count() >= 1 + own)  # baseline
 
     def unmatched(self, procs: Processes) -> str:
         """Failure message: the subscribers each rogue publisher has, and the nodes' stacks."""
@@ -232,7 +237,7 @@ def fly(procs: Processes, probe: Probe, scenario_path: str,
     go = probe.node.create_publisher(Bool, topics.RECORDER_READY, qos.LATCHED_QOS)
     plant = start(procs, scenario_path, True, wait_for_go=True)
     n = load_scenario(scenario_path).num_samples
-    if not probe.spin_until(rogue.matched, 60.0):
+    if not probe.spin_until(lambda: rogue.matched(own=1), 60.0):
         raise AssertionError(rogue.unmatched(procs))
     if tap.states:
         raise AssertionError('the plant flew before its go')
