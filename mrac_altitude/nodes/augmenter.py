@@ -125,8 +125,8 @@ class AugmenterNode(Node):
         declare(self, 'state_timeout', 0.1,
                 'A gap between samples longer than this (s) restarts the observer at the '
                 'measured state (weights kept) and is reported as stale; in real time so '
-                'does this long (wall time) without answering a sample, and both cut u_a '
-                'to 0 until the guard re-engages it',
+                'does this long (wall time) without answering a sample; after a gap u_a '
+                'is held at what the plant applied until the guard re-engages it',
                 float_range=(0.001, 60.0))
         declare_intake(self)
         declare(self, 'state_frame', topics.WORLD_FRAME,
@@ -216,12 +216,12 @@ class AugmenterNode(Node):
     def _declare_guard_parameters(self) -> None:
         """Parameters of bumpless switching, the timing guard and the warm start."""
         declare(self, 'transition_time', 0.5,
-                'Fade u_a in or out over this long (s) when adaptation is switched, the guard '
-                'acts or a warm start re-engages (0: instant switch)', read_only=True,
+                'Fade u_a in or out over this long (s) when adaptation is switched (the '
+                'guard holds u_a instead; 0: instant switch)', read_only=True,
                 float_range=(0.0, 60.0))
         declare(self, 'delay_margin', 0.0,
-                'Answers applied later than this (s) fade u_a out and freeze adaptation '
-                "(0: the design's delay margin)", float_range=(0.0, 10.0))
+                'Answers applied later than this (s) hold u_a at its value and freeze '
+                "adaptation (0: the design's delay margin)", float_range=(0.0, 10.0))
         declare(self, 'guard_trip_count', 3,
                 'Late observations among the last guard_window that disengage u_a',
                 read_only=True, int_range=(1, 1000))
@@ -229,8 +229,8 @@ class AugmenterNode(Node):
                 'Recent observations (state ages and applied lags) the guard considers',
                 read_only=True, int_range=(1, 1000))
         declare(self, 'guard_resume_after', 1.0,
-                'Seconds (sample time) without a late observation before u_a fades back in '
-                '(the weights adapt again, u_a still out, after half of it)',
+                'Seconds (sample time) without a late observation before a held u_a goes on '
+                'without a step (the weights adapt again, u_a still held, after half of it)',
                 float_range=(0.0, 600.0))
         declare(self, 'weights_file', '',
                 'Save What here every weights_save_period (atomic) and warm-start from it '

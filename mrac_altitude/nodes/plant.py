@@ -281,8 +281,8 @@ class PlantNode(Node):
                 'have not come after this long (s, wall time)', float_range=(0.01, 10.0))
         declare(self, 'command_timeout', DEFAULT_COMMAND_TIMEOUT, 'If the newest applicable '
                 'pair of answers is for a sample older than this (s), the newest u_b is held '
-                "and the last pair's u_a held, faded out over 1 s of newer u_b "
-                '(core/answers.py); both are reported', float_range=(0.0, 10.0))
+                "and the last pair's u_a held, whole over 2.5 s of newer u_b, then faded "
+                'out over 1 s (core/answers.py); both are reported', float_range=(0.0, 10.0))
         declare(self, 'publish_setpoint', True,
                 "Publish the scenario's setpoint on altitude_setpoint (at the first sample "
                 'and whenever it changes)')
