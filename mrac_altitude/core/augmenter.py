@@ -65,16 +65,22 @@ Held out, and back without a bump
 (and so the adaptation) as it is and holds u_a at the value it had: a constant
 thrust, with no feedback through the late loop the guard distrusts, so the
 vehicle flies as the baseline alone flies (its integrator takes any constant).
-Released, u_a goes on from that value: an offset (``offset``, N, NED) keeps
-u_a = authority (-What^T f + offset) continuous, and from then on u_a moves
-as -What^T f moves.  Fading u_a out and in instead is a ramp the baseline
-must follow, about ramp / Ki of altitude error: the thesis's u_a carries
-42-46 N at a 1 m hover (it cancels K1 x and gravity), and a fade over
-``transition_time`` 0.5 s cost 50-70 mm where the baseline alone holds its
-hover to 1.3 mm (bench/stalls_offline.py, bench/stalls_dds.py).  The offset
-stays until u_a is disabled (it fades out with it) or a fault.
-``limit_authority`` makes the next u_a continue a share of the last one (what
-the plant applied while it did not hear this augmenter), in the same way.
+Released, u_a moves from that value to -What^T f over ``transition_time``:
+only the difference is faded, small when nothing changed while it was held.
+Fading u_a out and in instead is a ramp the baseline must follow, about
+ramp / Ki of altitude error: the thesis's u_a carries 42-46 N at a 1 m hover
+(it cancels K1 x and gravity), and a fade over ``transition_time`` 0.5 s cost
+50-70 mm where the baseline alone holds its hover to 1.3 mm
+(bench/stalls_offline.py, bench/stalls_dds.py).  A permanent offset that kept
+u_a at its held value was tried and is wrong: the update law then learns the
+same uncertainty with u_b at the baseline's 15 N instead of the thesis's
+60 N, so the weight on u_b grows past 1 (2.3 seen) and u_b + u_a moves
+against u_b, the baseline's loop inverted (1880 mm after a 0.5 s baseline
+stall over DDS).  The thesis's split of u_b and u_a is where the weights
+belong; an augmenter engaged for the first time at a hover (a real-time start
+that waited for good timing) still fades the whole u_a in.
+``limit_authority`` makes the next u_a start from a share of the last one
+(what the plant applied while it did not hear this augmenter), in the same way.
 
 Fault rule: if e leaves ``error_limit``, |What| the projection bound, or e,
 What or u_a turn non-finite, ``step`` resets the weights to the initial ones,
@@ -350,8 +356,8 @@ class MracObaAugmenter:
         self._last_u_b = 0.0
         self._last_u_a = 0.0
         self._last_matched = 0.0
-        self.offset = 0.0
-        """Offset (N, NED) on -What^T f that continued u_a after a hold (module doc)."""
+        self._blend_from: Optional[float] = None    # u_a a release moves away from
+        self._blend = 0.0                            # how far (0..1)
         self._held_value: Optional[float] = None    # u_a (N, NED) held while held
         self._resume_from: Optional[float] = None   # u_a the next output continues
         self._fault_u_a = 0.0                        # u_a before the last fault
@@ -537,11 +543,19 @@ class MracObaAugmenter:
             # Disabled while held: the held value fades out with the authority.
             value = self._held_value if self.enabled else self.authority * self._held_value
             u_a = float(limit_adaptive(u_b, value, self._lim)) if value else 0.0
+        elif self._blend_from is not None and self.enabled:
+            step = dt / self.transition_time if self.transition_time > 0.0 else 1.0
+            self._blend = min(1.0, self._blend + step)
+            u_a = float(limit_adaptive(u_b, self._blend_from
+                                       + self._blend * (u_a - self._blend_from), self._lim))
+            if self._blend >= 1.0:
+                self._blend_from = None
+        else:
+            self._blend_from = None
         fault = self._fault_reason(out)
         if fault:
             self._fault_u_a = self._last_u_a if self._held_value is None else self._held_value
-            self.offset = 0.0
-            self._held_value = self._resume_from = None
+            self._held_value = self._resume_from = self._blend_from = None
             weights, _, u_a, matched = after_fault(True, out, tuple(self.initial_weights))
             self.enabled = False
             self.authority = 0.0
@@ -565,19 +579,18 @@ class MracObaAugmenter:
         """
         Return the offset on -What^T f (``raw``, before this sample's update) for this sample.
 
-        Held: the one that gives the held value (the law judges saturation on it);
-        released (or told a share by ``limit_authority``): the one that continues
-        the value it goes on from, kept from then on (module doc).
+        Held: the one that gives the held value (the law judges saturation on the
+        u_a commanded); released (or told a share by ``limit_authority``): 0, and
+        the move from the value it goes on from starts (module doc).
         """
         if self.held:
             if self._held_value is None:
                 self._held_value = self._last_u_a
             return (self._held_value / self.authority - raw) if self.authority > 0.0 else 0.0
         if self._resume_from is not None:
-            self.offset = (self._resume_from / self.authority - raw
-                           if self.authority > 0.0 else 0.0)
+            self._blend_from, self._blend = self._resume_from, 0.0
             self._resume_from = self._held_value = None
-        return self.offset if self.authority > 0.0 else 0.0
+        return 0.0
 
     def _fade(self, dt: float) -> None:
         """Move the authority towards 1 (enabled) or 0 over transition_time."""
@@ -589,8 +602,6 @@ class MracObaAugmenter:
                 move = dt / self.transition_time
                 self.authority = (min(target, self.authority + move) if target > self.authority
                                   else max(target, self.authority - move))
-        if self.authority == 0.0:
-            self.offset = 0.0
         if self._reset_pending and self.authority == 0.0:
             self.weights = self.initial_weights.copy()
             self._reset_pending = False

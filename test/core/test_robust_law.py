@@ -282,13 +282,11 @@ def test_held_u_a_keeps_its_value_while_the_weights_adapt_and_goes_on_without_a_
     assert outs[-1].matched_uncertainty != pytest.approx(-first.thrust_adaptive)
     aug.set_held(False)
     back = [aug.step([0.15, 0.1], -20.0, 0.004) for _ in range(12)]
-    # on from the held value: the offset makes up the difference, then u_a moves
-    # as -What^T f moves
-    offset = aug.offset
-    assert offset != 0.0
+    # from the held value to -What^T f over transition_time (10 samples), no step
     for prev, out in zip([outs[-1]] + back[:-1], back):
-        assert abs(out.thrust_adaptive - prev.thrust_adaptive) < 0.5
-    assert back[-1].thrust_adaptive == pytest.approx(-back[-1].matched_uncertainty + offset)
+        assert abs(out.thrust_adaptive - prev.thrust_adaptive) < 0.2 * abs(
+            back[-1].thrust_adaptive - first.thrust_adaptive) + 1e-9
+    assert back[-1].thrust_adaptive == pytest.approx(-back[-1].matched_uncertainty)
     # the plant applied only a share of it meanwhile: held at that share
     aug.set_held(True)
     aug.step([0.15, 0.1], -20.0, 0.004)
@@ -299,7 +297,7 @@ def test_held_u_a_keeps_its_value_while_the_weights_adapt_and_goes_on_without_a_
     aug.set_enabled(False)
     gone = [aug.step([0.15, 0.1], -20.0, 0.004) for _ in range(12)]
     assert gone[0].thrust_adaptive == pytest.approx(0.9 * held.thrust_adaptive)
-    assert gone[-1].thrust_adaptive == 0.0 and aug.offset == 0.0
+    assert gone[-1].thrust_adaptive == 0.0
 
 
 def test_leakage_pulls_weights_back_and_dead_zone_ignores_noise_sized_errors():
