@@ -53,12 +53,34 @@ autopilot's reported setpoint); without it, the commanded u_a is assumed.
 Enable / disable, freeze, faults
 --------------------------------
 Disabled means u_a = 0: ``set_enabled`` moves the authority (the factor on u_a)
-linearly to 0 or 1 over ``transition_time`` (0: at once).  ``set_held`` moves it
-to 0 as well but leaves the switch (and so the adaptation) as it is.  The observer keeps
+linearly to 0 or 1 over ``transition_time`` (0: at once).  The observer keeps
 running; the weights are frozen while disabled (or fading out), or, with
 ``on_disable='reset'``, reset to their initial values once u_a has faded out.
 The first enabled sample does not adapt, so with transition_time 0 it outputs
 exactly -What_frozen^T f.  ``set_frozen`` holds the weights with u_a applied.
+
+Held out, and back without a bump
+---------------------------------
+``set_held`` (the timing guard's hand-over to the baseline) leaves the switch
+(and so the adaptation) as it is and holds u_a at the value it had: a constant
+thrust, with no feedback through the late loop the guard distrusts, so the
+vehicle flies as the baseline alone flies (its integrator takes any constant).
+Released, u_a moves from that value to -What^T f over ``transition_time``:
+only the difference is faded, small when nothing changed while it was held.
+Fading u_a out and in instead is a ramp the baseline must follow, about
+ramp / Ki of altitude error: the thesis's u_a carries 42-46 N at a 1 m hover
+(it cancels K1 x and gravity), and a fade over ``transition_time`` 0.5 s cost
+50-70 mm where the baseline alone holds its hover to 1.3 mm
+(bench/stalls_offline.py, bench/stalls_dds.py).  A permanent offset that kept
+u_a at its held value was tried and is wrong: the update law then learns the
+same uncertainty with u_b at the baseline's 15 N instead of the thesis's
+60 N, so the weight on u_b grows past 1 (2.3 seen) and u_b + u_a moves
+against u_b, the baseline's loop inverted (1880 mm after a 0.5 s baseline
+stall over DDS).  The thesis's split of u_b and u_a is where the weights
+belong; an augmenter engaged for the first time at a hover (a real-time start
+that waited for good timing) still fades the whole u_a in.
+``limit_authority`` makes the next u_a start from a share of the last one
+(what the plant applied while it did not hear this augmenter), in the same way.
 
 Fault rule: if e leaves ``error_limit``, |What| the projection bound, or e,
 What or u_a turn non-finite, ``step`` resets the weights to the initial ones,
@@ -236,7 +258,8 @@ class AugmenterAnswer(NamedTuple):
 
 
 def augmenter_answer(weights: tuple, norm2, y: tuple, x_ref: tuple, u_b, adapting,
-                     authority, lim: AugmenterLimits, law, dt: float) -> AugmenterAnswer:
+                     authority, lim: AugmenterLimits, law, dt: float,
+                     offset=0.0) -> AugmenterAnswer:
     """
     One sample of the augmenter after its observer; floats or arrays over runs.
 
@@ -246,15 +269,16 @@ def augmenter_answer(weights: tuple, norm2, y: tuple, x_ref: tuple, u_b, adaptin
     ``law(weights, f, e, dt, push, norm2) -> (new, kappa, |new|^2 or None)``
     (``core.adaptive_law.law_step`` with its parameters; only called, and so only
     needed, where ``adapting``).  ``norm2`` is |What|^2
-    (None: computed).  The weights adapt (saturation-aware), u_a = -What^T f
-    is faded and limited, and the fault rule is evaluated; the caller applies
-    its consequence (``after_fault``).
+    (None: computed).  The weights adapt (saturation-aware, judged on the u_a
+    commanded: -What^T f + ``offset``), u_a = -What^T f + ``offset`` is faded
+    and limited, and the fault rule is evaluated; the caller applies its
+    consequence (``after_fault``).
     """
     e = (y[0] - x_ref[0], y[1] - x_ref[1])
     f = (GRAVITY, y[0], y[1], u_b, 1.0)
     matched = dot(weights, f)
     raw = -matched
-    push = saturation_push(u_b, raw, lim)
+    push = saturation_push(u_b, raw + offset, lim)
     kappa = 0.0
     if any_(adapting):
         new, kappa, new_norm2 = law(weights, f, e, dt, push, norm2)
@@ -270,7 +294,9 @@ def augmenter_answer(weights: tuple, norm2, y: tuple, x_ref: tuple, u_b, adaptin
         raw = -matched
     if norm2 is None:
         norm2 = dot(weights, weights)
-    u_a = raw if isinstance(authority, float) and authority == 1.0 else authority * raw
+    commanded = raw + offset
+    u_a = (commanded if isinstance(authority, float) and authority == 1.0
+           else authority * commanded)
     # Disabled means u_a == 0 exactly: the limits only ever shrink an active u_a.
     u_a = where(authority > 0.0, limit_adaptive(u_b, u_a, lim), 0.0)
     return AugmenterAnswer(weights, norm2, u_a, matched, raw, push, kappa,
@@ -330,6 +356,11 @@ class MracObaAugmenter:
         self._last_u_b = 0.0
         self._last_u_a = 0.0
         self._last_matched = 0.0
+        self._blend_from: Optional[float] = None    # u_a a release moves away from
+        self._blend = 0.0                            # how far (0..1)
+        self._held_value: Optional[float] = None    # u_a (N, NED) held while held
+        self._resume_from: Optional[float] = None   # u_a the next output continues
+        self._fault_u_a = 0.0                        # u_a before the last fault
 
     # --- configuration ---------------------------------------------------------
     def _configure(self, design: Design) -> None:
@@ -388,24 +419,34 @@ class MracObaAugmenter:
 
     def limit_authority(self, share: float) -> None:
         """
-        Lower the authority to ``share`` (0..1) at once if it is above it; never raise it.
+        Continue from ``share`` (0..1) of the last u_a: the next u_a (or the held one) is that.
 
         After an interruption: the share of u_a the plant applied meanwhile
         (core.answers rule 4), so the next u_a continues it without a step
-        (0 where the plant flew on without u_a; an enabled term fades back in).
+        (0 where the plant flew on without u_a); 1 changes nothing.
         """
-        self.authority = min(self.authority, float(np.clip(share, 0.0, 1.0)))
+        share = float(np.clip(share, 0.0, 1.0))
+        if share >= 1.0:
+            return
+        if self.held:
+            last = self._last_u_a if self._held_value is None else self._held_value
+            self._held_value = share * last
+        else:
+            self._resume_from = share * self._last_u_a
 
     def resume_after_fault(self, weights: Sequence[float]) -> None:
         """
         Undo the fault rule's switch-off: weights back to ``weights``, switched on again.
 
         For a fault the caller has taken for a stall's (core.supervisor.stall_made):
-        the authority stays where the fault left it (0) and fades in as usual.
+        u_a goes on from its value before the fault (or is held there, ``set_held``),
+        so only the fault's own sample flew without it.
         """
         self.weights = self._check_weights(weights)
         self.enabled = True
         self._enabled_last_sample = False      # the first sample back does not adapt
+        self.authority = 1.0
+        self._last_u_a = self._resume_from = self._fault_u_a
 
     def set_held(self, held: bool) -> None:
         """
@@ -414,9 +455,16 @@ class MracObaAugmenter:
         Unlike ``set_enabled(False)`` the switch stays as it is, so the weights keep
         adapting unless frozen (``set_frozen``) and ``on_disable='reset'`` does not
         apply: the timing guard's warm-up, where the weights catch up with what
-        changed while u_a was out before u_a fades back in.
+        changed while u_a was out before it goes on.  While held u_a keeps the value
+        it had (``limit_authority`` may lower it); released, it goes on from there
+        (module doc: held out, and back without a bump).
         """
-        self.held = bool(held)
+        held = bool(held)
+        if self.held and not held and self._held_value is not None:
+            self._resume_from = self._held_value
+        if held and not self.held:
+            self._held_value = None         # taken at the next sample: the last u_a
+        self.held = held
 
     def set_frozen(self, frozen: bool) -> None:
         """Hold the weights (True) or let them adapt again (False); u_a stays applied."""
@@ -483,14 +531,31 @@ class MracObaAugmenter:
         self._fade(dt if started else 0.0)
         adapting = (started and self.enabled and self._enabled_last_sample
                     and not self.frozen)
-        out = augmenter_answer(tuple(self.weights.tolist()), None, (y0, y1),
-                               (float(x_ref[0]), float(x_ref[1])), u_b, adapting,
-                               self.authority, self._lim, self._law(dt) if adapting else None,
-                               dt)
-        saturated = out.push != 0.0 or saturation_push(u_b, out.raw, self._lim) != 0.0
+        weights = tuple(self.weights.tolist())
+        offset = self._offset(-dot(weights, (GRAVITY, y0, y1, u_b, 1.0)))
+        out = augmenter_answer(weights, None, (y0, y1), (float(x_ref[0]), float(x_ref[1])),
+                               u_b, adapting, self.authority, self._lim,
+                               self._law(dt) if adapting else None, dt, offset)
+        saturated = (out.push != 0.0
+                     or saturation_push(u_b, out.raw + offset, self._lim) != 0.0)
         weights, u_a, matched = out.weights, out.thrust_adaptive, out.matched
+        if self.held:
+            # Disabled while held: the held value fades out with the authority.
+            value = self._held_value if self.enabled else self.authority * self._held_value
+            u_a = float(limit_adaptive(u_b, value, self._lim)) if value else 0.0
+        elif self._blend_from is not None and self.enabled:
+            step = dt / self.transition_time if self.transition_time > 0.0 else 1.0
+            self._blend = min(1.0, self._blend + step)
+            u_a = float(limit_adaptive(u_b, self._blend_from
+                                       + self._blend * (u_a - self._blend_from), self._lim))
+            if self._blend >= 1.0:
+                self._blend_from = None
+        else:
+            self._blend_from = None
         fault = self._fault_reason(out)
         if fault:
+            self._fault_u_a = self._last_u_a if self._held_value is None else self._held_value
+            self._held_value = self._resume_from = self._blend_from = None
             weights, _, u_a, matched = after_fault(True, out, tuple(self.initial_weights))
             self.enabled = False
             self.authority = 0.0
@@ -510,9 +575,26 @@ class MracObaAugmenter:
             authority=self.authority,
             frozen=not adapting and (self.frozen or not self.enabled))
 
+    def _offset(self, raw: float) -> float:
+        """
+        Return the offset on -What^T f (``raw``, before this sample's update) for this sample.
+
+        Held: the one that gives the held value (the law judges saturation on the
+        u_a commanded); released (or told a share by ``limit_authority``): 0, and
+        the move from the value it goes on from starts (module doc).
+        """
+        if self.held:
+            if self._held_value is None:
+                self._held_value = self._last_u_a
+            return (self._held_value / self.authority - raw) if self.authority > 0.0 else 0.0
+        if self._resume_from is not None:
+            self._blend_from, self._blend = self._resume_from, 0.0
+            self._resume_from = self._held_value = None
+        return 0.0
+
     def _fade(self, dt: float) -> None:
         """Move the authority towards 1 (enabled) or 0 over transition_time."""
-        target = 1.0 if self.enabled and not self.held else 0.0
+        target = 1.0 if self.enabled else 0.0
         if self.authority != target:
             if self.transition_time <= 0.0:
                 self.authority = target

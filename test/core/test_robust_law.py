@@ -266,23 +266,38 @@ def test_set_weights_is_validated_and_set_frozen_holds_the_weights():
     assert not out.frozen and not np.array_equal(out.weights, [1.0, 2.0, 0, 0, 0])
 
 
-def test_held_u_a_fades_out_while_the_weights_keep_adapting_and_fades_back_in():
+def test_held_u_a_keeps_its_value_while_the_weights_adapt_and_goes_on_without_a_step():
     d = make_design()
     aug = MracObaAugmenter(d, transition_time=0.04, on_disable='reset')
     aug.set_weights([1.0, 2.0, 0, 0, 0])
-    aug.step([0.0, 0.0], -20.0, 0.004)
+    first = aug.step([0.0, 0.0], -20.0, 0.004)
     aug.set_held(True)
     outs = [aug.step([0.01 * k, 0.1], -20.0, 0.004) for k in range(1, 16)]
-    assert [o.authority for o in outs[:3]] == pytest.approx([0.9, 0.8, 0.7])
-    assert outs[-1].authority == 0.0 and outs[-1].thrust_adaptive == 0.0
-    assert all(o.enabled and not o.frozen for o in outs)
+    # held: a constant thrust, the value it had (no feedback), authority untouched
+    assert all(o.thrust_adaptive == first.thrust_adaptive for o in outs)
+    assert all(o.authority == 1.0 and o.enabled and not o.frozen for o in outs)
     # still adapting (a disabled term would hold them, and 'reset' would reset them)
     assert not np.array_equal(outs[-1].weights, outs[-2].weights)
     assert np.linalg.norm(outs[-1].weights - [1.0, 2.0, 0, 0, 0]) > 1e-3
+    assert outs[-1].matched_uncertainty != pytest.approx(-first.thrust_adaptive)
     aug.set_held(False)
     back = [aug.step([0.15, 0.1], -20.0, 0.004) for _ in range(12)]
-    assert back[0].authority == pytest.approx(0.1) and back[-1].authority == 1.0
+    # from the held value to -What^T f over transition_time (10 samples), no step
+    for prev, out in zip([outs[-1]] + back[:-1], back):
+        assert abs(out.thrust_adaptive - prev.thrust_adaptive) < 0.2 * abs(
+            back[-1].thrust_adaptive - first.thrust_adaptive) + 1e-9
     assert back[-1].thrust_adaptive == pytest.approx(-back[-1].matched_uncertainty)
+    # the plant applied only a share of it meanwhile: held at that share
+    aug.set_held(True)
+    aug.step([0.15, 0.1], -20.0, 0.004)
+    aug.limit_authority(0.5)
+    held = aug.step([0.15, 0.1], -20.0, 0.004)
+    assert held.thrust_adaptive == pytest.approx(0.5 * back[-1].thrust_adaptive)
+    # disabled: the held value and the offset fade out with the authority, to 0 exactly
+    aug.set_enabled(False)
+    gone = [aug.step([0.15, 0.1], -20.0, 0.004) for _ in range(12)]
+    assert gone[0].thrust_adaptive == pytest.approx(0.9 * held.thrust_adaptive)
+    assert gone[-1].thrust_adaptive == 0.0
 
 
 def test_leakage_pulls_weights_back_and_dead_zone_ignores_noise_sized_errors():
@@ -344,3 +359,17 @@ def test_report_prints_the_bound_and_bad_config_is_refused():
         RobustConfig(mass_range=(2.0, 1.0)).weight_bound(make_design())
     with pytest.raises(ValueError, match='projection bound'):
         MracObaAugmenter(make_design(), initial_weights=[500.0, 0, 0, 0, 0])
+
+
+def test_a_fault_taken_for_a_stalls_goes_on_from_u_a_before_it():
+    d = make_design()
+    aug = MracObaAugmenter(d, robust=RobustConfig(error_limit=(0.5, 10.0)))
+    aug.set_weights([1.0, 2.0, 0, 0, 0])
+    before = aug.step([0.0, 0.0], -20.0, 0.004)
+    good = before.weights.copy()
+    out = aug.step([0.9, 0.0], -20.0, 0.004)          # e beyond 0.5 m: the fault rule
+    assert out.fault and out.thrust_adaptive == 0.0 and not aug.enabled
+    aug.resume_after_fault(good)
+    aug.set_held(True)
+    held = aug.step([0.9, 0.0], -20.0, 0.004)
+    assert aug.enabled and held.thrust_adaptive == pytest.approx(before.thrust_adaptive)

@@ -215,7 +215,6 @@ class AugmenterRuntime:
         self.last_authority: Optional[float] = None
         self.plant_share = PlantShare(DEFAULT_ADAPTIVE_FADE)
         self.interrupted_ns: Optional[int] = None
-        self.forgiven_ns: Optional[int] = None
         self.good_weights: Optional[np.ndarray] = None
         self.state_seen_at: Optional[float] = None      # wall s of the last state
         self.retried_ns: Optional[int] = None   # a lockstep retry of an unprocessed sample
@@ -419,14 +418,13 @@ class AugmenterRuntime:
         since = (None if self.interrupted_ns is None
                  else ns_to_seconds(t_ns - self.interrupted_ns))
         if (not self.lockstep_inputs and self.good_weights is not None
-                and self.forgiven_ns != self.interrupted_ns and stall_made(since)):
-            # The stall's error, not the law's (core.supervisor.stall_made): once per
-            # interruption, the weights it had, u_a held out until timing is good.
-            self.forgiven_ns = self.interrupted_ns
+                and stall_made(since)):
+            # The stall's error, not the law's (core.supervisor.stall_made): the weights
+            # it had, u_a held at its value until timing is good.
             self.tally.count('stall_faults')
             self.augmenter.resume_after_fault(self.good_weights)
             self.log.warn(f"{fault} {since:.3f} s after an interruption: taken for the stall's, "
-                          'weights kept, u_a held out until timing is good')
+                          'weights kept, u_a held until timing is good')
             self._interrupt_guard(t_ns, 'estimation error after an interruption')
             self._apply_enabled()
             return
@@ -621,15 +619,15 @@ class AugmenterRuntime:
         if reason:
             self.tally.count('state_gaps' if gap else 'answer_gaps')
             self.interrupted_ns = t_ns
-            # u_a continues from the share the plant applied meanwhile (core.answers
-            # rule 4: the pair held whole while the baseline or the plant stalled,
-            # fading while the baseline flew on without this augmenter).
             interval = self.intake.interval_ns
             share = resumed_share(self.plant_share.share, self.starved_s,
                                   dt if last is not None else 0.0, timeout,
                                   ns_to_seconds(interval) if interval else 0.0)
-            if share < 1.0:
-                # The plant flew on without this u_a: the weights catch up (guard) first.
+            # u_a is held at the share the plant applied meanwhile (core.answers rule 4)
+            # while the weights catch up with the samples this augmenter missed (the
+            # guard), then goes on without a step (core.augmenter: held out, and back
+            # without a bump); a frozen plant (one sample further) missed nothing.
+            if share < 1.0 or gap:
                 self._interrupt_guard(t_ns, reason)
             if not self.lockstep_inputs:
                 self.augmenter.limit_authority(share)
