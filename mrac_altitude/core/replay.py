@@ -43,7 +43,7 @@ from .augmenter import DEFAULT_GAMMA, DEFAULT_TRANSITION_TIME, MracObaAugmenter
 from .design import Design, GRAVITY
 from .frames import (force_up_to_ned, ned_to_force_up, ned_w_to_vertical_speed,
                      ned_z_to_altitude, state_enu_to_ned)
-from .land_detector import LandDetector, LandDetectorParams
+from .land_detector import feed_land_detector, LandDetector, LandDetectorParams
 
 DEFAULT_STATE_TIMEOUT = 0.1
 """The augmenter node's default state_timeout (s)."""
@@ -190,9 +190,7 @@ def replay_flight(flight: RecordedFlight, config: ReplayConfig) -> ReplayResult:
             applied = None if not np.isfinite(value) else float(force_up_to_ned(value))
         now_landed = is_landed
         if detector is not None:
-            now_landed = detector.update(flight.thrust_baseline[k] if applied is None
-                                         else ned_to_force_up(applied),
-                                         flight.vertical_speed[k], dt)
+            now_landed = feed_land_detector(detector, u_b, applied, y[1], dt)
         elif flight.landed is not None:
             now_landed = bool(flight.landed[k])
         if changed or now_landed != is_landed:
