@@ -40,9 +40,14 @@ class ThrustCurve:
         if not (math.isfinite(self.factor) and 0.0 <= self.factor <= 1.0):
             raise ValueError(f'factor (THR_MDL_FAC) must be within 0 .. 1, got {self.factor!r}')
 
-    def thrust(self, command):
-        """Return the force made (N) by a normalised command, clipped to 0..1; float or array."""
-        u = np.clip(command, 0.0, 1.0)
+    def thrust(self, command, saturate: bool = True):
+        """
+        Return the force made (N) by a normalised command; float or array.
+
+        The command is clipped to 0..1 unless ``saturate`` is False (a logged
+        setpoint is mapped as it was commanded).
+        """
+        u = np.clip(command, 0.0, 1.0) if saturate else np.asarray(command, dtype=float)
         return self.max_thrust * ((1.0 - self.factor) * u + self.factor * u * u)
 
     def command(self, thrust_up):

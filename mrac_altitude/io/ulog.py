@@ -33,6 +33,7 @@ import numpy as np
 from ..core.design import GRAVITY
 from ..core.frames import ned_w_to_vertical_speed, ned_z_to_altitude
 from ..core.replay import RecordedFlight
+from ..core.thrust_curve import ThrustCurve
 
 POSITION_TOPIC = 'vehicle_local_position'
 THRUST_TOPICS = (('vehicle_thrust_setpoint', 'xyz[2]', -1.0),
@@ -43,6 +44,8 @@ GROUND_FIELDS = ('ground_contact', 'maybe_landed', 'landed')
 """Fields of vehicle_land_detected where the weights are frozen."""
 HOVER_ESTIMATE_TOPIC = 'hover_thrust_estimate'
 HOVER_PARAMETER = 'MPC_THR_HOVER'
+CURVE_PARAMETER = 'THR_MDL_FAC'
+"""PX4's thrust-curve factor (core.thrust_curve); 0 where the log lacks it."""
 AIRBORNE_THRUST_SHARE = 0.3
 """Without vehicle_land_detected: airborne where thrust is above this share of hover
 (PX4's LNDMC_LOW_T_THR, the package's land detector)."""
@@ -54,19 +57,30 @@ class UlogError(ValueError):
     """A ULog that cannot be replayed; the one-line message names what is missing."""
 
 
-def thrust_newton(normalised, hover_share: float, mass: float):
+def hover_curve(hover_share: float, mass: float, curve_factor: float = 0.0) -> ThrustCurve:
     """
-    Normalised thrust (0..1, up) -> thrust (N, up): hover_share gives m g (linear).
+    Return the thrust curve (core.thrust_curve, THR_MDL_FAC) on which hover_share makes m g.
 
-    The one mapping from an autopilot's normalised thrust to newtons (a thrust
-    curve replaces it here).
+    T_max = m g / ((1 - fac) h + fac h^2): the largest thrust that puts the
+    hover command h of the log (MPC_THR_HOVER) at the stated mass's weight.
     """
-    return np.asarray(normalised, dtype=float) / hover_share * (mass * GRAVITY)
+    h, fac = float(hover_share), float(curve_factor)
+    return ThrustCurve(mass * GRAVITY / ((1.0 - fac) * h + fac * h * h), fac)
 
 
-def thrust_normalised(newton, hover_share: float, mass: float):
-    """Inverse of ``thrust_newton``: thrust (N, up) -> normalised thrust."""
-    return np.asarray(newton, dtype=float) / (mass * GRAVITY) * hover_share
+def thrust_newton(normalised, hover_share: float, mass: float, curve_factor: float = 0.0):
+    """
+    Normalised thrust (0..1, up) -> thrust (N, up): hover_share gives m g.
+
+    The one mapping from an autopilot's normalised thrust to newtons, through
+    ``hover_curve`` (linear at ``curve_factor`` 0).
+    """
+    return hover_curve(hover_share, mass, curve_factor).thrust(normalised, saturate=False)
+
+
+def thrust_normalised(newton, hover_share: float, mass: float, curve_factor: float = 0.0):
+    """Inverse of ``thrust_newton``: thrust (N, up) -> normalised thrust (0..1)."""
+    return hover_curve(hover_share, mass, curve_factor).command(np.asarray(newton, dtype=float))
 
 
 @dataclass(frozen=True)
@@ -79,6 +93,8 @@ class UlogFlight:
     """MPC_THR_HOVER (normalised)."""
     mass: float
     """The stated mass (kg) of the thrust mapping."""
+    curve_factor: float
+    """THR_MDL_FAC of the log (0: linear), the thrust curve of the mapping."""
     thrust_source: str
     """'topic field' the thrust was read from."""
     segment: Tuple[float, float]
@@ -189,7 +205,10 @@ def load_ulog(path, rate_hz: float, mass: float, hover_share: Optional[float] = 
     rate_in = float(1.0 / np.median(np.diff(pos_t[inside]))) if inside.sum() > 1 else 0.0
     grid = start + np.arange(int(np.floor((end - start) * rate_hz)) + 1) / rate_hz
     held = np.clip(np.searchsorted(thr_t, grid, side='right') - 1, 0, None)
-    thrust_up = thrust_newton(thr[held], hover_share, mass)
+    curve_factor = float(ulog.initial_parameters.get(CURVE_PARAMETER, 0.0))
+    if not 0.0 <= curve_factor <= 1.0:
+        raise UlogError(f'{path}: {CURVE_PARAMETER} = {curve_factor:g} is not in [0, 1]')
+    thrust_up = thrust_newton(thr[held], hover_share, mass, curve_factor)
     flight = RecordedFlight(
         t=grid, altitude=ned_z_to_altitude(np.interp(grid, pos_t, z)),
         vertical_speed=ned_w_to_vertical_speed(np.interp(grid, pos_t, vz)),
@@ -203,6 +222,7 @@ def load_ulog(path, rate_hz: float, mass: float, hover_share: Optional[float] = 
         if 'valid' in hte:
             px4 = np.where(np.asarray(hte['valid']) > 0, px4, np.nan)
     return UlogFlight(flight=flight, hover_share=hover_share, mass=float(mass),
+                      curve_factor=curve_factor,
                       thrust_source=source, segment=(start, end), segments=segments,
                       position_rate_hz=rate_in, px4_hover_t=px4_t, px4_hover=px4)
 

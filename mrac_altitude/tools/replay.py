@@ -189,9 +189,10 @@ def load_source(ns, stage: StagedOutput, base: Dict) -> Source:
         notes = [f'ULog {path.name}: airborne segment {u.segment[0]:.2f}-{u.segment[1]:.2f} s '
                  f'of {len(u.segments)}, vehicle_local_position at {u.position_rate_hz:.1f} Hz '
                  f'resampled to {rate:g} Hz, thrust from {u.thrust_source}, MPC_THR_HOVER '
-                 f'{u.hover_share:g} = {mass:g} kg x g']
+                 f'{u.hover_share:g} = {mass:g} kg x g (THR_MDL_FAC {u.curve_factor:g})']
         defaults = dict(ULOG_DEFAULTS, nominal_mass=mass, thrust_min=0.0,
-                        thrust_max=float(thrust_newton(1.0, u.hover_share, mass)))
+                        thrust_max=float(thrust_newton(1.0, u.hover_share, mass,
+                                                       u.curve_factor)))
         return Source('ulog', u.flight, rate, defaults, notes, ulog=u)
     if not path.exists():
         raise ReplayInputError(f'{path}: no such file or directory')
@@ -238,7 +239,7 @@ def _fmt(x, fmt: str = '.4f') -> str:
 def hover_comparison(source: Source, result: ReplayResult, mass: float) -> Dict:
     """Normalised hover thrust, replayed and PX4's: final values and time to the 0.02 band."""
     u = source.ulog
-    ours = thrust_normalised(result.hover_thrust, u.hover_share, mass)
+    ours = thrust_normalised(result.hover_thrust, u.hover_share, mass, u.curve_factor)
     start, end = u.segment
     out = {'ours': ours, 'final_ours': float(ours[-1]),
            't_ours': _since(time_within(result.t, ours, HOVER_BAND), start)}

@@ -28,6 +28,17 @@ def test_thrust_mapping_is_linear_through_hover():
     assert thrust_normalised(thrust_newton(x, 0.45, 2.0), 0.45, 2.0) == pytest.approx(x)
 
 
+def test_the_thrust_curve_of_thr_mdl_fac_keeps_hover_at_the_weight():
+    # PX4's quadratic share: hover still makes m g, full command the curve's T_max.
+    assert thrust_newton(0.45, 0.45, 2.0, 0.6) == pytest.approx(2.0 * GRAVITY)
+    full = thrust_newton(1.0, 0.45, 2.0, 0.6)
+    assert full == pytest.approx(2.0 * GRAVITY / (0.4 * 0.45 + 0.6 * 0.45 ** 2))
+    assert thrust_newton(0.2, 0.45, 2.0, 0.6) < 0.2 / 0.45 * 2.0 * GRAVITY   # below linear
+    for u in (0.1, 0.45, 0.9):
+        assert thrust_normalised(thrust_newton(u, 0.45, 2.0, 0.6), 0.45, 2.0, 0.6) == \
+            pytest.approx(u)
+
+
 def test_the_flight_log_reads_its_airborne_segment():
     u = load_ulog(real('sample_px4_events.ulg'), 100.0, 1.51)
     assert u.segment == pytest.approx((16.74, 28.132), abs=1e-3)
