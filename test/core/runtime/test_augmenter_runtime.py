@@ -132,16 +132,20 @@ def test_real_time_starts_held_until_timing_is_good_then_fades_in():
     runtime, clocks, log = make_runtime(lockstep=False, delay_margin=0.05,
                                         guard_resume_after=0.2)
     assert not runtime.augmenter.enabled and runtime.start_disengaged
-    authority = []
+    authority, u_a, held = [], [], []
     for t_ns, alt, speed, u_b, applied in samples(500):
         clocks.node_ns = t_ns + 1000
         clocks.wall += PERIOD_NS / NS_PER_S
-        runtime.on_state(t_ns, alt, speed)
-        runtime.on_baseline(t_ns, u_b)
+        outs = [runtime.on_state(t_ns, alt, speed), runtime.on_baseline(t_ns, u_b)]
         runtime.on_applied_answer(t_ns, t_ns, 'pair')
-        runtime.on_total(t_ns, applied)
+        outs.append(runtime.on_total(t_ns, applied))
+        u_a += [item.answer.thrust_adaptive_up for out in outs for item in out.items
+                if isinstance(item, SampleAnswer)]
         authority.append(runtime.last_authority)
-    assert authority[10] == 0.0 and authority[-1] == 1.0
+        held.append(runtime.augmenter.held)
+    # Held at the start's u_a (0) while timing is unproven; then it goes on, unheld.
+    assert held[10] and u_a[10] == 0.0
+    assert not held[-1] and authority[-1] == 1.0
     assert any('u_a fades in' in text for _, text in log.lines)
     runtime.report()
     assert runtime.tally.values['delay_margin_source'] == 'parameter delay_margin'
