@@ -192,6 +192,10 @@ def augmenter_limits(robust: RobustConfig, weight_bound: float) -> AugmenterLimi
                            weight_limit, bounded)
 
 
+BLEND_PERIODS = 2.0
+"""A release blends u_a towards the computed value by at most this many sample periods
+per sample (the period taken as the shortest dt seen)."""
+
 FAULT_REASONS = ('', 'non-finite estimation error, weights or u_a', 'estimation error',
                  'weights')
 """Fault codes of ``fault_code``: 0 none, 1 non-finite, 2 |e| beyond, 3 |What| beyond."""
@@ -358,6 +362,7 @@ class MracObaAugmenter:
         self._last_matched = 0.0
         self._blend_from: Optional[float] = None    # u_a a release moves away from
         self._blend = 0.0                            # how far (0..1)
+        self._shortest_dt = math.inf                 # s: the sample period, as seen
         self._held_value: Optional[float] = None    # u_a (N, NED) held while held
         self._resume_from: Optional[float] = None   # u_a the next output continues
         self._fault_u_a = 0.0                        # u_a before the last fault
@@ -539,12 +544,17 @@ class MracObaAugmenter:
         saturated = (out.push != 0.0
                      or saturation_push(u_b, out.raw + offset, self._lim) != 0.0)
         weights, u_a, matched = out.weights, out.thrust_adaptive, out.matched
+        if started and dt > 0.0:
+            self._shortest_dt = min(self._shortest_dt, dt)
         if self.held:
             # Disabled while held: the held value fades out with the authority.
             value = self._held_value if self.enabled else self.authority * self._held_value
             u_a = float(limit_adaptive(u_b, value, self._lim)) if value else 0.0
         elif self._blend_from is not None and self.enabled:
-            step = dt / self.transition_time if self.transition_time > 0.0 else 1.0
+            # One sample moves the blend by at most two sample periods' worth: after a
+            # late sample the plant would otherwise see the missed samples' move at once.
+            moved = min(dt, BLEND_PERIODS * self._shortest_dt)
+            step = moved / self.transition_time if self.transition_time > 0.0 else 1.0
             self._blend = min(1.0, self._blend + step)
             u_a = float(limit_adaptive(u_b, self._blend_from
                                        + self._blend * (u_a - self._blend_from), self._lim))

@@ -201,3 +201,20 @@ def test_first_sample_ignores_dt_even_zero_as_a_node_passes_it():
     assert second.loop_gain > 0.0 and not np.array_equal(second.weights, np.zeros(5))
     aug.reset()
     assert aug.step(np.array([-1.0, 0.0]), -15.0, 0.0).fault == ''
+
+
+def test_a_release_after_a_hold_moves_u_a_at_most_two_periods_per_sample():
+    # A late sample after the guard releases u_a: the blend towards the computed u_a
+    # moves by two sample periods' worth at most, not by the whole time missed.
+    aug = MracObaAugmenter(make_design(), gamma=[0.0] * 5, transition_time=0.5,
+                           initial_weights=[0.0, 0.0, 0.0, 0.0, 10.0])
+    aug.set_held(True)
+    y, u_b, period = np.array([-1.0, 0.0]), -14.8, 0.004
+    outputs = [aug.step(y, u_b, period).thrust_adaptive for _ in range(10)]
+    assert outputs[-1] == 0.0                   # held at the start's u_a
+    aug.set_held(False)
+    outputs += [aug.step(y, u_b, period).thrust_adaptive for _ in range(5)]
+    late = aug.step(y, u_b, 5 * period).thrust_adaptive
+    per_period = 10.0 * period / 0.5            # the blend's move per sample period (N)
+    assert abs(outputs[-1] - outputs[-2]) == pytest.approx(per_period, rel=1e-9)
+    assert abs(late - outputs[-1]) <= 2 * per_period + 1e-12
