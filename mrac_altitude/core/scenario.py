@@ -45,7 +45,7 @@ from typing import Any, Mapping, Optional, Sequence, Tuple, Union
 import numpy as np
 
 from .models import MODEL_KEYS, ModelOptions, parse_model_options
-from .options import OptionError
+from .options import check_mapping, OptionError
 from .vehicle import MAX_THRUST_N
 from .yamlload import read_yaml, YamlInputError
 
@@ -238,12 +238,13 @@ def _seed(key: str, value: Any) -> int:
 
 def _section(key: str, value: Any, fields: dict) -> dict:
     """Check a mapping sub-section: known sub-keys only, each through its checker."""
-    if not isinstance(value, Mapping):
+    if value is None:       # an empty section is written {}
         raise ScenarioError(f'{key}: must be a mapping with keys {", ".join(fields)}, '
-                            f'got {value!r}')
-    unknown = sorted(set(map(str, value)) - set(fields))
-    if unknown:
-        raise ScenarioError(f'{key}.{unknown[0]}: unknown key; allowed: {", ".join(fields)}')
+                            'got None')
+    try:
+        check_mapping(key, value, fields)
+    except OptionError as exc:
+        raise ScenarioError(str(exc)) from None
     return {name: check(f'{key}.{name}', value[name])
             for name, check in fields.items() if name in value}
 
