@@ -216,6 +216,11 @@ def choose_answers(age_ns: np.ndarray, first: np.ndarray, baseline_kept: np.ndar
     return _youngest(age_ns, baseline), _youngest(age_ns, pair)
 
 
+_COUNT_KEYS = {(which, v): f'{which}_{v.value}' for which in ('baseline', 'adaptive')
+               for v in Verdict}
+"""The count each verdict adds to (``AnswerRule.counts``), per answer."""
+
+
 class AnswerRule:
     """
     The plant's answer bookkeeping: publish stamps, offer answers, select per interval.
@@ -254,6 +259,8 @@ class AnswerRule:
         self.answer_limit = float(answer_limit)
         self._delay_ns = {'baseline': seconds_to_ns(faults.baseline_delay),
                           'adaptive': seconds_to_ns(faults.adaptive_delay)}
+        self._undelayed = not any(self._delay_ns.values())
+        self._drop = faults.adaptive_drop
         self.set_command_timeout(command_timeout)
         self._rng = np.random.default_rng(faults.seed)
         self._stamps: Deque[int] = deque()          # published, increasing
@@ -290,9 +297,10 @@ class AnswerRule:
         else:
             self._first = stamp_ns
         self._stamps.append(stamp_ns)
-        drop = self.faults.adaptive_drop
+        drop = self._drop
         self._lost[stamp_ns] = bool(drop) and bool(self._rng.random() < drop)
-        while self._stamps[0] < stamp_ns - self._horizon_ns:
+        oldest = stamp_ns - self._horizon_ns
+        while self._stamps[0] < oldest:
             old = self._stamps.popleft()
             del self._lost[old]
             for which in ('baseline', 'adaptive'):
@@ -309,7 +317,7 @@ class AnswerRule:
 
     def _offer(self, which: str, stamp_ns: int, thrust: float) -> Verdict:
         verdict = self._judge(which, stamp_ns, thrust)
-        self.counts[f'{which}_{verdict.value}'] += 1
+        self.counts[_COUNT_KEYS[which, verdict]] += 1
         return verdict
 
     def _judge(self, which: str, stamp_ns: int, thrust: float) -> Verdict:
@@ -373,8 +381,7 @@ class AnswerRule:
         baseline, adaptive = self._values['baseline'], self._values['adaptive']
         newest_b: Optional[int]
         pair: Optional[int]
-        if (t_ns in baseline and t_ns in adaptive and not self._delay_ns['baseline']
-                and not self._delay_ns['adaptive']):
+        if t_ns in baseline and t_ns in adaptive and self._undelayed:
             # Without delays a sample answered in full is its own pair and the newest u_b:
             # choose_answers' result, without building the arrays (the common lockstep case).
             newest_b = pair = t_ns

@@ -488,8 +488,12 @@ class MracObaAugmenter:
         """Return the update law as ``augmenter_answer`` calls it (kernel, or swapped law)."""
         if type(self.law).update is not NormalisedGradientLaw.update:
             return self._swapped_law
-        d = self.observer.discrete(dt)
         cached = self._law_cache
+        if (cached is not None and cached[0] is self.observer._cache and cached[0].dt == dt
+                and cached[1] is self.gamma and cached[2] is self.initial_weights
+                and cached[3] == (self.law.weight_bound, self.law.dead_zone)):
+            return cached[4]        # as below: discrete(dt) would give cached[0]
+        d = self.observer.discrete(dt)
         if (cached is None or cached[0] is not d or cached[1] is not self.gamma
                 or cached[2] is not self.initial_weights
                 or cached[3] != (self.law.weight_bound, self.law.dead_zone)):
@@ -518,7 +522,7 @@ class MracObaAugmenter:
         starts at y and dt is ignored.  Raises ValueError for non-finite inputs.
         """
         y = np.asarray(y_ned, dtype=float).reshape(2)
-        y0, y1 = float(y[0]), float(y[1])
+        y0, y1 = y.tolist()
         u_b = float(thrust_baseline_ned)
         if not (math.isfinite(y0) and math.isfinite(y1) and math.isfinite(u_b)):
             raise ValueError('augmenter inputs must be finite')
@@ -537,8 +541,8 @@ class MracObaAugmenter:
         adapting = (started and self.enabled and self._enabled_last_sample
                     and not self.frozen)
         weights = tuple(self.weights.tolist())
-        offset = self._offset(-dot(weights, (GRAVITY, y0, y1, u_b, 1.0)))
-        out = augmenter_answer(weights, None, (y0, y1), (float(x_ref[0]), float(x_ref[1])),
+        offset = self._offset(weights, (GRAVITY, y0, y1, u_b, 1.0))
+        out = augmenter_answer(weights, None, (y0, y1), tuple(x_ref.tolist()),
                                u_b, adapting, self.authority, self._lim,
                                self._law(dt) if adapting else None, dt, offset)
         saturated = (out.push != 0.0
@@ -585,9 +589,9 @@ class MracObaAugmenter:
             authority=self.authority,
             frozen=not adapting and (self.frozen or not self.enabled))
 
-    def _offset(self, raw: float) -> float:
+    def _offset(self, weights: tuple, f: tuple) -> float:
         """
-        Return the offset on -What^T f (``raw``, before this sample's update) for this sample.
+        Return the offset on -What^T f (before this sample's update) for this sample.
 
         Held: the one that gives the held value (the law judges saturation on the
         u_a commanded); released (or told a share by ``limit_authority``): 0, and
@@ -596,7 +600,9 @@ class MracObaAugmenter:
         if self.held:
             if self._held_value is None:
                 self._held_value = self._last_u_a
-            return (self._held_value / self.authority - raw) if self.authority > 0.0 else 0.0
+            if self.authority > 0.0:
+                return self._held_value / self.authority + dot(weights, f)
+            return 0.0
         if self._resume_from is not None:
             self._blend_from, self._blend = self._resume_from, 0.0
             self._resume_from = self._held_value = None

@@ -16,20 +16,29 @@ import math
 import numpy as np
 
 _ARRAY = np.ndarray
+_FLOAT = np.dtype(float)
 
 
 def any_(value) -> bool:
     """Return True if the condition holds for any run (a bool for one run)."""
+    if value is True or value is False:
+        return value
     return bool(value.any()) if isinstance(value, _ARRAY) else bool(value)
 
 
 def all_(value) -> bool:
     """Return True if the condition holds for every run."""
+    if value is True or value is False:
+        return value
     return bool(value.all()) if isinstance(value, _ARRAY) else bool(value)
 
 
 def where(condition, a, b):
     """Return a where the condition holds, else b (per run)."""
+    if condition is True:
+        return a
+    if condition is False:
+        return b
     if isinstance(condition, _ARRAY):
         return np.where(condition, a, b)
     return a if condition else b
@@ -66,11 +75,15 @@ def clip(x, lo, hi):
 
 def sqrt(x):
     """Square root (NaN for NaN; x >= 0 otherwise)."""
+    if type(x) is float:
+        return math.sqrt(x) if x == x else math.nan
     return np.sqrt(x) if isinstance(x, _ARRAY) else math.sqrt(x) if x == x else math.nan
 
 
 def isfinite(x):
     """Return True where x is finite."""
+    if type(x) is float:
+        return math.isfinite(x)
     return np.isfinite(x) if isinstance(x, _ARRAY) else math.isfinite(x)
 
 
@@ -91,6 +104,13 @@ def dot(a, b):
     for ai, bi in zip(a[1:], b[1:]):
         total = total + ai * bi
     return total
+
+
+def float_pair(v) -> tuple:
+    """The two components of a state [z, w] (an array or a sequence) as Python floats."""
+    if type(v) is np.ndarray and v.dtype == _FLOAT and v.shape == (2,):
+        return tuple(v.tolist())
+    return (float(v[0]), float(v[1]))
 
 
 def per_run(values):

@@ -33,7 +33,7 @@ import numpy as np
 from scipy.linalg import expm
 
 from .design import Design
-from .elementwise import any_, per_run
+from .elementwise import any_, float_pair, per_run
 
 
 def discretise_observer(design: Design, dt: float) -> tuple:
@@ -183,15 +183,16 @@ class ReferenceObserver:
             self.x_ref = y.copy()
             return self.x_ref
         c = self.coefficients(dt)
-        last_y = self._last_y
-        x0, x1 = observer_advance(c, (float(self.x_ref[0]), float(self.x_ref[1])),
-                                  (float(last_y[0]), float(last_y[1])), float(self._last_u_b),
-                                  (float(y[0]), float(y[1])), float(matched_input))
-        self.x_ref = np.array([x0, x1])
+        x0, x1 = observer_advance(c, float_pair(self.x_ref), float_pair(self._last_y),
+                                  float(self._last_u_b), float_pair(y), float(matched_input))
+        self.x_ref = np.array((x0, x1))
         return self.x_ref
 
     def coefficients(self, dt: float) -> ObserverCoefficients:
         """``discrete(dt)`` as floats for ``observer_advance``, cached with it."""
+        cached = self._coefficients
+        if cached is not None and cached[0] is self._cache and cached[0].dt == dt:
+            return cached[1]        # what discrete(dt) gives: the same dt, the same design
         d = self.discrete(dt)
         if self._coefficients is None or self._coefficients[0] is not d:
             self._coefficients = (d, d.coefficients)

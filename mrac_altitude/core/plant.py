@@ -14,7 +14,7 @@ from typing import Callable, Optional
 import numpy as np
 
 from .design import GRAVITY
-from .elementwise import clip
+from .elementwise import clip, float_pair
 from .frames import force_up_to_ned
 
 Profile = Callable[[float], float]
@@ -100,8 +100,8 @@ def step_plant(x_ned: np.ndarray, t: float, dt: float, thrust_ned: float,
         for i in range(substeps):
             ts = t + i * h
             stages.append((accel(ts), accel(ts + 0.5 * h), accel(ts + h)))
-    z, w = linear_substeps(float(x_ned[0]), float(x_ned[1]), h, stages)
-    return np.array([z, w])
+    z, w = linear_substeps(*float_pair(x_ned), h, stages)
+    return np.array((z, w))
 
 
 def clip_thrust_ned(thrust_ned: float, thrust_min_up: float, thrust_max_up: float) -> float:
@@ -111,6 +111,13 @@ def clip_thrust_ned(thrust_ned: float, thrust_min_up: float, thrust_max_up: floa
 
 class VerticalPlant:
     """The plant with its time-varying mass and disturbance, stepped per sample (NED)."""
+
+    delivered_thrust_up = None
+    """No rotors: the thrust applied is the command within the limits (``models.plant_step``)."""
+    sensed = None
+    """No sensors of its own: measured is the true state (``models.measure``)."""
+    accelerometer_ned = None
+    """No IMU of its own (``models.SensorChain``)."""
 
     def __init__(self, mass: Profile, disturbance_ned: Profile, x0_ned=(0.0, 0.0),
                  t0: float = 0.0, substeps: int = 4,

@@ -12,6 +12,7 @@ run over ROS reproduces this one sample for sample, faults included.
 """
 
 from dataclasses import dataclass
+import math
 from typing import Optional, Sequence, Tuple
 
 import numpy as np
@@ -103,6 +104,13 @@ class SimulationResult:
     """Land detector's verdict per sample (all False without one): adaptation frozen."""
 
 
+def _column(values: list, n: int, shape: tuple, dtype) -> np.ndarray:
+    """The per-sample values of one record as an (n, *shape) array (zeros for no sample)."""
+    if not values:
+        return np.zeros((n,) + shape, dtype=dtype)
+    return np.array(values, dtype=dtype).reshape((n,) + shape)
+
+
 def sample_period_ns(rate_hz: float) -> int:
     """Sample period (integer ns) at a rate (Hz), as the plant node stamps its samples."""
     return int(round(NS_PER_S / rate_hz))
@@ -166,16 +174,16 @@ def simulate(scenario: Scenario, design: Optional[Design] = None,
     rule = AnswerRule(scenario.faults, loop.command_timeout, answer_limit=loop.answer_limit)
     switches = sorted(schedule or [])
 
-    rec = {name: np.zeros(n) for name in (
-        't', 'thrust_baseline', 'thrust_adaptive', 'thrust_applied', 'mass', 'disturbance',
-        'setpoint_z', 'matched_uncertainty', 'answer_lag')}
-    rec_x = np.zeros((n, 2))
-    rec_y = np.zeros((n, 2))
-    rec_ref = np.zeros((n, 2))
-    rec_w = np.zeros((n, 5))
-    rec_en = np.zeros(n, dtype=bool)
-    rec_paired = np.zeros(n, dtype=bool)
-    rec_landed = np.zeros(n, dtype=bool)
+    # Per-sample values are gathered in lists (cheaper per sample than numpy item stores)
+    # and made arrays once at the end.
+    names = ('t', 'thrust_baseline', 'thrust_adaptive', 'thrust_applied', 'setpoint_z',
+             'matched_uncertainty', 'answer_lag', 'x', 'x_measured', 'x_ref', 'weights',
+             'adaptation_enabled', 'adaptive_applied', 'landed')
+    lists = {name: [] for name in names}
+    (rec_t, rec_ub, rec_ua, rec_u, rec_sp, rec_mu, rec_lag, rec_x, rec_y, rec_ref, rec_w,
+     rec_en, rec_paired, rec_landed) = (lists[name].append for name in names)
+    imu = getattr(plant, 'accelerometer_ned', None)     # a plant with its own IMU
+    setpoint = scenario.setpoint
     thrust_applied = None   # total thrust (NED) over the interval that ended at sample k
     for k in range(n):
         t = k * dt
@@ -183,14 +191,14 @@ def simulate(scenario: Scenario, design: Optional[Design] = None,
         while switches and switches[0][0] <= t + 1e-12:
             augmenter.set_enabled(switches.pop(0)[1])
         x = plant.x.copy()
-        imu = getattr(plant, 'accelerometer_ned', None)
         y = sensors.observe(x, measure(plant, noise), None if imu is None else imu())
         rule.publish(t_ns)
-        z_ref = altitude_to_ned_z(scenario.setpoint(t))
+        z_ref = altitude_to_ned_z(setpoint(t))
         u_b = baseline.step(y, z_ref, dt)
+        landed = False
         if detector is not None:
-            rec_landed[k] = feed_land_detector(detector, u_b, thrust_applied, y[1], dt)
-            augmenter.set_frozen(bool(rec_landed[k]))
+            landed = bool(feed_land_detector(detector, u_b, thrust_applied, y[1], dt))
+            augmenter.set_frozen(landed)
         out = augmenter.step(y, u_b + input_offset, dt,
                              thrust_applied_ned=(None if thrust_applied is None
                                                  else thrust_applied + input_offset))
@@ -201,20 +209,32 @@ def simulate(scenario: Scenario, design: Optional[Design] = None,
         # state it reaches is not recorded.
         u = plant_step(plant, applied.thrust_baseline, applied.thrust_adaptive, dt)
         thrust_applied = u
-        rec['t'][k] = t
-        rec_x[k] = x
-        rec_y[k] = y
-        rec_ref[k] = out.x_ref
-        rec_w[k] = out.weights
-        rec_en[k] = out.enabled
-        rec_paired[k] = applied.paired
-        rec['thrust_baseline'][k] = u_b
-        rec['thrust_adaptive'][k] = out.thrust_adaptive
-        rec['thrust_applied'][k] = u
-        rec['setpoint_z'][k] = z_ref
-        rec['matched_uncertainty'][k] = out.matched_uncertainty
-        rec['answer_lag'][k] = (np.nan if applied.baseline_stamp_ns is None
-                                else ns_to_seconds(t_ns - applied.baseline_stamp_ns))
+        rec_t(t)
+        rec_x(x)
+        rec_y(y)
+        rec_ref(out.x_ref)
+        rec_w(out.weights)
+        rec_en(out.enabled)
+        rec_paired(applied.paired)
+        rec_landed(landed)
+        rec_ub(u_b)
+        rec_ua(out.thrust_adaptive)
+        rec_u(u)
+        rec_sp(z_ref)
+        rec_mu(out.matched_uncertainty)
+        rec_lag(math.nan if applied.baseline_stamp_ns is None
+                else ns_to_seconds(t_ns - applied.baseline_stamp_ns))
+    rec = {name: _column(lists[name], n, shape, dtype) for name, shape, dtype in (
+        ('t', (), float), ('thrust_baseline', (), float), ('thrust_adaptive', (), float),
+        ('thrust_applied', (), float), ('setpoint_z', (), float),
+        ('matched_uncertainty', (), float), ('answer_lag', (), float))}
+    rec_x = _column(lists['x'], n, (2,), float)
+    rec_y = _column(lists['x_measured'], n, (2,), float)
+    rec_ref = _column(lists['x_ref'], n, (2,), float)
+    rec_w = _column(lists['weights'], n, (5,), float)
+    rec_en = _column(lists['adaptation_enabled'], n, (), bool)
+    rec_paired = _column(lists['adaptive_applied'], n, (), bool)
+    rec_landed = _column(lists['landed'], n, (), bool)
     rec['mass'] = np.asarray(scenario.mass(rec['t']), dtype=float)
     rec['disturbance'] = force_up_to_ned(np.asarray(scenario.disturbance(rec['t']), float))
     true_w = true_matched_uncertainty(design, rec['mass'], rec['disturbance'], rec_x,
