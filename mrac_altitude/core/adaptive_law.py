@@ -69,7 +69,7 @@ disturbances; each has a parameter.
 
 from dataclasses import dataclass
 import math
-from operator import add, mul, sub
+from operator import mul, sub
 from typing import NamedTuple, Optional, Tuple
 
 import numpy as np
@@ -218,16 +218,24 @@ def law_step(p: LawParameters, weights: tuple, f: tuple, error: tuple, dt: float
     |What|^2 if the caller has it.  Every robust modification is applied here,
     in the order of the module docstring.  Returns (new weights, kappa, |new|^2).
     """
-    gf = tuple(map(mul, p.gamma, f))
-    fgf = dot(f, gf)
+    # The five components written out (floats or arrays alike): no tuple building
+    # per operation; the operations and their order are those of dot().
+    w0, w1, w2, w3, w4 = weights
+    f0, f1, f2, f3, f4 = f
+    g0, g1, g2, g3, g4 = p.gamma
+    gf0, gf1, gf2, gf3, gf4 = gf = (g0 * f0, g1 * f1, g2 * f2, g3 * f3, g4 * f4)
+    fgf = f0 * gf0 + f1 * gf1 + f2 * gf2 + f3 * gf3 + f4 * gf4
     kappa = dt * fgf * p.pbo_g_e
-    s_raw = error[0] * p.pbo[0] + error[1] * p.pbo[1]
+    pbo = p.pbo
+    s_raw = error[0] * pbo[0] + error[1] * pbo[1]
     s = s_raw
-    if any_(p.dead_zone > 0.0):
-        s = sign(s) * maximum(abs(s) - p.dead_zone, 0.0)
+    dead_zone = p.dead_zone
+    if any_(dead_zone > 0.0):
+        s = sign(s) * maximum(abs(s) - dead_zone, 0.0)
     scale = dt / (1.0 + kappa)
     step = scale * s
-    new = tuple(w + step * g for w, g in zip(weights, gf))
+    new = (w0 + step * gf0, w1 + step * gf1, w2 + step * gf2, w3 + step * gf3,
+           w4 + step * gf4)
     if any_(p.leakage_sigma > 0.0) or any_(p.leakage_e > 0.0):
         sigma = p.leakage_sigma + p.leakage_e * abs(s_raw)
         new = tuple((n + c * t) / (1.0 + c) for n, t, c in
@@ -244,9 +252,10 @@ def law_step(p: LawParameters, weights: tuple, f: tuple, error: tuple, dt: float
     if not any_(isfinite(w_max)):
         return new, kappa, None
     # Smooth projection of the step (Lavretsky & Wise), then a radial clamp.
-    step = tuple(map(sub, new, weights))
+    n0, n1, n2, n3, n4 = new
+    step = (n0 - w0, n1 - w1, n2 - w2, n3 - w3, n4 - w4)
     if norm2 is None:
-        norm2 = dot(weights, weights)
+        norm2 = w0 * w0 + w1 * w1 + w2 * w2 + w3 * w3 + w4 * w4
     eps = p.projection_epsilon
     w_max2 = w_max * w_max
     proj = ((1.0 + eps) * norm2 - w_max2) / (eps * w_max2)
@@ -259,8 +268,9 @@ def law_step(p: LawParameters, weights: tuple, f: tuple, error: tuple, dt: float
             share = minimum(proj, 1.0)
             ratio = outward / where(outer, dot(weights, g_grad), 1.0)
             step = tuple(where(outer, d - (share * g) * ratio, d) for d, g in zip(step, g_grad))
-    new = tuple(map(add, weights, step))
-    new_norm2 = dot(new, new)
+    d0, d1, d2, d3, d4 = step
+    new = n0, n1, n2, n3, n4 = (w0 + d0, w1 + d1, w2 + d2, w3 + d3, w4 + d4)
+    new_norm2 = n0 * n0 + n1 * n1 + n2 * n2 + n3 * n3 + n4 * n4
     norm = sqrt(new_norm2)
     clamp = norm > w_max
     if any_(clamp):

@@ -139,6 +139,18 @@ class AugmenterOutput:
     """The weights were held at this sample (set_frozen, disabled or fading out)."""
 
 
+def _output(**values) -> AugmenterOutput:
+    """
+    Return an ``AugmenterOutput`` of every field's value (the per-sample path).
+
+    The same frozen instance as the constructor builds, without its per-field
+    ``object.__setattr__`` (about 1.5 us of a sample that costs about 50).
+    """
+    out = object.__new__(AugmenterOutput)
+    out.__dict__.update(values)
+    return out
+
+
 def check_gamma(gamma: Sequence[float]) -> np.ndarray:
     """Return Gamma's diagonal as an array; ValueError unless 5 finite values >= 0."""
     try:
@@ -582,7 +594,7 @@ class MracObaAugmenter:
         self._last_u_a = u_a
         self._last_matched = matched
         self._enabled_last_sample = self.enabled
-        return AugmenterOutput(
+        return _output(
             x_ref=x_ref, error=np.array(out.error), weights=self.weights.copy(),
             thrust_adaptive=u_a, matched_uncertainty=matched, enabled=self.enabled,
             loop_gain=float(out.loop_gain), fault=fault, saturated=saturated,

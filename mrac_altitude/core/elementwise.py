@@ -16,7 +16,6 @@ import math
 import numpy as np
 
 _ARRAY = np.ndarray
-_FLOAT = np.dtype(float)
 
 
 def any_(value) -> bool:
@@ -104,13 +103,6 @@ def dot(a, b):
     for ai, bi in zip(a[1:], b[1:]):
         total = total + ai * bi
     return total
-
-
-def float_pair(v) -> tuple:
-    """The two components of a state [z, w] (an array or a sequence) as Python floats."""
-    if type(v) is np.ndarray and v.dtype == _FLOAT and v.shape == (2,):
-        return tuple(v.tolist())
-    return (float(v[0]), float(v[1]))
 
 
 def per_run(values):

@@ -33,7 +33,7 @@ import numpy as np
 from scipy.linalg import expm
 
 from .design import Design
-from .elementwise import any_, float_pair, per_run
+from .elementwise import any_, per_run
 
 
 def discretise_observer(design: Design, dt: float) -> tuple:
@@ -183,8 +183,10 @@ class ReferenceObserver:
             self.x_ref = y.copy()
             return self.x_ref
         c = self.coefficients(dt)
-        x0, x1 = observer_advance(c, float_pair(self.x_ref), float_pair(self._last_y),
-                                  float(self._last_u_b), float_pair(y), float(matched_input))
+        x_ref, last_y = self.x_ref, self._last_y
+        x0, x1 = observer_advance(c, (float(x_ref[0]), float(x_ref[1])),
+                                  (float(last_y[0]), float(last_y[1])), float(self._last_u_b),
+                                  (float(y[0]), float(y[1])), float(matched_input))
         self.x_ref = np.array((x0, x1))
         return self.x_ref
 

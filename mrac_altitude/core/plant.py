@@ -14,7 +14,7 @@ from typing import Callable, Optional
 import numpy as np
 
 from .design import GRAVITY
-from .elementwise import clip, float_pair
+from .elementwise import clip
 from .frames import force_up_to_ned
 
 Profile = Callable[[float], float]
@@ -100,7 +100,7 @@ def step_plant(x_ned: np.ndarray, t: float, dt: float, thrust_ned: float,
         for i in range(substeps):
             ts = t + i * h
             stages.append((accel(ts), accel(ts + 0.5 * h), accel(ts + h)))
-    z, w = linear_substeps(*float_pair(x_ned), h, stages)
+    z, w = linear_substeps(float(x_ned[0]), float(x_ned[1]), h, stages)
     return np.array((z, w))
 
 
