@@ -76,6 +76,7 @@ from typing import Deque, Dict, Optional, Set, Tuple
 import numpy as np
 
 from .elementwise import isfinite
+from .records import frozen_record
 from .scenario import Faults
 from .units import seconds_to_ns
 
@@ -390,7 +391,11 @@ class AnswerRule:
         if newest_b is not None and (self._held is None or newest_b > self._held[0]):
             self._held = (newest_b, baseline[newest_b])
         if pair is not None:
-            applied = AppliedAnswer(baseline[pair], adaptive[pair], pair, pair, False, False)
+            applied = frozen_record(AppliedAnswer, thrust_baseline=baseline[pair],
+                                    thrust_adaptive=adaptive[pair], baseline_stamp_ns=pair,
+                                    adaptive_stamp_ns=pair, baseline_stale=False,
+                                    adaptive_stale=False, adaptive_share=1.0,
+                                    baseline_ahead=False)
             self._pair = (pair, adaptive[pair])
         else:
             b_stamp, u_b = self._held if self._held is not None else (None, 0.0)

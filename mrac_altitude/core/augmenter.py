@@ -99,6 +99,7 @@ from .adaptive_law import law_step, NormalisedGradientLaw, RobustConfig
 from .design import Design, GRAVITY
 from .elementwise import all_, any_, clip, dot, isfinite, sqrt, where
 from .observer import discretise_observer, ReferenceObserver
+from .records import frozen_record
 
 __all__ = ['AugmenterOutput', 'check_gamma', 'DEFAULT_GAMMA', 'DEFAULT_TRANSITION_TIME',
            'discretise_observer', 'MracObaAugmenter', 'ON_DISABLE_MODES', 'RobustConfig']
@@ -137,18 +138,6 @@ class AugmenterOutput:
     """Fade factor (0..1) applied to -What^T f."""
     frozen: bool = False
     """The weights were held at this sample (set_frozen, disabled or fading out)."""
-
-
-def _output(**values) -> AugmenterOutput:
-    """
-    Return an ``AugmenterOutput`` of every field's value (the per-sample path).
-
-    The same frozen instance as the constructor builds, without its per-field
-    ``object.__setattr__`` (about 1.5 us of a sample that costs about 50).
-    """
-    out = object.__new__(AugmenterOutput)
-    out.__dict__.update(values)
-    return out
 
 
 def check_gamma(gamma: Sequence[float]) -> np.ndarray:
@@ -594,7 +583,8 @@ class MracObaAugmenter:
         self._last_u_a = u_a
         self._last_matched = matched
         self._enabled_last_sample = self.enabled
-        return _output(
+        return frozen_record(
+            AugmenterOutput,
             x_ref=x_ref, error=np.array(out.error), weights=self.weights.copy(),
             thrust_adaptive=u_a, matched_uncertainty=matched, enabled=self.enabled,
             loop_gain=float(out.loop_gain), fault=fault, saturated=saturated,
