@@ -88,13 +88,15 @@ def step_plant(x_ned: np.ndarray, t: float, dt: float, thrust_ned: float,
     # Profiles that hold still over the interval give one acceleration for every stage.
     t_end = (t + (substeps - 1) * h) + h
     m_c = constant_over(mass, t, t_end)
-    d_c = constant_over(disturbance_ned, t, t_end) if m_c is not None else None
-    if d_c is not None:
+    d_c = constant_over(disturbance_ned, t, t_end)
+    if m_c is not None and d_c is not None:
         a = linear_acceleration(thrust_ned, m_c, d_c)
         stages = [(a, a, a)] * substeps
     else:
+        # A profile that holds still gives its value at every stage time: not evaluated.
         def accel(ts: float) -> float:
-            return linear_acceleration(thrust_ned, mass(ts), disturbance_ned(ts))
+            return linear_acceleration(thrust_ned, mass(ts) if m_c is None else m_c,
+                                       disturbance_ned(ts) if d_c is None else d_c)
 
         stages = []
         for i in range(substeps):
