@@ -105,7 +105,7 @@ class SimulationResult:
 
 
 def _column(values: list, n: int, shape: tuple, dtype) -> np.ndarray:
-    """The per-sample values of one record as an (n, *shape) array (zeros for no sample)."""
+    """Return the per-sample values of one record as an (n, *shape) array (zeros if none)."""
     if not values:
         return np.zeros((n,) + shape, dtype=dtype)
     return np.array(values, dtype=dtype).reshape((n,) + shape)

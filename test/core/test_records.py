@@ -11,7 +11,7 @@ import pytest
 
 
 def _rebuilt(record):
-    """The same record through its class's own constructor (every field set on it)."""
+    """Return the same record built by its class's own constructor (every field set on it)."""
     assert set(vars(record)) == {f.name for f in dataclasses.fields(record)}
     return type(record)(**{f.name: getattr(record, f.name) for f in dataclasses.fields(record)})
 
