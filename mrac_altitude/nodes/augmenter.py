@@ -112,11 +112,13 @@ class AugmenterNode(Node):
                                                qos.LATCHED_QOS)
         self.pub_diag = qos.quiet_publisher(self, DiagnosticArray, topics.DIAGNOSTICS,
                                             qos.DIAGNOSTICS_QOS)
-        qos.quiet_subscription(self, Odometry, topics.STATE, self._on_state, qos.LOOP_QOS)
+        # Raw: the loop's inputs are read from their bytes (ros.cdr), not built as messages.
+        qos.quiet_subscription(self, Odometry, topics.STATE, self._on_state, qos.LOOP_QOS,
+                               raw=True)
         qos.quiet_subscription(self, WrenchStamped, topics.THRUST_BASELINE, self._on_baseline,
-                               qos.LOOP_QOS)
+                               qos.LOOP_QOS, raw=True)
         qos.quiet_subscription(self, WrenchStamped, topics.THRUST_TOTAL, self._on_total,
-                               qos.LOOP_QOS)
+                               qos.LOOP_QOS, raw=True)
         qos.quiet_subscription(self, TimeReference, topics.PLANT_APPLIED_ANSWER,
                                self._on_applied_answer, qos.LOOP_QOS)
         self.create_timer(p('diagnostics_period').value, self._report)
@@ -207,26 +209,27 @@ class AugmenterNode(Node):
             self.pub_enabled.publish(msgs.make_bool(bool(changes['adaptation_enabled'])))
 
     # --- topics -----------------------------------------------------------------
-    def _on_state(self, msg: Odometry) -> None:
+    def _on_state(self, data: bytes) -> None:
         try:
-            t_ns, altitude, speed = msgs.parse_state(msg, self.get_parameter('state_frame').value)
+            t_ns, altitude, speed = msgs.parse_state_data(
+                data, self.get_parameter('state_frame').value)
         except msgs.RejectedMessage as exc:
             self.runtime.state_refused(str(exc))
             return
         self._publish(self.runtime.on_state(t_ns, altitude, speed))
 
-    def _on_baseline(self, msg: WrenchStamped) -> None:
+    def _on_baseline(self, data: bytes) -> None:
         try:
-            t_ns, thrust_up = msgs.parse_force(msg)
+            t_ns, thrust_up = msgs.parse_force_data(data)
         except msgs.RejectedMessage as exc:
             self.health.reject(self.get_logger(), 'thrust_baseline', str(exc))
             return
         self._publish(self.runtime.on_baseline(t_ns, thrust_up))
 
-    def _on_total(self, msg: WrenchStamped) -> None:
+    def _on_total(self, data: bytes) -> None:
         """Thrust the plant applied over the interval from the stamp: the law's input."""
         try:
-            t_ns, thrust_up = msgs.parse_force(msg)
+            t_ns, thrust_up = msgs.parse_force_data(data)
         except msgs.RejectedMessage as exc:
             self.health.reject(self.get_logger(), 'thrust_total', str(exc))
             return

@@ -67,7 +67,8 @@ class BaselineNode(Node):
         # Setpoint first: when both are ready at once the executor serves it first.
         self.create_subscription(PointStamped, topics.SETPOINT, self._on_setpoint,
                                  qos.SETPOINT_QOS)
-        self.create_subscription(Odometry, topics.STATE, self._on_state, qos.LOOP_QOS)
+        # Raw: the state is read from its bytes (ros.cdr), not built as a message.
+        self.create_subscription(Odometry, topics.STATE, self._on_state, qos.LOOP_QOS, raw=True)
         self.create_timer(self.get_parameter('diagnostics_period').value, self._report)
         self.get_logger().info(f'baseline ready: {self._describe()}')
 
@@ -179,8 +180,8 @@ class BaselineNode(Node):
             return
         self.setpoint = altitude
 
-    def _on_state(self, msg: Odometry) -> None:
-        sample = msgs.receive_state(self, msg, self.intake, self.health)
+    def _on_state(self, data: bytes) -> None:
+        sample = msgs.receive_state(self, data, self.intake, self.health)
         if sample is None:
             return
         if sample.kind is SampleKind.REPEAT:

@@ -154,10 +154,11 @@ class PlantNode(Node):
             publish_setpoint=bool(p('publish_setpoint').value),
             lockstep_retry=p('lockstep_retry').value, tally=self.health, log=log,
             wall_s=time.monotonic)
+        # Raw: the answers are read from their bytes (ros.cdr), not built as messages.
         qos.quiet_subscription(self, WrenchStamped, topics.THRUST_BASELINE, self._on_baseline,
-                               qos.LOOP_QOS)
+                               qos.LOOP_QOS, raw=True)
         qos.quiet_subscription(self, WrenchStamped, topics.THRUST_ADAPTIVE, self._on_adaptive,
-                               qos.LOOP_QOS)
+                               qos.LOOP_QOS, raw=True)
         # Always: a recorder already on the graph is waited for (bounded), see StartWait.
         qos.quiet_subscription(self, Bool, topics.RECORDER_READY, self._on_recorder_ready,
                                qos.LATCHED_QOS)
@@ -199,9 +200,9 @@ class PlantNode(Node):
                 self.runtime.lockstep_retry = prm.value
 
     # --- answers ----------------------------------------------------------------------
-    def _answer(self, msg: WrenchStamped, what: str) -> None:
+    def _answer(self, data: bytes, what: str) -> None:
         try:
-            t_ns, force_up = msgs.parse_force(msg)
+            t_ns, force_up = msgs.parse_force_data(data)
         except msgs.RejectedMessage as exc:
             self.health.reject(self.get_logger(), what, str(exc))
             return
@@ -211,11 +212,11 @@ class PlantNode(Node):
         self.recorder_ready = self.recorder_ready or bool(msg.data)
         self.runtime.start_wait.recorder_ready = self.recorder_ready
 
-    def _on_baseline(self, msg: WrenchStamped) -> None:
-        self._answer(msg, 'thrust_baseline')
+    def _on_baseline(self, data: bytes) -> None:
+        self._answer(data, 'thrust_baseline')
 
-    def _on_adaptive(self, msg: WrenchStamped) -> None:
-        self._answer(msg, 'thrust_adaptive')
+    def _on_adaptive(self, data: bytes) -> None:
+        self._answer(data, 'thrust_adaptive')
 
     # --- the loop ---------------------------------------------------------------------
     def _emit(self, items: list) -> None:

@@ -5,14 +5,16 @@ Conversions to the core's NED go through ``core.frames`` only.
 """
 
 import math
-from typing import Optional
+from typing import Optional, Union
 
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import PointStamped, WrenchStamped
 from nav_msgs.msg import Odometry
+from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import TimeReference
 from std_msgs.msg import Bool, Float64, Float64MultiArray, MultiArrayDimension
 
+from . import cdr
 from .topics import BODY_FRAME, WORLD_FRAME
 from ..core.design import REGRESSOR_LABELS
 from ..core.intake import (check_stamp, check_value, offer_state, StateIntake, StateSample,
@@ -70,24 +72,37 @@ def make_state(t_ns: int, altitude: float, vertical_speed: float,
 
 def parse_state(msg: Odometry, frame_id: str = WORLD_FRAME) -> tuple:
     """Odometry -> (t_ns, altitude m, vertical speed m/s); RejectedMessage if unusable."""
-    if frame_id and msg.header.frame_id != frame_id:
-        raise RejectedMessage(f"frame_id '{msg.header.frame_id}', expected '{frame_id}'")
-    alt = msg.pose.pose.position.z
-    vz = msg.twist.twist.linear.z
+    return _state(stamp_to_ns(msg.header.stamp), msg.header.frame_id,
+                  msg.pose.pose.position.z, msg.twist.twist.linear.z, frame_id)
+
+
+def _state(t_ns: int, frame: str, alt: float, vz: float, frame_id: str) -> tuple:
+    if frame_id and frame != frame_id:
+        raise RejectedMessage(f"frame_id '{frame}', expected '{frame_id}'")
     if not _finite(alt, vz):
         raise RejectedMessage('non-finite altitude or vertical speed')
-    return stamp_to_ns(msg.header.stamp), float(alt), float(vz)
+    return t_ns, float(alt), float(vz)
 
 
-def receive_state(node, msg: Odometry, intake: StateIntake, health) -> Optional[StateSample]:
+def parse_state_data(data: bytes, frame_id: str = WORLD_FRAME) -> tuple:
+    """``parse_state`` of a serialized Odometry (a raw subscription's message)."""
+    fields = cdr.odometry_fields(data)
+    if fields is None:
+        return parse_state(deserialize_message(data, Odometry), frame_id)
+    return _state(*fields, frame_id)
+
+
+def receive_state(node, msg: Union[Odometry, bytes], intake: StateIntake,
+                  health) -> Optional[StateSample]:
     """
-    Parse one state message and pass it through a controller's StateIntake.
+    Parse one state message (or its serialized bytes) and pass it through a StateIntake.
 
     Returns the accepted StateSample (kind NEW or REPEAT), or None after counting
     and logging (throttled) a rejection; a re-anchor is logged with its reason.
     """
     try:
-        t_ns, altitude, speed = parse_state(msg, node.get_parameter('state_frame').value)
+        parse = parse_state_data if isinstance(msg, bytes) else parse_state
+        t_ns, altitude, speed = parse(msg, node.get_parameter('state_frame').value)
     except RejectedMessage as exc:
         intake.refused()
         health.reject(node.get_logger(), 'state', str(exc))
@@ -113,11 +128,22 @@ def parse_force(msg: WrenchStamped, limit: float = THRUST_LIMIT) -> tuple:
     RejectedMessage if the force is not finite within +-``limit`` N or the stamp
     is zero or negative.
     """
-    t_ns = stamp_to_ns(msg.header.stamp)
-    reason = check_value('force', msg.wrench.force.z, limit) or check_stamp(t_ns, 0, 0)
+    return _force(stamp_to_ns(msg.header.stamp), msg.wrench.force.z, limit)
+
+
+def _force(t_ns: int, force: float, limit: float) -> tuple:
+    reason = check_value('force', force, limit) or check_stamp(t_ns, 0, 0)
     if reason:
         raise RejectedMessage(reason)
-    return t_ns, float(msg.wrench.force.z)
+    return t_ns, float(force)
+
+
+def parse_force_data(data: bytes, limit: float = THRUST_LIMIT) -> tuple:
+    """``parse_force`` of a serialized WrenchStamped (a raw subscription's message)."""
+    fields = cdr.wrench_fields(data)
+    if fields is None:
+        return parse_force(deserialize_message(data, WrenchStamped), limit)
+    return _force(*fields, limit)
 
 
 def make_time_reference(t_ns: int, ref_ns: int, source: str) -> TimeReference:

@@ -89,8 +89,13 @@ def quiet_publisher(node, msg_type, topic: str, qos: QoSProfile):
                                      use_default_callbacks=False))
 
 
-def quiet_subscription(node, msg_type, topic: str, callback, qos: QoSProfile):
-    """Create a subscription without rclpy's default QoS event handlers (see above)."""
+def quiet_subscription(node, msg_type, topic: str, callback, qos: QoSProfile,
+                       raw: bool = False):
+    """
+    Create a subscription without rclpy's default QoS event handlers (see above).
+
+    ``raw``: the callback gets the serialized message (bytes; ``ros.cdr``).
+    """
     return node.create_subscription(msg_type, topic, callback, qos,
                                     event_callbacks=SubscriptionEventCallbacks(
-                                        use_default_callbacks=False))
+                                        use_default_callbacks=False), raw=raw)
