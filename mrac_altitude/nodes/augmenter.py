@@ -91,7 +91,7 @@ class AugmenterNode(Node):
         self.checked_rate_hz: Optional[float] = None
         # One message per per-sample publisher, filled in place (no construction per sample).
         self._msg_adaptive, self._msg_estimate = WrenchStamped(), WrenchStamped()
-        self._msg_ref = Odometry()
+        self._msg_ref, self._msg_weights = Odometry(), None
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._apply_parameters)
 
@@ -252,7 +252,8 @@ class AugmenterNode(Node):
                                                           topics.WORLD_FRAME,
                                                           out=self._msg_estimate))
                 if item.weights is not None:
-                    self.pub_weights.publish(msgs.make_weights(item.weights))
+                    self._msg_weights = msgs.make_weights(item.weights, out=self._msg_weights)
+                    self.pub_weights.publish(self._msg_weights)
             else:
                 self._publish_answer(item)
         if out.adaptation_switched_off:

@@ -122,6 +122,7 @@ class PlantNode(Node):
         # One message per per-sample publisher, filled in place (no construction per sample).
         self._msg_state, self._msg_dist, self._msg_total = (Odometry(), WrenchStamped(),
                                                             WrenchStamped())
+        self._msg_applied, self._msg_mass = TimeReference(), Float64()
         self.add_on_set_parameters_callback(self._check_parameters)
         self.add_post_set_parameters_callback(self._apply_parameters)
         if faults.active:
@@ -225,8 +226,8 @@ class PlantNode(Node):
             if isinstance(item, Interval):
                 self.pub_total.publish(msgs.make_force(item.t_ns, item.thrust_up,
                                                        topics.BODY_FRAME, out=self._msg_total))
-                self.pub_applied.publish(msgs.make_time_reference(item.t_ns, item.answered_ns,
-                                                                  item.source))
+                self.pub_applied.publish(msgs.make_time_reference(
+                    item.t_ns, item.answered_ns, item.source, out=self._msg_applied))
             elif isinstance(item, Sample):
                 self._publish_sample(item)
             elif isinstance(item, Finish):
@@ -254,7 +255,7 @@ class PlantNode(Node):
         self.runtime.published(sample)
         if sample.truth is not None:
             mass, disturbance_up = sample.truth
-            self.pub_mass.publish(msgs.make_float(mass))
+            self.pub_mass.publish(msgs.make_float(mass, out=self._msg_mass))
             self.pub_dist.publish(msgs.make_force(t_ns, disturbance_up, topics.WORLD_FRAME,
                                                   out=self._msg_dist))
 

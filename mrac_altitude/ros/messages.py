@@ -146,11 +146,13 @@ def parse_force_data(data: bytes, limit: float = THRUST_LIMIT) -> tuple:
     return _force(*fields, limit)
 
 
-def make_time_reference(t_ns: int, ref_ns: int, source: str) -> TimeReference:
-    """Make a TimeReference: header stamp t_ns, time_ref ref_ns, source a short label."""
-    msg = TimeReference()
-    msg.header.stamp = ns_to_stamp(t_ns)
-    msg.time_ref = ns_to_stamp(ref_ns)
+def make_time_reference(t_ns: int, ref_ns: int, source: str,
+                        out: Optional[TimeReference] = None) -> TimeReference:
+    """Make (or fill ``out``) a TimeReference: stamp t_ns, time_ref ref_ns, source a label."""
+    msg = TimeReference() if out is None else out
+    _stamp(msg, t_ns)
+    ref = msg.time_ref
+    ref.sec, ref.nanosec = divmod(int(ref_ns), NS_PER_S)
     msg.source = source
     return msg
 
@@ -174,12 +176,14 @@ def parse_setpoint(msg: PointStamped, frame_id: str = WORLD_FRAME) -> tuple:
     return stamp_to_ns(msg.header.stamp), float(z)
 
 
-def make_weights(weights) -> Float64MultiArray:
-    """Make What a Float64MultiArray; the dim label names the regressor order."""
-    msg = Float64MultiArray()
-    msg.layout.dim = [MultiArrayDimension(label=','.join(REGRESSOR_LABELS),
-                                          size=len(REGRESSOR_LABELS),
-                                          stride=len(REGRESSOR_LABELS))]
+def make_weights(weights, out: Optional[Float64MultiArray] = None) -> Float64MultiArray:
+    """Make What a Float64MultiArray (or refill ``out``, one made here); dim names the order."""
+    msg = out
+    if msg is None:
+        msg = Float64MultiArray()
+        msg.layout.dim = [MultiArrayDimension(label=','.join(REGRESSOR_LABELS),
+                                              size=len(REGRESSOR_LABELS),
+                                              stride=len(REGRESSOR_LABELS))]
     msg.data = [float(w) for w in weights]
     return msg
 
@@ -189,6 +193,9 @@ def make_bool(value: bool) -> Bool:
     return Bool(data=bool(value))
 
 
-def make_float(value: float) -> Float64:
-    """std_msgs/Float64."""
-    return Float64(data=float(value))
+def make_float(value: float, out: Optional[Float64] = None) -> Float64:
+    """std_msgs/Float64 (or ``out`` refilled)."""
+    if out is None:
+        return Float64(data=float(value))
+    out.data = float(value)
+    return out
