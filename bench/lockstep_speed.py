@@ -3,6 +3,7 @@ Wall time of the lockstep thesis flight, separate processes and composed, beside
 
     source scripts/env.sh     # from the repository root
     python bench/lockstep_speed.py [--repeat 3] [--domain 64] [--no-doc]
+        [--only 'loop composed + recorder' 'relay composed'] [--old-ref main]
 
 One command, every configuration, interleaved (one of each per repetition, so
 a load change hits all of them alike):
@@ -21,6 +22,11 @@ Flight time: the plant's log line of its first sample to that of its last
 total: the command's wall time from start to exit.  Each process runs under
 ``--domain`` with ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST.  The table is printed
 and written between the result markers of docs/BENCHMARKS.md.
+
+``--only`` runs the named configurations alone.  ``--old-ref REF`` also runs
+each of them on git ref REF (``git archive`` into a temporary directory), old
+right before new, and prints old against new with the load average beside
+each run instead of writing the doc.
 """
 
 import argparse
@@ -45,6 +51,9 @@ DOC = REPO / 'docs' / 'BENCHMARKS.md'
 BEGIN = '<!-- lockstep_speed results: begin -->'
 END = '<!-- lockstep_speed results: end -->'
 FLIGHT_S = 20.0
+CONFIGURATIONS = tuple(f'{kind} {layout}{rec}' for layout in ('separate', 'composed')
+                       for kind in ('loop', 'relay') for rec in ('', ' + recorder'))
+"""The lockstep configurations (``commands``)."""
 STAMP = re.compile(r'\[(\d+\.\d+)\]')
 FINISHED = re.compile(r'finished after (\d+) samples in ([\d.]+) s of wall time; answers late '
                       r'\(not in within one period\) at (\d+) of (\d+) steps')
@@ -101,15 +110,15 @@ def run_command(cmd: List[str], env: dict, log: Path, timeout: float) -> dict:
     return res
 
 
-def commands(work: Path, rep: int) -> Dict[str, List[str]]:
+def commands(work: Path, rep: int, repo: Path = REPO) -> Dict[str, List[str]]:
     """Return the command of every configuration (the bag folders are new each time)."""
     py = sys.executable
     bringup = [py, '-m', 'mrac_altitude', 'bringup', '--lockstep', '--exit-at-end',
                '--timeout', '300']
-    relay = [py, str(REPO / 'bench' / 'relay_node.py')]
+    relay = [py, str(repo / 'bench' / 'relay_node.py')]
 
     def bag(name: str) -> str:
-        path = work / f'bag_{name}_{rep}'
+        path = work / f'bag_{name}_{rep}{"_" + repo.name if repo != REPO else ""}'
         shutil.rmtree(path, ignore_errors=True)
         return str(path)
 
@@ -139,20 +148,67 @@ def realtime_commands() -> Dict[str, List[str]]:
     return {'real time separate': base, 'real time composed': base + ['--composed']}
 
 
+def run_env(repo: Path, domain: int) -> dict:
+    """Return the environment of a run with ``repo`` first on PYTHONPATH."""
+    env = os.environ.copy()
+    env.update(ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
+               PYTHONUNBUFFERED='1', PYTHONPATH=str(repo) + os.pathsep
+               + env.get('PYTHONPATH', ''))
+    return env
+
+
+def old_against_new(ns: argparse.Namespace, work: Path) -> int:
+    """Run each chosen configuration on ``--old-ref`` and on this tree, old first; print."""
+    old = work / 'old_tree'
+    old.mkdir()
+    archive = subprocess.run(['git', '-C', str(REPO), 'archive', ns.old_ref], check=True,
+                             capture_output=True).stdout
+    subprocess.run(['tar', '-x', '-C', str(old)], input=archive, check=True)
+    sides = {f'old ({ns.old_ref})': old, 'new (this tree)': REPO}
+    rows = []
+    for rep in range(ns.repeat):
+        for name in ns.only:
+            for side, repo in sides.items():
+                cmd = commands(work, rep, repo)[name]
+                log = work / f'{name.replace(" ", "_").replace("+", "rec")}_{rep}_{repo.name}.log'
+                load = os.getloadavg()[0]
+                res = run_command(cmd, run_env(repo, ns.domain), log, ns.timeout)
+                rows.append((name, side, res, load, os.getloadavg()[0]))
+                print(f'{name}, {side} #{rep + 1}: flight {res["flight"]:.2f} s, CPU '
+                      f'{res["cpu"]:.2f} s, exit {res["code"]}, load {load:.2f} -> '
+                      f'{rows[-1][4]:.2f}', file=sys.stderr, flush=True)
+    print('| configuration | code | flight s (x real time) | CPU s | load before -> after |')
+    print('|---|---|---:|---:|---|')
+    for name, side, res, before, after in rows:
+        print(f'| {name} | {side} | {res["flight"]:.2f} ({FLIGHT_S / res["flight"]:.1f}x) | '
+              f'{res["cpu"]:.2f} | {before:.2f} -> {after:.2f} |')
+    for name in ns.only:
+        best = {side: _best([r for n, s, r, _, _ in rows if n == name and s == side], 'flight')
+                for side in sides}
+        o, n = best.values()
+        print(f'{name}: best flight old {o:.2f} s, new {n:.2f} s, new/old x{n / o:.2f}')
+    return 0
+
+
 def main_bench(ns: argparse.Namespace) -> int:
     """Run every configuration ``--repeat`` times, interleaved; print and write the table."""
-    env = os.environ.copy()
-    env.update(ROS_DOMAIN_ID=str(ns.domain), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
-               PYTHONUNBUFFERED='1', PYTHONPATH=str(REPO) + os.pathsep
-               + env.get('PYTHONPATH', ''))
+    env = run_env(REPO, ns.domain)
     work = Path(ns.keep_logs) if ns.keep_logs else Path(tempfile.mkdtemp(prefix='lss_'))
     work.mkdir(parents=True, exist_ok=True)
+    if ns.old_ref:
+        try:
+            return old_against_new(ns, work)
+        finally:
+            if not ns.keep_logs:
+                shutil.rmtree(work, ignore_errors=True)
     load0 = os.getloadavg()
     busy0 = machine_busy()
     results: Dict[str, List[dict]] = {}
     for rep in range(ns.repeat):
         runs = dict(commands(work, rep))
-        if not ns.no_realtime:
+        if ns.only:
+            runs = {name: runs[name] for name in ns.only}
+        elif not ns.no_realtime:
             runs.update(realtime_commands())
         for name, cmd in runs.items():
             log = work / f'{name.replace(" ", "_").replace("+", "rec")}_{rep}.log'
@@ -246,12 +302,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--no-realtime', action='store_true', help='skip the real-time runs')
     p.add_argument('--keep-logs', default='', help='keep the logs (and bags) here')
     p.add_argument('--no-doc', action='store_true', help='do not update docs/BENCHMARKS.md')
+    p.add_argument('--only', nargs='+', default=[], choices=CONFIGURATIONS,
+                   metavar='CONFIGURATION', help='run only these lockstep configurations')
+    p.add_argument('--old-ref', default='', help='also run --only on this git ref, old first')
     return p
 
 
 def main(args: Optional[List[str]] = None) -> int:
     """Run the benchmark."""
-    return main_bench(build_parser().parse_args(args))
+    ns = build_parser().parse_args(args)
+    if ns.old_ref and not ns.only:
+        ns.only = ['loop composed + recorder', 'relay composed']
+    return main_bench(ns)
 
 
 if __name__ == '__main__':

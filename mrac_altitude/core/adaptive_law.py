@@ -206,6 +206,9 @@ class LawParameters(NamedTuple):
     weight_bound: object = math.inf
     """W_max of the projection (inf: no projection)."""
     projection_epsilon: object = 0.1
+    plain: bool = False
+    """No dead-zone and no leakage in any run: ``law_step`` skips their checks (False:
+    checked, whatever the values)."""
 
 
 def law_step(p: LawParameters, weights: tuple, f: tuple, error: tuple, dt: float, push=0.0,
@@ -229,14 +232,14 @@ def law_step(p: LawParameters, weights: tuple, f: tuple, error: tuple, dt: float
     pbo = p.pbo
     s_raw = error[0] * pbo[0] + error[1] * pbo[1]
     s = s_raw
-    dead_zone = p.dead_zone
-    if any_(dead_zone > 0.0):
-        s = sign(s) * maximum(abs(s) - dead_zone, 0.0)
+    plain = p.plain
+    if not plain and any_(p.dead_zone > 0.0):
+        s = sign(s) * maximum(abs(s) - p.dead_zone, 0.0)
     scale = dt / (1.0 + kappa)
     step = scale * s
     new = (w0 + step * gf0, w1 + step * gf1, w2 + step * gf2, w3 + step * gf3,
            w4 + step * gf4)
-    if any_(p.leakage_sigma > 0.0) or any_(p.leakage_e > 0.0):
+    if not plain and (any_(p.leakage_sigma > 0.0) or any_(p.leakage_e > 0.0)):
         sigma = p.leakage_sigma + p.leakage_e * abs(s_raw)
         new = tuple((n + c * t) / (1.0 + c) for n, t, c in
                     zip(new, p.target, (scale * sigma * g for g in p.gamma)))
@@ -305,12 +308,14 @@ class NormalisedGradientLaw:
         rb = self.robust
         pbo = np.asarray(pbo, dtype=float).ravel()
         gain = float(rb.leakage_gain)
+        sigma = gain if rb.leakage == 'sigma' else 0.0
+        sigma_e = gain if rb.leakage == 'e' else 0.0
+        dead_zone = float(self.dead_zone)
         return LawParameters(tuple(float(g) for g in gamma), (float(pbo[0]), float(pbo[1])),
                              float(pbo @ np.asarray(g_e, dtype=float).ravel()),
-                             tuple(float(t) for t in target), float(self.dead_zone),
-                             gain if rb.leakage == 'sigma' else 0.0,
-                             gain if rb.leakage == 'e' else 0.0, float(self.weight_bound),
-                             float(rb.projection_epsilon))
+                             tuple(float(t) for t in target), dead_zone, sigma, sigma_e,
+                             float(self.weight_bound), float(rb.projection_epsilon),
+                             plain=not (dead_zone > 0.0 or sigma > 0.0 or sigma_e > 0.0))
 
     def update(self, weights: np.ndarray, f: np.ndarray, error: np.ndarray, dt: float,
                gamma: np.ndarray, pbo: np.ndarray, g_e: np.ndarray, target: np.ndarray,

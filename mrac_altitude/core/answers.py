@@ -217,9 +217,10 @@ def choose_answers(age_ns: np.ndarray, first: np.ndarray, baseline_kept: np.ndar
     return _youngest(age_ns, baseline), _youngest(age_ns, pair)
 
 
-_COUNT_KEYS = {(which, v): f'{which}_{v.value}' for which in ('baseline', 'adaptive')
+_COUNT_KEYS = {(which, v.value): f'{which}_{v.value}' for which in ('baseline', 'adaptive')
                for v in Verdict}
-"""The count each verdict adds to (``AnswerRule.counts``), per answer."""
+"""The count each verdict adds to (``AnswerRule.counts``), per answer (keyed by value: an
+Enum member's hash is a Python call)."""
 
 
 class AnswerRule:
@@ -318,22 +319,26 @@ class AnswerRule:
 
     def _offer(self, which: str, stamp_ns: int, thrust: float) -> Verdict:
         verdict = self._judge(which, stamp_ns, thrust)
-        self.counts[_COUNT_KEYS[which, verdict]] += 1
+        self.counts[_COUNT_KEYS[which, verdict._value_]] += 1
         return verdict
 
     def _judge(self, which: str, stamp_ns: int, thrust: float) -> Verdict:
-        if not self._stamps or stamp_ns > self._stamps[-1]:
+        stamps = self._stamps
+        if not stamps or stamp_ns > stamps[-1]:
             return Verdict.FUTURE
-        if stamp_ns not in self._lost:
-            return Verdict.EXPIRED if stamp_ns < self._stamps[0] else Verdict.FOREIGN
+        lost = self._lost.get(stamp_ns)
+        if lost is None:
+            return Verdict.EXPIRED if stamp_ns < stamps[0] else Verdict.FOREIGN
         received = self._received[which]
         if stamp_ns in received:
             return Verdict.REPEAT
         received.add(stamp_ns)
-        self._adaptive_seen = self._adaptive_seen or which == 'adaptive'
+        adaptive = which == 'adaptive'
+        if adaptive:
+            self._adaptive_seen = True
         if not plausible(thrust, self.answer_limit):
             return Verdict.IMPLAUSIBLE
-        if which == 'adaptive' and self._lost[stamp_ns]:
+        if adaptive and lost:
             return Verdict.DROPPED
         self._values[which][stamp_ns] = thrust
         return Verdict.ACCEPTED

@@ -538,11 +538,13 @@ class MracObaAugmenter:
             matched_input = observer_matched_input(self.robust.applied_share, applied,
                                                    self._last_matched)
         x_ref = observer.advance(y, dt, matched_input)
-        self._fade(dt if started else 0.0)
+        if self.authority != (1.0 if self.enabled else 0.0) or self._reset_pending:
+            self._fade(dt if started else 0.0)
         adapting = (started and self.enabled and self._enabled_last_sample
                     and not self.frozen)
         weights = tuple(self.weights.tolist())
-        offset = self._offset(weights, (GRAVITY, y0, y1, u_b, 1.0))
+        offset = (self._offset(weights, (GRAVITY, y0, y1, u_b, 1.0))
+                  if self.held or self._resume_from is not None else 0.0)
         out = augmenter_answer(weights, None, (y0, y1), tuple(x_ref.tolist()),
                                u_b, adapting, self.authority, self._lim,
                                self._law(dt) if adapting else None, dt, offset)
@@ -567,7 +569,7 @@ class MracObaAugmenter:
                 self._blend_from = None
         else:
             self._blend_from = None
-        fault = self._fault_reason(out)
+        fault = self._fault_reason(out) if out.fault else ''
         if fault:
             self._fault_u_a = self._last_u_a if self._held_value is None else self._held_value
             self._held_value = self._resume_from = self._blend_from = None

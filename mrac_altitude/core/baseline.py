@@ -68,6 +68,7 @@ class BaselineController:
         self.thrust_max_up = thrust_max_up
         self.state = BaselineState(integral=0.0)
         self._cache: Optional[tuple] = None
+        self._limits: Optional[tuple] = None        # (limits given, NED limits)
 
     @property
     def gains(self) -> np.ndarray:
@@ -95,9 +96,13 @@ class BaselineController:
         self.state = BaselineState(integral=float(integral), initialised=True)
 
     def _limits_ned(self) -> tuple:
-        lo = -math.inf if self.thrust_max_up is None else -float(self.thrust_max_up)
-        hi = math.inf if self.thrust_min_up is None else -float(self.thrust_min_up)
-        return lo, hi
+        given = (self.thrust_min_up, self.thrust_max_up)
+        cached = self._limits
+        if cached is None or cached[0] != given:
+            lo = -math.inf if self.thrust_max_up is None else -float(self.thrust_max_up)
+            hi = math.inf if self.thrust_min_up is None else -float(self.thrust_min_up)
+            cached = self._limits = (given, (lo, hi))
+        return cached[1]
 
     def output(self, x_ned: np.ndarray) -> float:
         """u_b (N, NED) for state x with the current integral, limits applied."""
@@ -115,10 +120,11 @@ class BaselineController:
         On the first call the integrator is initialised to hover trim and dt is ignored.
         """
         lo, hi = self._limits_ned()
-        first = not self.state.initialised
+        state = self.state
+        gains = self._gains()
         u_b, integral = thesis_baseline_step(
-            self.state.integral, float(x_ned[0]), float(x_ned[1]), float(setpoint_z_ned),
-            float(dt), self._gains(), self._hover_up(), lo, hi, first)
-        self.state.integral = float(integral)
-        self.state.initialised = True
+            state.integral, float(x_ned[0]), float(x_ned[1]), float(setpoint_z_ned),
+            float(dt), gains, self._cache[2], lo, hi, not state.initialised)
+        state.integral = float(integral)
+        state.initialised = True
         return float(u_b)

@@ -108,6 +108,8 @@ def _column(values: list, n: int, shape: tuple, dtype) -> np.ndarray:
     """Return the per-sample values of one record as an (n, *shape) array (zeros if none)."""
     if not values:
         return np.zeros((n,) + shape, dtype=dtype)
+    if shape:           # per-sample arrays: joined, faster than an array of arrays
+        return np.concatenate(values).astype(dtype, copy=False).reshape((n,) + shape)
     return np.array(values, dtype=dtype).reshape((n,) + shape)
 
 
