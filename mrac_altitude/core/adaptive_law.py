@@ -209,6 +209,9 @@ class LawParameters(NamedTuple):
     plain: bool = False
     """No dead-zone and no leakage in any run: ``law_step`` skips their checks (False:
     checked, whatever the values)."""
+    projected: bool = False
+    """A finite ``weight_bound`` in every run: ``law_step`` projects without checking (False:
+    checked)."""
 
 
 def law_step(p: LawParameters, weights: tuple, f: tuple, error: tuple, dt: float, push=0.0,
@@ -252,7 +255,7 @@ def law_step(p: LawParameters, weights: tuple, f: tuple, error: tuple, dt: float
             ratio = change / where(hedge, fgf, 1.0)
             new = tuple(where(hedge, n - g * ratio, n) for n, g in zip(new, gf))
     w_max = p.weight_bound
-    if not any_(isfinite(w_max)):
+    if not p.projected and not any_(isfinite(w_max)):
         return new, kappa, None
     # Smooth projection of the step (Lavretsky & Wise), then a radial clamp.
     n0, n1, n2, n3, n4 = new
@@ -315,7 +318,8 @@ class NormalisedGradientLaw:
                              float(pbo @ np.asarray(g_e, dtype=float).ravel()),
                              tuple(float(t) for t in target), dead_zone, sigma, sigma_e,
                              float(self.weight_bound), float(rb.projection_epsilon),
-                             plain=not (dead_zone > 0.0 or sigma > 0.0 or sigma_e > 0.0))
+                             plain=not (dead_zone > 0.0 or sigma > 0.0 or sigma_e > 0.0),
+                             projected=math.isfinite(self.weight_bound))
 
     def update(self, weights: np.ndarray, f: np.ndarray, error: np.ndarray, dt: float,
                gamma: np.ndarray, pbo: np.ndarray, g_e: np.ndarray, target: np.ndarray,

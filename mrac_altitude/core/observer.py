@@ -182,7 +182,11 @@ class ReferenceObserver:
         if self.x_ref is None:
             self.x_ref = y.copy()
             return self.x_ref
-        c = self.coefficients(dt)
+        cached = self._coefficients
+        if cached is not None and cached[0] is self._cache and cached[0].dt == dt:
+            c = cached[1]           # coefficients(dt), without the call
+        else:
+            c = self.coefficients(dt)
         x_ref, last_y = self.x_ref, self._last_y
         x0, x1 = observer_advance(c, (float(x_ref[0]), float(x_ref[1])),
                                   (float(last_y[0]), float(last_y[1])), float(self._last_u_b),
