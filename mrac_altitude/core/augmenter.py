@@ -490,7 +490,9 @@ class MracObaAugmenter:
         if type(self.law).update is not NormalisedGradientLaw.update:
             return self._swapped_law
         cached = self._law_cache
-        if (cached is not None and cached[0] is self.observer._cache and cached[0].dt == dt
+        observer = self.observer
+        if (cached is not None and getattr(observer, '_plain_discrete', False)
+                and cached[0] is observer._cache and cached[0].dt == dt
                 and cached[1] is self.gamma and cached[2] is self.initial_weights
                 and cached[3] == (self.law.weight_bound, self.law.dead_zone)):
             return cached[4]        # as below: discrete(dt) would give cached[0]

@@ -152,6 +152,8 @@ class ReferenceObserver:
         self._last_u_b = 0.0
         self._cache: Optional[DiscreteObserver] = None
         self._coefficients: Optional[tuple] = None
+        # The shortcuts to the cached matrices hold only for this class's own discrete().
+        self._plain_discrete = type(self).discrete is ReferenceObserver.discrete
 
     def set_design(self, design: Design) -> None:
         """Swap the design from the next sample; the state stays."""
@@ -183,7 +185,8 @@ class ReferenceObserver:
             self.x_ref = y.copy()
             return self.x_ref
         cached = self._coefficients
-        if cached is not None and cached[0] is self._cache and cached[0].dt == dt:
+        if (cached is not None and cached[0] is self._cache and cached[0].dt == dt
+                and self._plain_discrete):
             c = cached[1]           # coefficients(dt), without the call
         else:
             c = self.coefficients(dt)
@@ -197,7 +200,8 @@ class ReferenceObserver:
     def coefficients(self, dt: float) -> ObserverCoefficients:
         """``discrete(dt)`` as floats for ``observer_advance``, cached with it."""
         cached = self._coefficients
-        if cached is not None and cached[0] is self._cache and cached[0].dt == dt:
+        if (cached is not None and cached[0] is self._cache and cached[0].dt == dt
+                and self._plain_discrete):
             return cached[1]        # what discrete(dt) gives: the same dt, the same design
         d = self.discrete(dt)
         if self._coefficients is None or self._coefficients[0] is not d:
