@@ -7,7 +7,6 @@ it is kept in ``$XDG_CACHE_HOME/mrac_altitude/delay_margins.json`` (default
 ``~/.cache``), keyed by a hash of those inputs, written atomically.
 """
 
-from concurrent.futures import Future, ProcessPoolExecutor
 import hashlib
 import json
 import multiprocessing
@@ -16,7 +15,7 @@ from pathlib import Path
 import pickle
 import signal
 import tempfile
-from typing import Optional, Sequence
+from typing import List, Optional, Sequence
 
 from ..core.supervisor import design_delay_margin
 
@@ -83,32 +82,101 @@ def worker_init() -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
+def _margin_job(conn, design, rate_hz: float, gamma: Sequence[float], robust) -> None:
+    """Body of the worker process: send ('ok', seconds or None) or ('error', text)."""
+    worker_init()
+    try:
+        conn.send(('ok', compute_and_cache(design, rate_hz, gamma, robust)))
+    except Exception as exc:  # noqa: B902 - reported to the parent, which keeps its fallback
+        conn.send(('error', f'{type(exc).__name__}: {exc}'))
+    finally:
+        conn.close()
+
+
+class MarginJob:
+    """One margin computed in its own process: ``done()`` polls, ``result()`` returns it."""
+
+    def __init__(self, process, conn) -> None:
+        """Watch ``process`` (started), which sends its answer on ``conn``."""
+        self.process = process
+        self.conn = conn
+        self.answer: Optional[tuple] = None
+
+    def done(self) -> bool:
+        """Return True once the answer is in, or the process ended without one."""
+        if self.answer is None:
+            alive = self.process.is_alive()
+            try:
+                if self.conn.poll():
+                    self.answer = self.conn.recv()
+                elif not alive:
+                    self.answer = ('error', f'margin worker exited with code '
+                                            f'{self.process.exitcode}')
+            except (EOFError, OSError):
+                self.answer = ('error', 'margin worker closed its pipe without an answer')
+            if self.answer is not None:
+                self.conn.close()
+                self.process.join(timeout=1.0)
+        return self.answer is not None
+
+    def result(self) -> Optional[float]:
+        """Return the margin (s) or None; raise RuntimeError if the computation failed."""
+        if not self.done():
+            raise RuntimeError('margin not computed yet')
+        kind, value = self.answer
+        if kind != 'ok':
+            raise RuntimeError(value)
+        return value
+
+    def stop(self, timeout: float = 1.0) -> None:
+        """End the process now (SIGTERM, then SIGKILL after ``timeout`` s)."""
+        if self.process.is_alive():
+            self.process.terminate()
+            self.process.join(timeout)
+            if self.process.is_alive():
+                self.process.kill()
+                self.process.join(timeout)
+        self.conn.close()
+
+
 class MarginWorker:
     """
-    The delay margins of an augmenter runtime: the cache, else one (niced) worker process.
+    The delay margins of an augmenter runtime: the cache, else a (niced) worker process.
 
-    The worker is started only when a margin is not in the cache (and never
-    for a runtime whose margin is a parameter).
+    A process is started only when a margin is not in the cache (and never
+    for a runtime whose margin is a parameter).  ``close`` ends a process
+    still computing, so a stop never waits for a margin.
     """
 
     def __init__(self) -> None:
         """No worker process yet."""
-        self.pool: Optional[ProcessPoolExecutor] = None
+        self.jobs: List[MarginJob] = []
 
     def lookup(self, design, rate_hz: float, gamma: Sequence[float], robust=None
                ) -> Optional[float]:
         """Return the cached margin (s), or None (a file read, no computing)."""
         return lookup(margin_key(design, rate_hz, list(gamma), robust))
 
-    def submit(self, design, rate_hz: float, gamma: Sequence[float], robust=None) -> Future:
-        """Compute (and cache) the margin in the worker process; a Future of seconds or None."""
-        if self.pool is None:
-            self.pool = ProcessPoolExecutor(
-                max_workers=1, mp_context=multiprocessing.get_context('spawn'),
-                initializer=worker_init)
-        return self.pool.submit(compute_and_cache, design, rate_hz, list(gamma), robust)
+    def submit(self, design, rate_hz: float, gamma: Sequence[float], robust=None) -> MarginJob:
+        """Compute (and cache) the margin in a worker process; the job gives seconds or None."""
+        context = multiprocessing.get_context('spawn')
+        receive, send = context.Pipe(duplex=False)
+        process = context.Process(target=_margin_job, name='delay-margin', daemon=True,
+                                  args=(send, design, rate_hz, list(gamma), robust))
+        # Blocked while it starts, a Ctrl-C to the process group cannot interrupt the
+        # new interpreter's imports (the mask is inherited; the parent's SIGINT waits).
+        old_mask = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+        try:
+            process.start()
+        finally:
+            signal.pthread_sigmask(signal.SIG_SETMASK, old_mask)
+        send.close()
+        job = MarginJob(process, receive)
+        self.jobs = [j for j in self.jobs if not j.done()] + [job]
+        return job
 
     def close(self) -> None:
-        """Stop the worker process, if one was started."""
-        if self.pool is not None:
-            self.pool.shutdown(wait=False, cancel_futures=True)
+        """End every worker process still computing."""
+        for job in self.jobs:
+            job.stop()
+        self.jobs = []
