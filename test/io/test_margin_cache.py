@@ -2,17 +2,16 @@
 
 import time
 
-import pytest
-
 from mrac_altitude.core.design import make_design
 from mrac_altitude.io import margin_cache
+import pytest
 
 GAMMA = [50.0] * 5
 
 
 @pytest.fixture
 def cache_home(tmp_path, monkeypatch):
-    """An empty cache of its own."""
+    """Give the test an empty cache of its own."""
     monkeypatch.setenv('XDG_CACHE_HOME', str(tmp_path))
     return tmp_path
 
