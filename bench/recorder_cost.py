@@ -47,6 +47,7 @@ END = '<!-- recorder_cost results: end -->'
 SCENARIO = """\
 duration: {seconds}
 rate_hz: {rate}
+reference_model: thesis
 setpoint: [[0.0, 1.0]]
 mass: [[0.0, 1.51], [2.0, 1.51], [2.0, 1.90]]
 disturbance: [[0.0, 0.0], [4.0, 0.0], [4.0, -50.0]]

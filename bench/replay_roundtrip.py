@@ -30,6 +30,7 @@ ROOT = Path(__file__).resolve().parents[1]
 SCENARIO = """\
 duration: 8.0
 rate_hz: 100.0
+reference_model: thesis
 setpoint: [[0.0, 1.0]]
 mass: [[0.0, 1.51], [2.0, 1.51], [3.0, 1.90]]
 disturbance: [[0.0, 0.0], [5.0, 0.0], [5.0, -20.0]]

@@ -27,6 +27,7 @@ from std_msgs.msg import Bool
 SCENARIO = """\
 duration: {duration}
 rate_hz: {rate}
+reference_model: thesis
 setpoint: [[0.0, 1.0]]
 mass: [[0.0, 1.51], [1.0, 1.51], [2.0, 1.90]]
 disturbance: [[0.0, 0.0], [{step}, 0.0], [{step}, -50.0]]

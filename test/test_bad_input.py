@@ -19,6 +19,7 @@ from test_bag_io import flight_records, make_csv, TS
 SCENARIO = """\
 duration: {duration}
 rate_hz: 250.0
+reference_model: thesis
 setpoint: [[0.0, 1.0]]
 mass: [[0.0, 1.51]]
 disturbance: [[0.0, 0.0], [0.01, 0.0], [0.01, -50.0]]

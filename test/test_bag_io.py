@@ -33,6 +33,7 @@ setpoint: [[0.0, 1.0]]
 mass: [[0.0, 1.51], [1.0, 1.51], [2.0, 1.90]]
 disturbance: [[0.0, 0.0], [2.5, 0.0], [2.5, -50.0]]
 adaptation: true
+reference_model: thesis
 """
 
 

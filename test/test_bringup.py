@@ -17,6 +17,7 @@ ROOT = Path(__file__).resolve().parents[1]
 LONG = """\
 duration: 120.0
 rate_hz: 250.0
+reference_model: thesis
 setpoint: [[0.0, 1.0]]
 mass: [[0.0, 1.51]]
 disturbance: [[0.0, 0.0]]

@@ -15,6 +15,7 @@ ROOT = Path(__file__).resolve().parents[1]
 SHORT = """\
 duration: 4.0
 rate_hz: 250.0
+reference_model: thesis
 setpoint: [[0.0, 1.0]]
 mass: [[0.0, 1.51], [1.0, 1.51], [2.0, 1.90]]
 disturbance: [[0.0, 0.0], [3.0, 0.0], [3.0, -50.0]]

@@ -11,6 +11,7 @@ pytestmark = pytest.mark.dds
 SCENARIO = """\
 duration: 0.4
 rate_hz: 250.0
+reference_model: thesis
 setpoint: [[0.0, 1.0]]
 mass: [[0.0, 1.51]]
 disturbance: [[0.0, 0.0]]

@@ -28,6 +28,7 @@ pytestmark = pytest.mark.dds
 HOLD_SCENARIO = """\
 duration: 600.0
 rate_hz: {rate}
+reference_model: thesis
 setpoint: [[0.0, {alt}]]
 mass: [[0.0, 1.60]]
 disturbance: [[0.0, -5.0]]
@@ -36,6 +37,7 @@ disturbance: [[0.0, -5.0]]
 LOCKSTEP_SCENARIO = """\
 duration: 4.0
 rate_hz: 250.0
+reference_model: thesis
 setpoint: [[0.0, 1.0], [2.0, 1.0], [2.0, 1.5]]
 mass: [[0.0, 1.51], [1.0, 1.51], [2.0, 1.90]]
 disturbance: [[0.0, 0.0], [3.0, 0.0], [3.0, -50.0]]
@@ -44,6 +46,7 @@ disturbance: [[0.0, 0.0], [3.0, 0.0], [3.0, -50.0]]
 NONLINEAR_SCENARIO = """\
 duration: 3.0
 rate_hz: 250.0
+reference_model: thesis
 model: nonlinear
 land_detector: false
 setpoint: [[0.0, 1.0], [2.0, 1.0], [2.0, 1.5]]
@@ -400,9 +403,10 @@ def test_plant_refuses_a_bad_scenario_key_with_exit_2(loop, extra, params, named
     ({}, [], []),
     ({'state_filter': {}}, ['state_filter'], []),
     ({'state_filter': False, 'land_detector': False}, [], []),
-    ({'reference_model': 'nominal'}, [], ['reference_model:=nominal']),
+    ({'reference_model': 'nominal'}, [], []),
+    ({'reference_model': 'thesis'}, [], ['reference_model:=thesis']),
     ({'land_detector': True}, [], ['land_detector.enabled:=true']),
-    ({'baseline': 'cascade'}, [], ['controller:=cascade', 'reference_model:=nominal']),
+    ({'baseline': 'cascade'}, [], ['controller:=cascade']),
     ({'adaptation': False, 'gamma': [1.0, 2.0, 3.0, 4.0, 5.0]}, [],
      ['adaptation_enabled:=false', 'gamma:=[1.0, 2.0, 3.0, 4.0, 5.0]']),
     ({'model': 'nonlinear'}, [], ['land_detector.enabled:=true', 'thrust_min:=0.6']),
@@ -410,9 +414,10 @@ def test_plant_refuses_a_bad_scenario_key_with_exit_2(loop, extra, params, named
     ({'model': 'nonlinear', 'land_detector': False, 'thrust_limits': [0.0, 50.0]}, [],
      ['thrust_limits_enabled:=true thrust_min:=0.6 thrust_max:=79.35',
       'thrust_limits [0.0, 50.0] not applied']),
-    ({'model': 'rotorpy', 'mass': [[0.0, 0.5]],
+    ({'model': 'rotorpy', 'mass': [[0.0, 0.5]], 'reference_model': 'thesis',
       'design': {'nominal_mass': 0.5, 'k1': [20.0, 7.0], 'max_disturbance': 10.0}}, [],
-     ['nominal_mass:=0.5 "k1:=[20.0, 7.0]"', 'thrust_min:=0.0 thrust_max:=50.13']),
+     ['reference_model:=thesis', 'nominal_mass:=0.5 "k1:=[20.0, 7.0]"',
+      'thrust_min:=0.0 thrust_max:=50.13']),
 ])
 def test_scenario_keys_the_plant_does_not_fly_are_refused_or_logged(keys, refused, noted):
     # No ROS here: which keys refuse the scenario (no node flies them) and which are noted.

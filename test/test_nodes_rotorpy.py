@@ -22,6 +22,7 @@ pytestmark = pytest.mark.dds
 HUMMINGBIRD = """\
 duration: 1.2
 rate_hz: 250.0
+reference_model: thesis
 setpoint: [[0.0, 1.0]]
 mass: [[0.0, 0.5], [0.4, 0.5], [0.6, 0.6]]
 disturbance: [[0.0, 0.0], [0.8, 0.0], [0.8, -2.0]]

@@ -38,6 +38,7 @@ TS = get_typestore(Stores.ROS2_JAZZY)
 SCENARIO = """\
 duration: 8.0
 rate_hz: 250.0
+reference_model: thesis
 setpoint: [[0.0, 1.0]]
 mass: [[0.0, 1.51], [2.0, 1.51], [2.0, 1.90]]
 disturbance: [[0.0, 0.0], [4.0, 0.0], [4.0, -50.0]]

@@ -26,6 +26,7 @@ around the same moment after the push)."""
 SATURATION = """\
 duration: 7.0
 rate_hz: 250.0
+reference_model: thesis
 setpoint: [[0.0, 1.0]]
 mass: [[0.0, 1.3]]
 disturbance: [[0.0, 0.0], [3.0, 0.0], [3.0, 15.0], [4.0, 15.0], [4.0, 0.0]]

@@ -7,6 +7,7 @@ base:
   setpoint: [[0.0, 1.0]]
   mass: [[0.0, 1.51], [5.0, 1.51], [7.0, 1.90]]
   disturbance: [[0.0, 0.0], [9.0, 0.0], [9.0, -50.0]]
+  reference_model: thesis
 runs: 100
 seed: 1
 tolerance: 0.02          # m

@@ -11,6 +11,7 @@ model: rotorpy
 rotorpy:
   airframe: crazyflie
   start: ground
+reference_model: thesis   # the thesis's Ar as accelerations (K1 below)
 design:
   nominal_mass: 0.03
   k1: [1.2, 0.42]

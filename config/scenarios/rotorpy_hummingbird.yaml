@@ -11,6 +11,7 @@ model: rotorpy
 rotorpy:
   airframe: hummingbird
   start: ground
+reference_model: thesis   # the thesis's Ar as accelerations (K1 below)
 design:
   nominal_mass: 0.5
   k1: [20.0, 7.0]

@@ -9,3 +9,4 @@ setpoint: [[0.0, 1.0]]  # [t in s, altitude in m]
 mass: [[0.0, 1.51], [5.0, 1.51], [7.0, 1.90]]           # [t, kg]
 disturbance: [[0.0, 0.0], [10.0, 0.0], [10.0, -50.0]]   # [t, N, + up]
 adaptation: true        # optional, default true
+reference_model: thesis # the thesis's Ar (a spring towards z = 0); default: nominal

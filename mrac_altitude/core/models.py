@@ -15,8 +15,8 @@ the simulator and the nodes build from them.
     land_detector: {...}     # in-air detection freezing adaptation on the ground;
                              # default on with the nonlinear model, off with the linear one
                              # (false / true / a mapping of thresholds)
-    reference_model: thesis  # thesis | nominal; default thesis with the thesis baseline,
-                             # nominal with the cascade
+    reference_model: nominal # nominal (default: the nominal vehicle, any setpoint the
+                             # thrust range allows) | thesis (the thesis's Ar)
     baseline_thrust_limits: vehicle  # vehicle (default) | unlimited (the thesis's baseline)
     design: {...}            # the design and its robust bounds (core.loop_design);
                              # default the thesis's
@@ -40,6 +40,13 @@ reference model the nominal vehicle: K1 = 0 and the augmenter fed the baseline
 thrust relative to the nominal hover thrust, u_b + m_nom g (NED).  The ideal
 weights keep the thesis's regressor, W = [m - m_nom, 0, 0, 1 - m/m_nom, d], so
 the nominal vehicle needs u_a = 0 and the augmenter only removes the mismatch.
+
+``nominal`` is the default for every baseline: with the thesis's model the
+baseline settles at u_b = k1_z h (60.4 N per metre on the thesis's vehicle), so
+the thrust range bounds the setpoints (1.3 m on the nonlinear vehicle, where
+MRAC-OBA then holds the vehicle below a setpoint the baseline alone reaches);
+the nominal model asks the hover thrust at any altitude (docs/YOUR_VEHICLE.md).
+``reference_model: thesis`` reproduces the thesis (config/scenarios/thesis.yaml).
 """
 
 import dataclasses
@@ -192,7 +199,7 @@ def parse_model_options(data: Mapping[str, Any]) -> ModelOptions:
     baseline = data.get('baseline', 'thesis')
     if baseline not in BASELINES:
         raise OptionError(f'baseline: must be one of {", ".join(BASELINES)}, got {baseline!r}')
-    reference = data.get('reference_model', 'nominal' if baseline == 'cascade' else 'thesis')
+    reference = data.get('reference_model', 'nominal')
     if reference not in REFERENCE_MODELS:
         raise OptionError(f'reference_model: must be one of {", ".join(REFERENCE_MODELS)}, '
                           f'got {reference!r}')
@@ -219,8 +226,9 @@ def parse_model_options(data: Mapping[str, Any]) -> ModelOptions:
     rotorpy = parse_rotorpy(data.get('rotorpy'), model)
     loop_design = parse_loop_design(data.get('design'))
     if loop_design is not None and reference == 'nominal' and any(loop_design.k1):
-        raise OptionError(f'design.k1: reference_model nominal is the nominal vehicle (K1 = 0), '
-                          f'got {list(loop_design.k1)}')
+        raise OptionError(f'design.k1: reference_model nominal (the default) is the nominal '
+                          f'vehicle (K1 = 0), got {list(loop_design.k1)}; set reference_model: '
+                          "thesis for a K1 of the thesis's reference model")
     return ModelOptions(model=model, baseline=baseline, state_filter=state_filter,
                         loop_design=loop_design,
                         vehicle=parse_options('vehicle', data.get('vehicle'), VehicleParams),

@@ -34,10 +34,11 @@ def declare_augmenter(node) -> None:
             'Initial weights What(0), order g, z, w, u_b, 1', read_only=True,
             constraints='5 values')
     declare_design(node, with_observer=True, with_baseline=False)
-    declare(node, 'reference_model', 'thesis',
-            "Reference model: 'thesis' (Ar = A - Bo K1) or 'nominal' (the nominal "
-            'vehicle, k1 must be [0.0, 0.0]; the augmenter is fed u_b + m_nom g, for a '
-            'baseline with its own hover feedforward such as the cascade)',
+    declare(node, 'reference_model', 'nominal',
+            "Reference model: 'nominal' (the nominal vehicle, k1 must be [0.0, 0.0]; the "
+            'augmenter is fed u_b + m_nom g; any setpoint the thrust range allows) or '
+            "'thesis' (Ar = A - Bo K1, a spring towards z = 0: the equilibrium u_b grows "
+            'with the setpoint)',
             read_only=True, constraints="'thesis' or 'nominal'")
     declare(node, 'land_detector.enabled', False,
             'Freeze the weights while the land detector says landed (thrust below '

@@ -20,7 +20,7 @@ from rclpy.node import Node
 
 from .paths import share_file
 from ..core.design import (check_poles, check_rate, check_values, Design, DesignError,
-                           make_design, THESIS_BASELINE_GAINS, THESIS_BASELINE_POLES, THESIS_K1,
+                           make_design, THESIS_BASELINE_GAINS, THESIS_BASELINE_POLES,
                            THESIS_LYAPUNOV_Q, THESIS_NOMINAL_MASS, THESIS_OBSERVER_GAIN,
                            THESIS_OBSERVER_POLES)
 from ..core.intake import ALTITUDE_LIMIT, IntakeLimits, VERTICAL_SPEED_LIMIT
@@ -69,12 +69,19 @@ DESIGN_PARAMETERS = ('nominal_mass', 'k1', 'observer_design', 'observer_gain',
 
 
 def declare_design(node: Node, with_observer: bool, with_baseline: bool) -> None:
-    """Declare the design parameters a node needs (defaults: the thesis's design)."""
+    """
+    Declare the design parameters a node needs.
+
+    Defaults: the thesis's design with the nominal reference model (K1 = 0, the
+    scenario default); the thesis's K1 is ``[60.4, 21.14]``
+    (config/mrac_altitude.yaml).
+    """
     declare(node, 'nominal_mass', THESIS_NOMINAL_MASS,
             'Nominal vehicle mass m_nom (kg) of the design', float_range=(0.01, 1000.0))
-    declare(node, 'k1', [float(v) for v in THESIS_K1],
-            'K1 = [k_z, k_w] shaping the reference model Ar = A - Bo K1 (N/m, N s/m)',
-            constraints='2 values')
+    declare(node, 'k1', [0.0, 0.0],
+            'K1 = [k_z, k_w] shaping the reference model Ar = A - Bo K1 (N/m, N s/m); '
+            "[0.0, 0.0] with reference_model 'nominal', the thesis's [60.4, 21.14] with "
+            "'thesis'", constraints='2 values')
     if with_observer:
         declare(node, 'observer_design', 'gain',
                 "How the observer gain is set: 'gain' uses observer_gain, 'poles' places "

@@ -18,6 +18,7 @@ THESIS = {
     'duration': 20.0, 'rate_hz': 250.0, 'setpoint': [[0.0, 1.0]],
     'mass': [[0.0, 1.51], [5.0, 1.51], [7.0, 1.90]],
     'disturbance': [[0.0, 0.0], [10.0, 0.0], [10.0, -50.0]],
+    'reference_model': 'thesis',
 }
 
 

@@ -89,7 +89,7 @@ def test_without_the_land_detector_the_weights_wind_up_on_the_ground():
 def test_linear_default_is_unchanged_by_the_new_keys():
     plain = simulate(parse_scenario(THESIS))
     explicit = simulate(parse_scenario(dict(THESIS, model='linear', baseline='thesis',
-                                            land_detector=False, reference_model='thesis')))
+                                            land_detector=False, reference_model='nominal')))
     assert np.array_equal(plain.x, explicit.x)
     assert not plain.landed.any()
 

@@ -18,11 +18,12 @@ THESIS = {
     'duration': 20.0, 'rate_hz': 250.0, 'setpoint': [[0.0, 1.0]],
     'mass': [[0.0, 1.51], [5.0, 1.51], [7.0, 1.90]],
     'disturbance': [[0.0, 0.0], [10.0, 0.0], [10.0, -50.0]],
+    'reference_model': 'thesis',
 }
 WINDUP = {        # mass 1.3 kg, +15 N upward push for 1 s: needs less than 0 N of thrust
     'duration': 8.0, 'rate_hz': 250.0, 'setpoint': [[0.0, 1.0]], 'mass': [[0.0, 1.3]],
     'disturbance': [[0.0, 0.0], [4.0, 0.0], [4.0, 15.0], [5.0, 15.0], [5.0, 0.0]],
-    'thrust_limits': [0.0, 1000.0],
+    'thrust_limits': [0.0, 1000.0], 'reference_model': 'thesis',
 }
 
 

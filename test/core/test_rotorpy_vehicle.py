@@ -132,7 +132,8 @@ def test_constant_wind_drags_through_rotorpy():
 
 def test_campaign_flies_rotorpy_draws_through_the_scalar_path():
     data = dict(hover('hummingbird', 0.5), duration=0.5, design={'nominal_mass': 0.5,
-                                                                 'k1': [20.0, 7.0]})
+                                                                 'k1': [20.0, 7.0]},
+                reference_model='thesis')
     rows = run_task([(0, 1, data)], metrics_start=0.0)
     assert [r['adaptation'] for r in rows] == [1, 0]
     scalar = simulate(parse_scenario(data))
@@ -186,7 +187,8 @@ def test_imu_and_mocap_through_the_state_filter_keep_hover_thrust_quiet():
     # RotorPy's IMU feeds the state filter's accelerometer, its motion capture the
     # altitude: the controllers see the estimate; adaptation adds little thrust noise.
     data = dict(hover('hummingbird', 0.5, 0.0, sensors={'seed': 1, 'imu': {}, 'mocap': {}}),
-                duration=2.0, state_filter={}, design={'nominal_mass': 0.5, 'k1': [20.0, 7.0]})
+                duration=2.0, state_filter={}, design={'nominal_mass': 0.5, 'k1': [20.0, 7.0]},
+                reference_model='thesis')
     on = simulate(parse_scenario(data))
     off = simulate(parse_scenario(dict(data, adaptation=False)))
     assert 1e-4 < np.std(on.x_measured[:, 0] - on.x[:, 0]) < 0.003

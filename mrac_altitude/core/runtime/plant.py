@@ -58,10 +58,10 @@ def scenario_key_notes(scenario: Scenario) -> Tuple[List[str], List[str]]:
     if models.baseline != 'thesis':
         notes.append(f'baseline: {models.baseline} is flown by the baseline node: start it with '
                      f'controller:={models.baseline} and the cascade.* gains of the scenario')
-    if models.reference_model != 'thesis':
-        notes.append(f'reference_model: {models.reference_model} is flown by the augmenter '
-                     f'node: start it with reference_model:={models.reference_model} '
-                     "k1:='[0.0, 0.0]'")
+    if models.reference_model == 'thesis':
+        notes.append('reference_model: thesis is flown by the augmenter and baseline nodes: '
+                     "start both with k1:='[60.4, 21.14]' (scaled to the nominal mass) and "
+                     'the augmenter with reference_model:=thesis (config/mrac_altitude.yaml)')
     loop = models.loop_design
     if loop is not None:
         bounds = (f'max_disturbance:={loop.max_disturbance!r} '
