@@ -42,10 +42,11 @@ from mrac_altitude.core.augmenter import DEFAULT_GAMMA, MracObaAugmenter  # noqa
 from mrac_altitude.core.frames import altitude_to_ned_z  # noqa: E402
 from mrac_altitude.core.models import (baseline_limits, make_baseline,  # noqa: E402
                                        make_scenario_plant, plant_step, scenario_robust)
-from mrac_altitude.core.scenario import load_scenario  # noqa: E402
+from mrac_altitude.core.scenario import parse_scenario  # noqa: E402
 from mrac_altitude.core.simulation import sample_period_ns  # noqa: E402
 from mrac_altitude.core.supervisor import GuardConfig  # noqa: E402
 import numpy as np  # noqa: E402
+import yaml  # noqa: E402
 
 KINDS = ('baseline', 'augmenter', 'guard', 'late start')
 MOMENTS = {'early': 3.0, 'mass change': 6.0, 'after push': 10.5}
@@ -63,6 +64,7 @@ def fly(scenario, kind: str, at: float, seconds: float, adaptation: bool) -> np.
                                 thrust_limits=scenario.thrust_limits)
     augmenter = MracObaAugmenter(design, gamma=DEFAULT_GAMMA, enabled=adaptation,
                                  robust=scenario_robust(models, design, scenario.thrust_limits))
+    offset = models.augmenter_input_offset(design)      # as core.simulation: nominal m_nom g
     rule = AnswerRule()
     k0, k1 = int(round(at / dt)), int(round((at + seconds) / dt))
     if kind == 'late start':
@@ -98,7 +100,8 @@ def fly(scenario, kind: str, at: float, seconds: float, adaptation: bool) -> np.
             step_dt = dt if last is None else (k - last) * dt
             if last is not None and k - last > 1:
                 augmenter.reset()          # a gap: the observer restarts (weights kept)
-            out = augmenter.step(x, u_b, step_dt, thrust_applied_ned=applied)
+            out = augmenter.step(x, u_b + offset, step_dt,
+                                 thrust_applied_ned=None if applied is None else applied + offset)
             last = k
             rule.offer_adaptive(t_ns, out.thrust_adaptive)
         choice = rule.select(t_ns)
@@ -118,9 +121,12 @@ def main(args=None) -> None:
     p.add_argument('--kinds', nargs='+', default=list(KINDS), choices=KINDS)
     p.add_argument('--seconds', nargs='+', type=float, default=[0.1, 0.5, 2.0])
     p.add_argument('--moments', nargs='+', default=list(MOMENTS), choices=MOMENTS)
+    p.add_argument('--reference-model', choices=('nominal', 'thesis'), default='nominal',
+                   help='the reference model of both controllers (default: the package default)')
     ns = p.parse_args(args)
-    scenario = dataclasses.replace(load_scenario(ROOT / 'config' / 'scenarios' / 'thesis.yaml'),
-                                   duration=13.0)
+    data = yaml.safe_load((ROOT / 'config' / 'scenarios' / 'thesis.yaml').read_text())
+    scenario = parse_scenario(dict(data, duration=13.0, reference_model=ns.reference_model))
+    print(f'reference_model: {ns.reference_model}\n')
     t = np.arange(scenario.num_samples) * scenario.sample_time
     print('| stalled | for | at | baseline alone (mm) | new default (mm) | within + 10 % |')
     print('|---|---|---|---|---|---|')

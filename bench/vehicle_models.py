@@ -20,10 +20,12 @@ ROOT = Path(__file__).resolve().parents[1]
 THESIS = yaml.safe_load((ROOT / 'config' / 'scenarios' / 'thesis.yaml').read_text())
 SETUPS = {
     'thesis baseline, linear model': {},
-    'cascade + state filter, linear model': {'baseline': 'cascade', 'state_filter': {}},
+    'cascade + state filter, linear model': {'baseline': 'cascade', 'state_filter': {},
+                                             'reference_model': 'nominal'},
     'thesis baseline, nonlinear vehicle': {'model': 'nonlinear'},
     'cascade + state filter, nonlinear vehicle': {'model': 'nonlinear', 'baseline': 'cascade',
-                                                  'state_filter': {}},
+                                                  'state_filter': {},
+                                                  'reference_model': 'nominal'},
 }
 TAKEOFF = {'duration': 8.0, 'rate_hz': 250.0, 'model': 'nonlinear',
            'setpoint': [[0.0, -0.5], [5.0, -0.5], [5.0, 1.0]],
