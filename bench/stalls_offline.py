@@ -29,7 +29,6 @@ baseline alone's + 10 %.
 """
 
 import argparse
-import dataclasses
 import math
 from pathlib import Path
 import sys
