@@ -17,7 +17,7 @@ from typing import Union
 
 import numpy as np
 
-from .design import WEIGHT_COLUMNS
+from .design import GRAVITY, WEIGHT_COLUMNS
 
 ArrayLike = Union[float, np.ndarray]
 
@@ -50,6 +50,22 @@ def force_up_to_ned(force_up: ArrayLike) -> ArrayLike:
 def ned_to_force_up(force_ned: ArrayLike) -> ArrayLike:
     """NED vertical force (N, down) -> ENU vertical force (N, up)."""
     return -force_ned
+
+
+def acceleration_ned_to_specific_force_up(accel_ned: ArrayLike) -> ArrayLike:
+    """
+    NED vertical acceleration w' (m/s^2, down) -> an IMU's vertical specific force (m/s^2, up).
+
+    The accelerometer of sensor_msgs/Imu (REP-145) measures the specific force
+    f = a - g_vec in a body-level ENU frame: at rest it reads +GRAVITY up, in
+    free fall 0.  So f_up = a_up + GRAVITY.
+    """
+    return -accel_ned + GRAVITY
+
+
+def specific_force_up_to_acceleration_ned(force_up: ArrayLike) -> ArrayLike:
+    """An IMU's vertical specific force (m/s^2, up) -> NED acceleration w' (m/s^2, down)."""
+    return -(force_up - GRAVITY)
 
 
 def state_enu_to_ned(altitude: float, vertical_speed: float) -> np.ndarray:

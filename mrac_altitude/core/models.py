@@ -357,6 +357,8 @@ class SensorChain:
     Without a filter the measurement is passed on.  With one, the altitude
     measurement and the accelerometer (delta velocity over the last sample plus
     its seeded noise) feed the filter and its estimate [z, w] is passed on.
+    ``sense`` is the sensor half alone: what the plant node publishes for the
+    estimator node, which runs the filter half (core.runtime.estimator).
     """
 
     def __init__(self, options: ModelOptions, dt: float, num_samples: int) -> None:
@@ -369,6 +371,32 @@ class SensorChain:
         self._last_w: Optional[float] = None
         self._k = 0
 
+    def sense(self, x_true_ned: np.ndarray,
+              accelerometer_ned: Optional[float] = None) -> Optional[float]:
+        """
+        Return this sample's accelerometer reading (m/s^2, NED), or None without a filter.
+
+        The modelled accelerometer: the true mean acceleration over the last
+        sample (0 at the first) plus the sample's seeded noise; or
+        ``accelerometer_ned``, the plant's own IMU (``rotorpy.sensors.imu``),
+        when given.  Call once per sample, in order.
+        """
+        k = self._k
+        self._k += 1
+        if self.filter is None:
+            return None
+        w = float(x_true_ned[1])
+        accel = 0.0 if self._last_w is None else (w - self._last_w) / self.dt
+        self._last_w = w
+        if accelerometer_ned is not None:
+            return float(accelerometer_ned)
+        if k >= len(self.accel_noise):
+            # A flight longer than planned (a real-time plant past the scenario's end):
+            # a longer draw of the same seed, whose first samples are the ones used so far.
+            self.accel_noise = accelerometer_noise(self.filter.params,
+                                                   max(2 * len(self.accel_noise), k + 1))
+        return accel + self.accel_noise[k]
+
     def observe(self, x_true_ned: np.ndarray, measured_ned: np.ndarray,
                 accelerometer_ned: Optional[float] = None) -> np.ndarray:
         """
@@ -377,16 +405,10 @@ class SensorChain:
         ``accelerometer_ned`` (m/s^2, NED), when given, is the plant's own IMU
         (``rotorpy.sensors.imu``) and replaces the modelled accelerometer.
         """
-        k = self._k
-        self._k += 1
+        accel = self.sense(x_true_ned, accelerometer_ned)
         if self.filter is None:
             return measured_ned
-        w = float(x_true_ned[1])
-        accel = 0.0 if self._last_w is None else (w - self._last_w) / self.dt
-        self._last_w = w
-        if accelerometer_ned is not None:
-            return self.filter.step(measured_ned[0], accelerometer_ned)
-        return self.filter.step(measured_ned[0], accel + self.accel_noise[k])
+        return self.filter.step(measured_ned[0], accel)
 
 
 def make_land_detector(options: ModelOptions, design: Design) -> Optional[LandDetector]:

@@ -46,6 +46,16 @@ class StateFilterParams:
 
 def kalman_gain(params: StateFilterParams, dt: float) -> np.ndarray:
     """Steady-state Kalman gain K = [k_z, k_w] for the sample time dt (s)."""
+    return kalman_design(params, dt)[0]
+
+
+def kalman_design(params: StateFilterParams, dt: float) -> Tuple[np.ndarray, np.ndarray]:
+    """
+    Steady-state gain K = [k_z, k_w] and the posterior covariance (2x2, m and m/s) for dt (s).
+
+    The posterior covariance (I - K H) P is that of the estimate after a
+    correction: what the estimator node publishes on its Odometry.
+    """
     if not np.isfinite(dt) or dt <= 0.0:
         raise ValueError(f'sample time must be positive and finite, got {dt!r}')
     F = np.array([[1.0, dt], [0.0, 1.0]])
@@ -54,7 +64,8 @@ def kalman_gain(params: StateFilterParams, dt: float) -> np.ndarray:
     Q = G @ G.T * params.acceleration_std ** 2
     R = np.array([[params.altitude_std ** 2]])
     P = solve_discrete_are(F.T, H.T, Q, R)
-    return (P @ H.T / float((H @ P @ H.T + R)[0, 0])).ravel()
+    K = P @ H.T / float((H @ P @ H.T + R)[0, 0])
+    return K.ravel(), (np.eye(2) - K @ H) @ P
 
 
 def filter_step(z_est, w_est, z_measured, accel_measured, dt: float, gain: np.ndarray,
@@ -82,7 +93,7 @@ class StateFilter:
         """Design the gain for a fixed sample time dt (s)."""
         self.params = params
         self.dt = float(dt)
-        self.gain = kalman_gain(params, self.dt)
+        self.gain, self.covariance = kalman_design(params, self.dt)
         self.x = np.zeros(2)
         self.started = False
 

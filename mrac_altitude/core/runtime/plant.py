@@ -17,7 +17,8 @@ from typing import Callable, List, NamedTuple, Optional, Tuple
 from .tally import NullLog, Tally
 from ..answers import AnswerRule, Verdict
 from ..frames import force_up_to_ned, ned_to_force_up, state_ned_to_enu
-from ..models import (make_scenario_plant, measure, ModelOptions, plant_step,
+from ..frames import acceleration_ned_to_specific_force_up
+from ..models import (make_scenario_plant, measure, ModelOptions, plant_step, SensorChain,
                       vehicle_thrust_limits)
 from ..plant import DEFAULT_THRUST_LIMITS
 from ..scenario import Profile, Scenario
@@ -39,6 +40,8 @@ ANSWER_REASONS = {
     Verdict.IMPLAUSIBLE: 'force {f:g} N beyond thrust_answer_limit',
 }
 """Why an answer was rejected, by the rule's verdict."""
+SENSOR_TOPICS = 'sensors/imu and sensors/altitude_pose'
+"""What a plant flying a scenario with a state filter publishes instead of state."""
 
 
 def scenario_key_notes(scenario: Scenario) -> Tuple[List[str], List[str]]:
@@ -46,11 +49,11 @@ def scenario_key_notes(scenario: Scenario) -> Tuple[List[str], List[str]]:
     Say what the ROS loop makes of the scenario keys the plant node does not fly.
 
     Returns (refusals, notes).  A refusal names a setting no node flies over ROS
-    (only the offline simulator does: the state filter), so a flight would not be
-    the scenario; a note names a key the plant does not apply and says which
-    node's parameters fly it (the cascade baseline, the nominal reference model,
-    the land detector, adaptation, gamma), or (``model: nonlinear``) what the
-    plant's own thrust limits give way to.
+    (only the offline simulator), so a flight would not be the scenario (none at
+    present); a note names a key the plant does not apply and says which node
+    flies it and with which parameters (the state filter, the cascade baseline,
+    the nominal reference model, the land detector, adaptation, gamma), or
+    (``model: nonlinear``) what the plant's own thrust limits give way to.
     """
     models = scenario.models
     refusals = []
@@ -74,8 +77,9 @@ def scenario_key_notes(scenario: Scenario) -> Tuple[List[str], List[str]]:
                      f'baseline with "poles:={list(loop.baseline_poles)!r}", the augmenter '
                      f'with "observer_gain:={list(loop.observer_gain)!r}" {bounds}')
     if models.state_filter is not None:
-        refusals.append('state_filter (no node filters the state: the controllers see the '
-                        "plant's state)")
+        notes.append('state_filter is flown by the estimator node: the plant publishes '
+                     f'{SENSOR_TOPICS} instead of state; start the estimator with the same '
+                     'scenario (bringup --estimator), it publishes state')
     if models.land_detector is not None:
         notes.append('land_detector is flown by the augmenter node: start it with '
                      'land_detector.enabled:=true and the land_detector.* thresholds of the '
@@ -249,6 +253,11 @@ class Sample(NamedTuple):
     variances: Tuple[float, float]
     truth: Optional[Tuple[float, float]]
     """(mass kg, disturbance N up) after the state; None for a repeat."""
+    specific_force: Optional[float] = None
+    """With a state filter: the IMU's vertical specific force (m/s^2, up; +g at rest), and
+    the node publishes the sensors (altitude: the measured one) instead of the state."""
+    true_state: Optional[Tuple[float, float]] = None
+    """With a state filter: the true (altitude m, vertical speed m/s), ground truth."""
 
 
 class Finish(NamedTuple):
@@ -302,6 +311,12 @@ class PlantRuntime:
         self.last_setpoint: Optional[float] = None
         self.next_clock_ns = 0
         self.measured = None
+        self.specific_force: Optional[float] = None
+        self.true_state: Optional[Tuple[float, float]] = None
+        models = scenario.models if scenario is not None else None
+        self.sensors = (SensorChain(models, self.dt, scenario.num_samples)
+                        if models is not None and models.state_filter is not None else None)
+        """With a state filter: the simulator's sensor half (core.models.SensorChain)."""
 
     def sample_ns(self, k: int) -> int:
         """Return the stamp (ns) of sample k."""
@@ -333,7 +348,14 @@ class PlantRuntime:
         if clock:
             self.next_clock_ns = t_ns + self.clock_period_ns
         if not repeat:
+            x_true = self.plant.x.copy()
             self.measured = measure(self.plant, self.noise)
+            if self.sensors is not None:
+                # As simulate: the measurement first, then the plant's own IMU, if any.
+                imu = getattr(self.plant, 'accelerometer_ned', None)
+                accel = self.sensors.sense(x_true, None if imu is None else imu())
+                self.specific_force = float(acceleration_ned_to_specific_force_up(accel))
+                self.true_state = state_ned_to_enu(x_true)
         self.answers.publish(t_ns)
         setpoint = None
         if self.setpoint_profile is not None and self.publish_setpoint:
@@ -343,7 +365,8 @@ class PlantRuntime:
         altitude, speed = state_ned_to_enu(self.measured)
         var = self.noise.std ** 2
         truth = None if repeat else (self.plant.mass(t), self.disturbance_up(t))
-        return Sample(t_ns, clock, setpoint, altitude, speed, (var[0], var[1]), truth)
+        return Sample(t_ns, clock, setpoint, altitude, speed, (var[0], var[1]), truth,
+                      self.specific_force, None if repeat else self.true_state)
 
     def published(self, sample: Sample) -> None:
         """Note that the node published ``sample``'s state (its wall time: retries)."""
