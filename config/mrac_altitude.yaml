@@ -57,3 +57,15 @@
     max_future: 0.5
     state_frame: odom
     publish_command: false
+
+# The state estimator (bringup --estimator): for a scenario with a state_filter, give it
+# the plant's scenario; its rate_hz and state_filter noise then take precedence.
+/**/estimator:
+  ros__parameters:
+    # scenario: ''           # the plant's scenario (its state_filter section)
+    rate_hz: 250.0
+    altitude_std: 0.005      # m (R)
+    acceleration_std: 0.1    # m/s^2 (Q)
+    imu_max_age: 0.05
+    max_gap: 0.1
+    state_frame: odom

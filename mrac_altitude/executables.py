@@ -19,6 +19,7 @@ EXECUTABLES: Dict[str, str] = {
     'baseline': 'mrac_altitude.nodes.baseline:main',
     'augmenter': 'mrac_altitude.nodes.augmenter:main',
     'recorder': 'mrac_altitude.nodes.recorder:main',
+    'estimator': 'mrac_altitude.nodes.estimator:main',
     'loop': 'mrac_altitude.nodes.loop:main',
     'analyze': 'mrac_altitude.tools.analyze:main',
     'bringup': 'mrac_altitude.tools.bringup:main',

@@ -10,7 +10,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 ROS2_RUN_NAMES = {'simulate', 'plant', 'baseline', 'augmenter', 'recorder', 'loop', 'analyze',
-                  'bringup', 'demo', 'campaign', 'recover'}
+                  'bringup', 'demo', 'campaign', 'recover', 'estimator'}
 
 
 def run(*args: str) -> subprocess.CompletedProcess:

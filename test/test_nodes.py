@@ -384,8 +384,6 @@ def test_real_time_plant_applies_the_scenario_faults(loop):
 
 @pytest.mark.parametrize('extra, params, named', [
     ('faults: {adaptive_drop: 1.5}\n', (), 'faults.adaptive_drop'),
-    # A key no node flies over ROS (offline only) refuses the scenario, naming it.
-    ('state_filter: {}\n', (), 'state_filter (no node filters the state'),
     # The nonlinear vehicle starts landed: another initial altitude is not ignored.
     ('model: nonlinear\nland_detector: false\n', ('-p', 'initial_altitude:=0.5'),
      'initial_altitude: 0.5 m cannot be flown with model: nonlinear'),
@@ -401,7 +399,7 @@ def test_plant_refuses_a_bad_scenario_key_with_exit_2(loop, extra, params, named
 
 @pytest.mark.parametrize('keys, refused, noted', [
     ({}, [], []),
-    ({'state_filter': {}}, ['state_filter'], []),
+    ({'state_filter': {}}, [], ['estimator']),
     ({'state_filter': False, 'land_detector': False}, [], []),
     ({'reference_model': 'nominal'}, [], []),
     ({'reference_model': 'thesis'}, [], ['reference_model:=thesis']),

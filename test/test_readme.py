@@ -65,7 +65,7 @@ def test_the_parameter_page_is_what_the_descriptors_generate(generated):
 
 
 def test_every_node_has_its_parameter_table(declared):
-    assert set(declared) == {'plant', 'baseline', 'augmenter', 'recorder'}
+    assert set(declared) == {'plant', 'baseline', 'augmenter', 'estimator', 'recorder'}
     assert all(declared.values())
 
 

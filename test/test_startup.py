@@ -38,6 +38,16 @@ def test_bringup_and_the_composed_loop_set_the_same_parameters(args):
                                       .items()}, **given}, name
 
 
+def test_the_estimator_is_started_when_asked_with_the_plants_scenario():
+    assert 'estimator' not in bringup.node_commands(bringup_ns('--scenario', 'S.yaml'))
+    cmd = bringup.node_commands(bringup_ns('--lockstep', '--estimator', '--scenario', 'S.yaml'))
+    assert ros_params(cmd['estimator']) == {'use_sim_time': 'true', 'scenario': 'S.yaml'}
+    ns = loop.build_parser().parse_args(['--estimator'])
+    assert 'estimator' in loop.overrides(ns)
+    composed = bringup.node_commands(bringup_ns('--composed', '--estimator'))['loop']
+    assert '--estimator' in composed[:composed.index('--ros-args')]
+
+
 def test_a_recorded_start_waits_the_same_in_both_layouts():
     plant = bringup.node_commands(bringup_ns('--record', 'BAG'))['plant']
     assert ros_params(plant)['start_delay'] == str(startup.RECORDED_START['start_delay'])
@@ -65,7 +75,9 @@ def test_the_launch_file_declares_the_shared_arguments_nodes_and_clock(monkeypat
         'launch.actions': {'DeclareLaunchArgument': lambda name, **kw: record(arg=name, **kw)},
         'launch.conditions': {'IfCondition': lambda c: ('if', c),
                               'UnlessCondition': lambda c: ('unless', c)},
-        'launch.substitutions': {'LaunchConfiguration': lambda name: f'$({name})'},
+        'launch.substitutions': {'LaunchConfiguration': lambda name: f'$({name})',
+                                 'AndSubstitution': lambda a, b: f'{a} and {b}',
+                                 'NotSubstitution': lambda a: f'not {a}'},
         'launch_ros.actions': {'Node': FakeNode},
     }
     for name in ('ament_index_python', 'launch_ros'):
@@ -82,10 +94,16 @@ def test_the_launch_file_declares_the_shared_arguments_nodes_and_clock(monkeypat
     params = '/share/' + '/'.join(startup.PARAMS_FILE)
     separate = {n['executable']: n for n in nodes if n['condition'][0] == 'unless'}
     assert list(separate) == list(startup.LOOP_NODES)
-    for name, node in separate.items():
+    estimator = [n for n in nodes if n['condition'] == ('if', '$(estimator) and not $(composed)')]
+    assert [n['executable'] for n in estimator] == [startup.ESTIMATOR]
+    for name, node in {**separate, startup.ESTIMATOR: estimator[0]}.items():
         assert node['name'] == name
         assert node['parameters'] == [params, startup.clock_parameters('$(lockstep)')[name]]
-    composed = [n for n in nodes if n['condition'] == ('if', '$(composed)')]
-    assert [n['executable'] for n in composed] == [startup.COMPOSED_EXECUTABLE]
-    assert composed[0]['parameters'] == [params, {'lockstep': '$(lockstep)',
-                                                  'use_sim_time': '$(lockstep)'}]
+    composed = {n['condition'][1]: n for n in nodes
+                if n['executable'] == startup.COMPOSED_EXECUTABLE}
+    assert {c: n['arguments'] for c, n in composed.items()} == {
+        '$(composed) and not $(estimator)': [], '$(composed) and $(estimator)': ['--estimator']}
+    for node in composed.values():
+        assert node['condition'][0] == 'if'
+        assert node['parameters'] == [params, {'lockstep': '$(lockstep)',
+                                               'use_sim_time': '$(lockstep)'}]

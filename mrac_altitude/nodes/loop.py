@@ -1,8 +1,9 @@
 """
-The whole loop in one process: plant, baseline, augmenter (and optionally the recorder).
+The whole loop in one process: plant, baseline, augmenter (optionally estimator, recorder).
 
-    ros2 run mrac_altitude loop [--lockstep] [--scenario FILE] [--adaptation on|off]
-        [--record BAG [--storage mcap|sqlite3]] [--exit-at-end] [--executor events|single]
+    ros2 run mrac_altitude loop [--lockstep] [--scenario FILE] [--estimator]
+        [--adaptation on|off] [--record BAG [--storage mcap|sqlite3]] [--exit-at-end]
+        [--executor events|single]
         [--ros-args --params-file config/mrac_altitude.yaml -r __ns:=/uav1]
 
 The rclpy counterpart of a component container: the same node classes, names,
@@ -47,6 +48,10 @@ def make_nodes(ns: argparse.Namespace) -> List[Node]:
     if ns.record:
         from .recorder import RecorderNode
         classes = {'recorder': RecorderNode, **classes}
+    if ns.estimator:
+        from .estimator import EstimatorNode
+        classes = {name: cls for name, cls in classes.items() if name != 'plant'}
+        classes.update(estimator=EstimatorNode, plant=PlantNode)
     params = overrides(ns)
     nodes: List[Node] = []
     try:

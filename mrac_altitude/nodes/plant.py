@@ -22,25 +22,29 @@ Per interval [t_k, t_k+1] it publishes, before the state of t_k+1,
 ``plant/applied_answer`` (which state sample the applied answers answered),
 both stamped t_k.
 
+With a ``state_filter`` in the scenario the state the controllers see is the
+estimator node's (nodes/estimator.py): the plant then publishes the raw sensors
+instead of ``state`` (the scenario decides; the same seeded measurements as
+``simulate``): ``sensors/imu`` (the vertical specific force), then
+``sensors/altitude_pose`` (the measured altitude), and the true state on
+``plant/state``.
+
 Scenario keys that belong to other nodes are not silently dropped
-(``scenario_key_notes``): those another node's parameters fly are logged with
-the parameters to set, and those no node flies over ROS (the cascade, the
-state filter, the land detector, the nominal reference model: offline only)
-refuse the scenario with exit code 2, naming the key.
+(``scenario_key_notes``): they are logged with the node and parameters that fly them.
 """
 
 import time
 from typing import List, Optional
 
 from diagnostic_msgs.msg import DiagnosticArray
-from geometry_msgs.msg import PointStamped, WrenchStamped
+from geometry_msgs.msg import PointStamped, PoseStamped, WrenchStamped
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
-from sensor_msgs.msg import TimeReference
+from sensor_msgs.msg import Imu, TimeReference
 from std_msgs.msg import Bool, Float64
 
 from .main import EXIT_BAD_INPUT, finish, NodeStartError, run
@@ -129,7 +133,14 @@ class PlantNode(Node):
                 f'scenario faults: adaptive_delay {faults.adaptive_delay:g} s, baseline_delay '
                 f'{faults.baseline_delay:g} s, adaptive_drop {faults.adaptive_drop:g}')
 
-        self.pub_state = qos.quiet_publisher(self, Odometry, topics.STATE, qos.LOOP_QOS)
+        filtered = self.scenario is not None and self.scenario.models.state_filter is not None
+        self.pub_state = (None if filtered else
+                          qos.quiet_publisher(self, Odometry, topics.STATE, qos.LOOP_QOS))
+        self.pub_imu, self.pub_pose, self.pub_truth = (
+            (qos.quiet_publisher(self, Imu, topics.SENSOR_IMU, qos.LOOP_QOS),
+             qos.quiet_publisher(self, PoseStamped, topics.SENSOR_ALTITUDE, qos.LOOP_QOS),
+             qos.quiet_publisher(self, Odometry, topics.PLANT_STATE, qos.TELEMETRY_QOS))
+            if filtered else (None, None, None))
         self.pub_setpoint = qos.quiet_publisher(self, PointStamped, topics.SETPOINT,
                                                 qos.SETPOINT_QOS)
         self.pub_total = qos.quiet_publisher(self, WrenchStamped, topics.THRUST_TOTAL,
@@ -144,7 +155,7 @@ class PlantNode(Node):
         self.pub_clock = (qos.quiet_publisher(self, Clock, topics.CLOCK, qos.CLOCK_QOS)
                           if self.lockstep else None)
         log = self.get_logger()
-        start_wait = StartWait(PublisherGraph(self, self.pub_state), p('wait_subscribers').value,
+        start_wait = StartWait(PublisherGraph(self, self.pub_state, topics.STATE), p('wait_subscribers').value,
                                bool(p('wait_for_recorder').value), p('recorder_timeout').value,
                                p('start_delay').value, log, time.monotonic)
         self.runtime = PlantRuntime(
@@ -233,7 +244,7 @@ class PlantNode(Node):
 
     def _publish_sample(self, sample: Sample) -> None:
         """
-        Publish /clock, the setpoint when it changes, the state, then ground truth.
+        Publish /clock, the setpoint when it changes, the state (or sensors), ground truth.
 
         The setpoint goes out before the state so the baseline has it for this
         sample (transient local, so a late subscriber still gets the latest);
@@ -248,9 +259,15 @@ class PlantNode(Node):
                     Duration(seconds=SETPOINT_ACK_TIMEOUT_S)):
                 self.get_logger().warn('a subscriber did not acknowledge the new setpoint '
                                        f'within {SETPOINT_ACK_TIMEOUT_S:g} s')
-        self.pub_state.publish(msgs.make_state(t_ns, sample.altitude, sample.vertical_speed,
-                                               *sample.variances, out=self._msg_state))
+        if sample.specific_force is None:
+            self.pub_state.publish(msgs.make_state(t_ns, sample.altitude, sample.vertical_speed,
+                                                   *sample.variances, out=self._msg_state))
+        else:
+            self.pub_imu.publish(msgs.make_imu(t_ns, sample.specific_force))
+            self.pub_pose.publish(msgs.make_altitude_pose(t_ns, sample.altitude))
         self.runtime.published(sample)
+        if sample.true_state is not None:
+            self.pub_truth.publish(msgs.make_state(t_ns, *sample.true_state))
         if sample.truth is not None:
             mass, disturbance_up = sample.truth
             self.pub_mass.publish(msgs.make_float(mass))
@@ -269,9 +286,9 @@ class PlantNode(Node):
 
     def _wait_delivered(self, timeout_s: float = 2.0) -> None:
         """Before exiting, wait (bounded) until every reader has the last samples."""
-        for pub in (self.pub_state, self.pub_total, self.pub_applied, self.pub_mass,
-                    self.pub_dist):
-            if not pub.wait_for_all_acked(Duration(seconds=timeout_s)):
+        for pub in (self.pub_state, self.pub_imu, self.pub_pose, self.pub_truth,
+                    self.pub_total, self.pub_applied, self.pub_mass, self.pub_dist):
+            if pub is not None and not pub.wait_for_all_acked(Duration(seconds=timeout_s)):
                 self.get_logger().warn(f'{pub.topic_name}: not every reader acknowledged '
                                        f'the last samples within {timeout_s:g} s')
 

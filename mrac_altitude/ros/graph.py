@@ -6,14 +6,23 @@ from .topics import RECORDER_READY
 class PublisherGraph:
     """The graph as core.runtime.plant.StartWait asks about it, for ``node``'s publishers."""
 
-    def __init__(self, node, state_publisher) -> None:
-        """Ask about ``node``'s publishers; ``state_publisher`` is the one flights wait on."""
+    def __init__(self, node, state_publisher, state_topic: str = '') -> None:
+        """
+        Ask about ``node``'s publishers; ``state_publisher`` is the one flights wait on.
+
+        Without one (None: the estimator node publishes the state), flights wait on
+        the subscribers of ``state_topic`` on the graph instead.
+        """
         self.node = node
         self.state_publisher = state_publisher
+        self.state_topic = state_topic
 
     def state_subscribers(self) -> tuple:
-        """Return (topic, matched subscriptions) of the state publisher."""
+        """Return (topic, matched subscriptions) of the state publisher (or on the graph)."""
         pub = self.state_publisher
+        if pub is None:
+            topic = self.node.resolve_topic_name(self.state_topic)
+            return topic, self.node.count_subscribers(topic)
         return pub.topic_name, pub.get_subscription_count()
 
     def unmatched(self) -> list:

@@ -8,9 +8,9 @@ import math
 from typing import Optional
 
 from builtin_interfaces.msg import Time
-from geometry_msgs.msg import PointStamped, WrenchStamped
+from geometry_msgs.msg import PointStamped, PoseStamped, WrenchStamped
 from nav_msgs.msg import Odometry
-from sensor_msgs.msg import TimeReference
+from sensor_msgs.msg import Imu, TimeReference
 from std_msgs.msg import Bool, Float64, Float64MultiArray, MultiArrayDimension
 
 from .topics import BODY_FRAME, WORLD_FRAME
@@ -94,6 +94,55 @@ def receive_state(node, msg: Odometry, intake: StateIntake, health) -> Optional[
         return None
     return offer_state(intake, t_ns, altitude, speed, node.get_clock().now().nanoseconds,
                        health, node.get_logger())
+
+
+def make_imu(t_ns: int, specific_force_up: float, variance: float = 0.0,
+             frame_id: str = BODY_FRAME, out: Optional[Imu] = None) -> Imu:
+    """
+    Make (or fill ``out``) an Imu: the vertical specific force (m/s^2, up) at a sample time.
+
+    REP-145: linear_acceleration is the specific force in a body-level ENU frame,
+    +GRAVITY up at rest.  Only z is measured: orientation and angular velocity
+    are marked unknown (covariance[0] = -1), x and y read 0.
+    """
+    msg = Imu() if out is None else out
+    _stamp(msg, t_ns)
+    msg.header.frame_id = frame_id
+    msg.orientation.w = 1.0
+    msg.orientation_covariance[0] = -1.0
+    msg.angular_velocity_covariance[0] = -1.0
+    msg.linear_acceleration.z = float(specific_force_up)
+    msg.linear_acceleration_covariance[8] = float(variance)
+    return msg
+
+
+def parse_imu(msg: Imu) -> tuple:
+    """Imu -> (t_ns, vertical specific force m/s^2 up); RejectedMessage if not finite."""
+    f = msg.linear_acceleration.z
+    if not _finite(f):
+        raise RejectedMessage('non-finite linear_acceleration.z')
+    return stamp_to_ns(msg.header.stamp), float(f)
+
+
+def make_altitude_pose(t_ns: int, altitude: float, frame_id: str = WORLD_FRAME,
+                       out: Optional[PoseStamped] = None) -> PoseStamped:
+    """Make (or fill ``out``) a PoseStamped: the motion capture's altitude (m, up)."""
+    msg = PoseStamped() if out is None else out
+    _stamp(msg, t_ns)
+    msg.header.frame_id = frame_id
+    msg.pose.position.z = float(altitude)
+    msg.pose.orientation.w = 1.0
+    return msg
+
+
+def parse_altitude_pose(msg: PoseStamped, frame_id: str = WORLD_FRAME) -> tuple:
+    """PoseStamped -> (t_ns, altitude m up); RejectedMessage if unusable."""
+    if frame_id and msg.header.frame_id != frame_id:
+        raise RejectedMessage(f"frame_id '{msg.header.frame_id}', expected '{frame_id}'")
+    z = msg.pose.position.z
+    if not _finite(z):
+        raise RejectedMessage('non-finite altitude')
+    return stamp_to_ns(msg.header.stamp), float(z)
 
 
 def make_force(t_ns: int, force_up: float, frame_id: str,

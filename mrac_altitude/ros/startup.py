@@ -16,6 +16,8 @@ COMPOSED_EXECUTABLE = 'loop'
 """The executable running the three nodes in one process."""
 RECORDER = 'recorder'
 """Node name and executable of the recorder."""
+ESTIMATOR = 'estimator'
+"""Node name and executable of the state estimator (``--estimator``, ``estimator:=true``)."""
 
 PARAMS_FILE: Tuple[str, ...] = ('config', 'mrac_altitude.yaml')
 """The shipped parameter file, relative to the package's share folder (or the source tree)."""
@@ -24,6 +26,8 @@ LAUNCH_ARGUMENTS: Dict[str, Tuple[str, str]] = {
     'lockstep': ('false', 'plant publishes /clock and waits for every answer'),
     'namespace': ('', 'namespace of the whole loop'),
     'composed': ('false', 'all nodes in one process (the loop executable)'),
+    'estimator': ('false', 'also run the state estimator: it publishes state from the '
+                  "plant's sensors (a scenario with a state_filter)"),
 }
 """Launch argument -> (default, description); bringup's flags of the same names match."""
 
@@ -46,7 +50,9 @@ def add_flight_options(parser: argparse.ArgumentParser, record_help: str) -> Non
     """Add the flags bringup and the composed loop share (lockstep, scenario, recording)."""
     parser.add_argument('--lockstep', action='store_true',
                         help=LAUNCH_ARGUMENTS['lockstep'][1])
-    parser.add_argument('--scenario', help='scenario YAML for the plant')
+    parser.add_argument('--scenario', help='scenario YAML for the plant (and the estimator)')
+    parser.add_argument('--estimator', action='store_true',
+                        help=LAUNCH_ARGUMENTS['estimator'][1])
     parser.add_argument('--adaptation', choices=('on', 'off'),
                         help='initial adaptation_enabled of the augmenter')
     parser.add_argument('--record', help=record_help)
@@ -61,7 +67,8 @@ def clock_parameters(lockstep) -> NodeParameters:
     ``lockstep`` is a bool, or a launch substitution passed through as it is:
     the lockstep plant publishes /clock, every other node then uses sim time.
     """
-    out: NodeParameters = {name: {'use_sim_time': lockstep} for name in (RECORDER,) + LOOP_NODES}
+    out: NodeParameters = {name: {'use_sim_time': lockstep}
+                           for name in (RECORDER, ESTIMATOR) + LOOP_NODES}
     out['plant'] = {'lockstep': lockstep}
     return out
 
@@ -71,15 +78,18 @@ def flag_parameters(ns: argparse.Namespace) -> NodeParameters:
     Return the parameters the flags of add_flight_options ask for, per node.
 
     Only what a flag asks for (a flag left out sets nothing: the parameter file
-    and ``-p`` decide); the recorder's entry is there only with ``--record``.
+    and ``-p`` decide); the recorder's entry is there only with ``--record``,
+    the estimator's (last) with ``--estimator``, which is given the plant's
+    ``--scenario`` too.
     """
     out: NodeParameters = clock_parameters(True) if ns.lockstep else {
-        name: {} for name in (RECORDER,) + LOOP_NODES}
+        name: {} for name in (RECORDER, ESTIMATOR) + LOOP_NODES}
     plant = out['plant']
     if ns.exit_at_end:
         plant['exit_at_end'] = True
     if ns.scenario:
         plant['scenario'] = str(ns.scenario)
+        out[ESTIMATOR]['scenario'] = str(ns.scenario)
     if ns.adaptation:
         out['augmenter']['adaptation_enabled'] = ns.adaptation == 'on'
     if ns.record:
@@ -87,6 +97,9 @@ def flag_parameters(ns: argparse.Namespace) -> NodeParameters:
         out[RECORDER].update(output=str(ns.record), storage=ns.storage)
     else:
         del out[RECORDER]
+    estimator = out.pop(ESTIMATOR)
+    if ns.estimator:
+        out[ESTIMATOR] = estimator
     return out
 
 

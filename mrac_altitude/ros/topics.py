@@ -24,6 +24,12 @@ PLANT_APPLIED_ANSWER = 'plant/applied_answer'
 DIAGNOSTICS = '/diagnostics'
 CLOCK = '/clock'
 RECORDER_READY = 'recorder/ready'
+SENSOR_IMU = 'sensors/imu'
+"""sensor_msgs/Imu: the vertical specific force (m/s^2, up, body-level ENU: +g at rest)."""
+SENSOR_ALTITUDE = 'sensors/altitude_pose'
+"""geometry_msgs/PoseStamped: the motion capture's position; position.z the altitude (m)."""
+PLANT_STATE = 'plant/state'
+"""nav_msgs/Odometry: the true state (ground truth) while the estimator publishes state."""
 
 WORLD_FRAME = 'odom'
 BODY_FRAME = 'base_link'
@@ -47,3 +53,11 @@ TOPIC_TYPES = {
     DIAGNOSTICS: 'diagnostic_msgs/msg/DiagnosticArray',
 }
 """Every topic of the interface and its type (what the recorder takes by default)."""
+
+SENSOR_TOPIC_TYPES = {
+    SENSOR_IMU: 'sensor_msgs/msg/Imu',
+    SENSOR_ALTITUDE: 'geometry_msgs/msg/PoseStamped',
+    PLANT_STATE: 'nav_msgs/msg/Odometry',
+}
+"""What the plant publishes for the estimator (a scenario with a state filter); record them
+with the recorder's ``topics`` parameter."""

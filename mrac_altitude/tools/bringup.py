@@ -1,5 +1,5 @@
 """
-Start the loop (plant, baseline, augmenter; optionally the recorder).
+Start the loop (plant, baseline, augmenter; optionally the estimator and the recorder).
 
 For machines without ``ros2 launch``; ``launch/mrac_altitude.launch.py`` does the
 same for those with it.  By default each node is its own process with the
@@ -9,7 +9,7 @@ Ctrl-C or SIGTERM stops them all; with ``--exit-at-end`` the run ends with the
 scenario.
 
     python -m mrac_altitude bringup [--lockstep] [--composed] [--namespace /uav1]
-        [--scenario FILE] [--adaptation on|off] [--record BAG] [--exit-at-end]
+        [--scenario FILE] [--estimator] [--adaptation on|off] [--record BAG] [--exit-at-end]
         [--executor events|single] [--timeout S]
 
 Exit code: 0 when the plant finished (or Ctrl-C stopped a healthy loop);
@@ -54,8 +54,8 @@ def node_commands(ns: argparse.Namespace) -> Dict[str, List[str]]:
     executor = ['--executor', ns.executor] if ns.executor else []
     py = [sys.executable, '-m', 'mrac_altitude']
     if ns.composed:
-        flags = [f for f, on in (('--lockstep', ns.lockstep), ('--exit-at-end', ns.exit_at_end))
-                 if on]
+        flags = [f for f, on in (('--lockstep', ns.lockstep), ('--exit-at-end', ns.exit_at_end),
+                                 ('--estimator', ns.estimator)) if on]
         flags += ['--scenario', ns.scenario] if ns.scenario else []
         flags += ['--adaptation', ns.adaptation] if ns.adaptation else []
         flags += ['--record', ns.record, '--storage', ns.storage] if ns.record else []

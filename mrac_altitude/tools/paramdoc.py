@@ -75,6 +75,7 @@ def parameter_page(domain_id: Optional[int] = None) -> str:
     from rclpy.parameter import Parameter
     from ..nodes.augmenter import AugmenterNode
     from ..nodes.baseline import BaselineNode
+    from ..nodes.estimator import EstimatorNode
     from ..nodes.plant import PlantNode
     from ..nodes.recorder import RecorderNode
     context = Context()
@@ -83,7 +84,7 @@ def parameter_page(domain_id: Optional[int] = None) -> str:
     try:
         with tempfile.TemporaryDirectory() as tmp:
             made = [(PlantNode, [], {'scenario': 'shipped `config/scenarios/thesis.yaml`'}),
-                    (BaselineNode, [], {}), (AugmenterNode, [], {}),
+                    (BaselineNode, [], {}), (AugmenterNode, [], {}), (EstimatorNode, [], {}),
                     (RecorderNode, [Parameter('output', value=str(Path(tmp) / 'bag'))],
                      {'output': '`rosbag2_<date-time>`'})]
             for cls, overrides, shipped in made:
