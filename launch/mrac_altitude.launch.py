@@ -23,8 +23,8 @@ from launch.actions import DeclareLaunchArgument
 from launch.conditions import IfCondition, UnlessCondition
 from launch.substitutions import AndSubstitution, LaunchConfiguration, NotSubstitution
 from launch_ros.actions import Node
-from mrac_altitude.ros.startup import (clock_parameters, COMPOSED_EXECUTABLE, LAUNCH_ARGUMENTS,
-                                       ESTIMATOR, LOOP_NODES, PARAMS_FILE)
+from mrac_altitude.ros.startup import (clock_parameters, COMPOSED_EXECUTABLE, ESTIMATOR,
+                                       LAUNCH_ARGUMENTS, LOOP_NODES, PARAMS_FILE)
 
 
 def generate_launch_description():

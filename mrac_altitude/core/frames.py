@@ -64,7 +64,7 @@ def acceleration_ned_to_specific_force_up(accel_ned: ArrayLike) -> ArrayLike:
 
 
 def specific_force_up_to_acceleration_ned(force_up: ArrayLike) -> ArrayLike:
-    """An IMU's vertical specific force (m/s^2, up) -> NED acceleration w' (m/s^2, down)."""
+    """Convert an IMU's vertical specific force (m/s^2, up) to NED w' (m/s^2, down): -(f - g)."""
     return -(force_up - GRAVITY)
 
 

@@ -22,12 +22,10 @@ Per interval [t_k, t_k+1] it publishes, before the state of t_k+1,
 ``plant/applied_answer`` (which state sample the applied answers answered),
 both stamped t_k.
 
-With a ``state_filter`` in the scenario the state the controllers see is the
-estimator node's (nodes/estimator.py): the plant then publishes the raw sensors
-instead of ``state`` (the scenario decides; the same seeded measurements as
-``simulate``): ``sensors/imu`` (the vertical specific force), then
-``sensors/altitude_pose`` (the measured altitude), and the true state on
-``plant/state``.
+With a ``state_filter`` in the scenario the controllers see the estimator
+node's state (nodes/estimator.py): the plant publishes, instead of ``state``,
+the seeded readings ``simulate`` draws on ``sensors/imu`` and
+``sensors/altitude_pose``, and the true state on ``plant/state``.
 
 Scenario keys that belong to other nodes are not silently dropped
 (``scenario_key_notes``): they are logged with the node and parameters that fly them.
@@ -64,9 +62,8 @@ SETPOINT_ACK_TIMEOUT_S = 1.0
 """
 Lockstep: a setpoint change is acknowledged by its readers before the state goes out.
 
-The two are different topics, and an events-based executor runs callbacks in
-the order the messages arrive: without the acknowledgement the state of the
-step's sample could reach the baseline before the new setpoint (seen under load).
+They are different topics, and an events-based executor runs callbacks in arrival
+order: else the step's state could reach the baseline before the new setpoint.
 """
 
 
@@ -95,9 +92,8 @@ class PlantNode(Node):
         if self.scenario is not None:
             refusals, notes = scenario_key_notes(self.scenario)
             if refusals:
-                raise NodeStartError(
-                    f'plant: scenario {p("scenario").value}: no node flies over ROS (only '
-                    'the offline simulator): ' + '; '.join(refusals), code=EXIT_BAD_INPUT)
+                raise NodeStartError(f'plant: scenario {p("scenario").value}: offline only: '
+                                     + '; '.join(refusals), code=EXIT_BAD_INPUT)
             for note in notes:
                 self.get_logger().warn(f'scenario {note}')
         try:
@@ -136,11 +132,11 @@ class PlantNode(Node):
         filtered = self.scenario is not None and self.scenario.models.state_filter is not None
         self.pub_state = (None if filtered else
                           qos.quiet_publisher(self, Odometry, topics.STATE, qos.LOOP_QOS))
-        self.pub_imu, self.pub_pose, self.pub_truth = (
-            (qos.quiet_publisher(self, Imu, topics.SENSOR_IMU, qos.LOOP_QOS),
-             qos.quiet_publisher(self, PoseStamped, topics.SENSOR_ALTITUDE, qos.LOOP_QOS),
-             qos.quiet_publisher(self, Odometry, topics.PLANT_STATE, qos.TELEMETRY_QOS))
-            if filtered else (None, None, None))
+        self.pub_imu, self.pub_pose, self.pub_truth = [
+            qos.quiet_publisher(self, kind, topic, profile) if filtered else None
+            for kind, topic, profile in ((Imu, topics.SENSOR_IMU, qos.LOOP_QOS),
+                                         (PoseStamped, topics.SENSOR_ALTITUDE, qos.LOOP_QOS),
+                                         (Odometry, topics.PLANT_STATE, qos.TELEMETRY_QOS))]
         self.pub_setpoint = qos.quiet_publisher(self, PointStamped, topics.SETPOINT,
                                                 qos.SETPOINT_QOS)
         self.pub_total = qos.quiet_publisher(self, WrenchStamped, topics.THRUST_TOTAL,
@@ -155,7 +151,9 @@ class PlantNode(Node):
         self.pub_clock = (qos.quiet_publisher(self, Clock, topics.CLOCK, qos.CLOCK_QOS)
                           if self.lockstep else None)
         log = self.get_logger()
-        start_wait = StartWait(PublisherGraph(self, self.pub_state, topics.STATE), p('wait_subscribers').value,
+        # Without a state publisher (the estimator's), wait on the readers of state instead.
+        graph = PublisherGraph(self, self.pub_state, topics.STATE)
+        start_wait = StartWait(graph, p('wait_subscribers').value,
                                bool(p('wait_for_recorder').value), p('recorder_timeout').value,
                                p('start_delay').value, log, time.monotonic)
         self.runtime = PlantRuntime(

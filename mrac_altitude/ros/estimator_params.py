@@ -23,9 +23,9 @@ def _range(name: str) -> tuple:
 def declare_estimator(node) -> None:
     """Declare every parameter of the estimator node (descriptions, ranges, read-only)."""
     d = ESTIMATOR_DEFAULTS
-    declare(node, 'scenario', '', "Scenario YAML whose rate_hz and state_filter "
-            '(altitude_std, acceleration_std) take precedence (and are shown here), the '
-            "plant's; '' : the parameters below", read_only=True)
+    declare(node, 'scenario', '', "Scenario YAML (the plant's) whose rate_hz and "
+            'state_filter (altitude_std, acceleration_std) take precedence (and are shown '
+            "here); '': rate_hz, altitude_std and acceleration_std as set", read_only=True)
     declare(node, 'rate_hz', d.rate_hz, 'Sample rate (Hz) the gain is designed for (the '
             "plant's; a scenario's rate_hz takes precedence)", read_only=True,
             float_range=(1.0, 5000.0))

@@ -136,7 +136,7 @@ def make_altitude_pose(t_ns: int, altitude: float, frame_id: str = WORLD_FRAME,
 
 
 def parse_altitude_pose(msg: PoseStamped, frame_id: str = WORLD_FRAME) -> tuple:
-    """PoseStamped -> (t_ns, altitude m up); RejectedMessage if unusable."""
+    """Parse a PoseStamped into (t_ns, altitude m up); RejectedMessage if unusable."""
     if frame_id and msg.header.frame_id != frame_id:
         raise RejectedMessage(f"frame_id '{msg.header.frame_id}', expected '{frame_id}'")
     z = msg.pose.position.z

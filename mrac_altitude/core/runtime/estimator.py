@@ -108,7 +108,7 @@ class EstimatorRuntime:
 
     @property
     def variances(self) -> Tuple[float, float]:
-        """Posterior variances (m^2, m^2/s^2) the estimates carry."""
+        """Return the posterior variance of altitude (m^2) and speed (m^2/s^2) of an estimate."""
         cov = self.filter.covariance
         return float(cov[0, 0]), float(cov[1, 1])
 

@@ -16,8 +16,8 @@ from typing import Callable, List, NamedTuple, Optional, Tuple
 
 from .tally import NullLog, Tally
 from ..answers import AnswerRule, Verdict
-from ..frames import force_up_to_ned, ned_to_force_up, state_ned_to_enu
-from ..frames import acceleration_ned_to_specific_force_up
+from ..frames import (acceleration_ned_to_specific_force_up, force_up_to_ned, ned_to_force_up,
+                      state_ned_to_enu)
 from ..models import (make_scenario_plant, measure, ModelOptions, plant_step, SensorChain,
                       vehicle_thrust_limits)
 from ..plant import DEFAULT_THRUST_LIMITS
