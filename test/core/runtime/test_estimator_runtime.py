@@ -160,14 +160,26 @@ class Graph:
         return False
 
 
-def test_lockstep_plant_estimator_and_controllers_in_one_process_equal_simulate():
+ROTORPY_SENSORS = {'duration': 0.6, 'rate_hz': 250.0, 'setpoint': [[0.0, 1.0]],
+                   'mass': [[0.0, 0.5]], 'disturbance': [[0.0, 0.0], [0.3, 0.0], [0.3, -2.0]],
+                   'model': 'rotorpy', 'state_filter': {},
+                   'rotorpy': {'airframe': 'hummingbird', 'start': 'hover',
+                               'sensors': {'imu': {}, 'mocap': {}}},
+                   'design': {'nominal_mass': 0.5, 'k1': [20.0, 7.0]}}
+
+
+@pytest.mark.parametrize('data', [FILTERED, ROTORPY_SENSORS], ids=['modelled', 'rotorpy'])
+def test_lockstep_plant_estimator_and_controllers_in_one_process_equal_simulate(data):
     """The DDS loop's arithmetic without DDS: PlantRuntime -> EstimatorRuntime -> controllers."""
-    sc = parse_scenario(FILTERED)
+    if data is ROTORPY_SENSORS:
+        pytest.importorskip('rotorpy')
+    sc = parse_scenario(data)
     offline = simulate(sc)
     loop, design, models = LoopConfig(), sc.models.design(), sc.models
     rate, plant, disturbance, _ = scenario_plant(sc, 250.0, 1.51, (0.0, 1000.0), 0.0,
                                                  loop.substeps)
-    noise = SensorNoise(sc.noise.altitude_std, sc.noise.vertical_speed_std, sc.noise.seed)
+    noise = (SensorNoise() if sc.noise is None else
+             SensorNoise(sc.noise.altitude_std, sc.noise.vertical_speed_std, sc.noise.seed))
     runtime = PlantRuntime(plant, noise, AnswerRule(sc.faults, loop.command_timeout), rate,
                            True, StartWait(Graph(), 2, False, 0.0, 0.0), sc, disturbance,
                            exit_at_end=True)
