@@ -152,7 +152,7 @@ class PlantNode(Node):
                           if self.lockstep else None)
         log = self.get_logger()
         # Without a state publisher (the estimator's), wait on the readers of state instead.
-        graph = PublisherGraph(self, self.pub_state, topics.STATE)
+        graph = PublisherGraph(self, self.pub_state, topics.STATE, self.pub_pose)
         start_wait = StartWait(graph, p('wait_subscribers').value,
                                bool(p('wait_for_recorder').value), p('recorder_timeout').value,
                                p('start_delay').value, log, time.monotonic)
