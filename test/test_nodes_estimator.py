@@ -1,6 +1,7 @@
 """
 The estimator node over DDS: plant -> sensors -> estimator -> state -> controllers.
 
+The node's subscriptions refuse bad messages (called directly, no flight).
 A scenario with a ``state_filter`` (and altitude noise): the plant publishes the
 seeded sensor readings ``simulate`` draws (sensors/imu, sensors/altitude_pose)
 instead of the state, the estimator node filters them into ``state``, and the
@@ -17,7 +18,7 @@ from mrac_altitude.ros import messages as msgs, qos, topics
 from nav_msgs.msg import Odometry
 import numpy as np
 import pytest
-from ros_harness import write
+from ros_harness import new_domain, write
 from sensor_msgs.msg import Imu
 
 pytestmark = pytest.mark.dds
@@ -31,6 +32,43 @@ disturbance: [[0.0, 0.0], [0.5, 0.0], [0.5, -5.0]]
 noise: {altitude_std: 0.002, seed: 3}
 state_filter: {acceleration_std: 0.2, seed: 5}
 """
+
+
+@pytest.fixture
+def estimator_node():
+    """An estimator node in a private context, its state publisher captured (no flight)."""
+    import rclpy
+    from rclpy.context import Context
+    from mrac_altitude.nodes.estimator import EstimatorNode
+    context = Context()
+    rclpy.init(context=context, domain_id=new_domain())
+    node = EstimatorNode(context=context)
+    published = []
+    node.pub_state.publish = lambda msg: published.append(
+        (msgs.stamp_to_ns(msg.header.stamp), msg.pose.pose.position.z,
+         msg.twist.twist.linear.z))
+    yield node, published
+    node.destroy_node()
+    context.try_shutdown()
+
+
+def test_bad_sensor_messages_are_rejected_and_never_reach_state(estimator_node):
+    node, published = estimator_node
+    t0 = 10 ** 9
+    node._on_imu(msgs.make_imu(t0, 9.81))
+    node._on_altitude(msgs.make_altitude_pose(t0, 1.0))
+    assert published == [(t0, 1.0, 0.0)]
+    node._on_imu(msgs.make_imu(t0 + 4_000_000, float('nan')))
+    node._on_altitude(msgs.make_altitude_pose(t0 + 4_000_000, float('inf')))
+    node._on_altitude(msgs.make_altitude_pose(t0 + 4_000_000, 1.0, frame_id='map'))
+    node._on_altitude(msgs.make_altitude_pose(t0 - 4_000_000, 1.0))          # out of order
+    node._on_imu(msgs.make_imu(t0 + 4_000_000, 9.81))
+    assert published == [(t0, 1.0, 0.0)]
+    counts = node.health.counters
+    assert (counts['rejected_imu'], counts['rejected_altitude']) == (1, 3)
+    node._on_altitude(msgs.make_altitude_pose(t0 + 4_000_000, 1.001))
+    assert len(published) == 2 and all(np.isfinite(v) for v in published[-1])
+    assert 'out of order' in node.health.values['last_rejection']
 
 
 def by_stamp(store, value) -> dict:
