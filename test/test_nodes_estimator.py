@@ -36,7 +36,7 @@ state_filter: {acceleration_std: 0.2, seed: 5}
 
 @pytest.fixture
 def estimator_node():
-    """An estimator node in a private context, its state publisher captured (no flight)."""
+    """Yield an estimator node in a private context, its state publisher captured (no flight)."""
     import rclpy
     from rclpy.context import Context
     from mrac_altitude.nodes.estimator import EstimatorNode
