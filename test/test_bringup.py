@@ -87,6 +87,7 @@ def test_bringup_says_when_the_timeout_fired(tmp_path):
     ('augmenter', ['-p', 'gamma:=[1.0]'], 'bad parameter: gamma'),
     ('plant', ['-p', 'thrust_min:=10.0', '-p', 'thrust_max:=5.0'], 'thrust_min'),
     ('plant', ['-p', 'scenario:=/nonexistent.yaml'], 'bad scenario'),
+    ('estimator', ['-p', 'scenario:=/nonexistent.yaml'], 'estimator: '),
     ('loop', ['-p', 'poles:=[-5.0, -5.0, -5.0]'], 'baseline_poles must be distinct'),
 ])
 def test_a_node_refused_at_start_says_why_in_one_line_and_exits_2(tmp_path, executable,
