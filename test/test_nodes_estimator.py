@@ -69,6 +69,12 @@ def test_bad_sensor_messages_are_rejected_and_never_reach_state(estimator_node):
     node._on_altitude(msgs.make_altitude_pose(t0 + 4_000_000, 1.001))
     assert len(published) == 2 and all(np.isfinite(v) for v in published[-1])
     assert 'out of order' in node.health.values['last_rejection']
+    # R and Q are live: the gain is redesigned, the estimate kept.
+    from rclpy.parameter import Parameter
+    gain = node.runtime.filter.gain.copy()
+    assert node.set_parameters([Parameter('altitude_std', value=0.05)])[0].successful
+    assert node.runtime.filter.gain[0] < gain[0] and node.runtime.filter.started
+    assert not node.set_parameters([Parameter('rate_hz', value=100.0)])[0].successful
 
 
 def by_stamp(store, value) -> dict:
