@@ -26,6 +26,7 @@ pytestmark = pytest.mark.dds
 FILTERED = """\
 duration: 1.0
 rate_hz: 250.0
+reference_model: thesis
 setpoint: [[0.0, 1.0]]
 mass: [[0.0, 1.51], [0.3, 1.51], [0.6, 1.8]]
 disturbance: [[0.0, 0.0], [0.5, 0.0], [0.5, -5.0]]

@@ -25,7 +25,8 @@ import pytest
 
 MS = 1_000_000
 CONFIG = EstimatorConfig(0.005, 0.1, 250.0)
-FILTERED = {'duration': 1.0, 'rate_hz': 250.0, 'setpoint': [[0.0, 1.0]],
+FILTERED = {'duration': 1.0, 'rate_hz': 250.0, 'reference_model': 'thesis',
+            'setpoint': [[0.0, 1.0]],
             'mass': [[0.0, 1.51], [0.3, 1.51], [0.6, 1.8]],
             'disturbance': [[0.0, 0.0], [0.5, 0.0], [0.5, -5.0]],
             'noise': {'altitude_std': 0.002, 'seed': 3},
@@ -162,7 +163,7 @@ class Graph:
 
 ROTORPY_SENSORS = {'duration': 0.6, 'rate_hz': 250.0, 'setpoint': [[0.0, 1.0]],
                    'mass': [[0.0, 0.5]], 'disturbance': [[0.0, 0.0], [0.3, 0.0], [0.3, -2.0]],
-                   'model': 'rotorpy', 'state_filter': {},
+                   'model': 'rotorpy', 'state_filter': {}, 'reference_model': 'thesis',
                    'rotorpy': {'airframe': 'hummingbird', 'start': 'hover',
                                'sensors': {'imu': {}, 'mocap': {}}},
                    'design': {'nominal_mass': 0.5, 'k1': [20.0, 7.0]}}
