@@ -187,6 +187,24 @@ def test_simulated_flight_round_trips_through_a_namespaced_bag(tmp_path, storage
     assert [d for d, _ in calls] == sorted(d for d, _ in calls) and len(calls) > 10
 
 
+def test_a_nominal_model_flight_gives_its_own_true_matched_uncertainty(tmp_path):
+    # The nodes' default reference model: W^T f relative to the nominal hover thrust.
+    scenario = tmp_path / 'nominal.yaml'
+    scenario.write_text(SHORT_SCENARIO.replace('reference_model: thesis', 'reference_model: '
+                                               'nominal'))
+    out = tmp_path / 'nominal.csv'
+    assert simulate.main([str(scenario), '--csv', str(out)]) == 0
+    csv_cols = read_csv(out)
+    bag = write_flight_bag(tmp_path / 'bag', csv_cols, storage='mcap')
+    truth = csv_cols['true_matched_uncertainty']
+    nominal = load_flight(bag, reference_model='nominal')['true_matched_uncertainty']
+    np.testing.assert_allclose(nominal, truth, rtol=1e-8, atol=1e-7)
+    thesis = load_flight(bag)['true_matched_uncertainty']
+    assert np.max(np.abs(thesis - truth)) > 1.0          # the other model's design differs
+    with pytest.raises(ValueError, match='reference_model'):
+        load_flight(bag, reference_model='x')
+
+
 def test_matching_rules_namespace_choice_and_missing_topics(tmp_path):
     ms = 1_000_000
     state_t = [T0_NS + k * 10 * ms for k in range(5)]          # 0, 10, 20, 30, 40 ms

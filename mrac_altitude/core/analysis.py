@@ -15,6 +15,7 @@ from .design import make_design, true_matched_uncertainty
 from .frames import (altitude_to_ned_z, force_up_to_ned, ned_to_force_up,
                      vertical_speed_to_ned_w)
 from .metrics import disturbance_metrics, peak_abs, rms, segments, step_metrics, step_times
+from .models import reference_input_offset, REFERENCE_MODELS
 
 SETPOINT_STEP_THRESHOLD_M = 1e-6
 DISTURBANCE_STEP_THRESHOLD_N = 1.0
@@ -115,15 +116,24 @@ def analyse_flight(cols: Mapping[str, np.ndarray],
     return out
 
 
-def flight_matched_uncertainty(cols: Mapping[str, np.ndarray]) -> np.ndarray:
+def flight_matched_uncertainty(cols: Mapping[str, np.ndarray],
+                               reference_model: str = 'thesis') -> np.ndarray:
     """
     W^T f (N, up) per sample of a flight's ENU columns, with the default design.
 
     From ``mass`` (kg), ``disturbance`` (N, up), ``altitude``/``vertical_speed``
-    and ``thrust_baseline`` (N, up); NaN where an input is NaN.
+    and ``thrust_baseline`` (N, up); NaN where an input is NaN.  The design is
+    the thesis's (``reference_model`` 'thesis', the shipped parameter file's) or
+    its nominal model (``'nominal'``, K1 = 0, the nodes' default: u_b seen
+    relative to the nominal hover thrust, as core.simulation computes it).
     """
+    if reference_model not in REFERENCE_MODELS:
+        raise ValueError(f"reference_model must be one of {', '.join(REFERENCE_MODELS)}, "
+                         f'got {reference_model!r}')
+    design = make_design(k1=(0.0, 0.0)) if reference_model == 'nominal' else make_design()
+    offset = reference_input_offset(reference_model, design)
     x_ned = np.column_stack([altitude_to_ned_z(cols['altitude']),
                              vertical_speed_to_ned_w(cols['vertical_speed'])])
     return ned_to_force_up(true_matched_uncertainty(
-        make_design(), cols['mass'], force_up_to_ned(cols['disturbance']), x_ned,
-        force_up_to_ned(cols['thrust_baseline'])))
+        design, cols['mass'], force_up_to_ned(cols['disturbance']), x_ned,
+        force_up_to_ned(cols['thrust_baseline']) + offset) - offset)

@@ -87,8 +87,8 @@ def _sorted(rows: List[tuple]) -> Tuple[np.ndarray, np.ndarray]:
     return t[order], v[order]
 
 
-def load_flight(path, progress: Progress = None,
-                require: Sequence[str] = ()) -> Dict[str, np.ndarray]:
+def load_flight(path, progress: Progress = None, require: Sequence[str] = (),
+                reference_model: str = 'thesis') -> Dict[str, np.ndarray]:
     """
     Per-sample ENU columns of a recorded flight, named like the simulator CSV.
 
@@ -106,8 +106,9 @@ def load_flight(path, progress: Progress = None,
     found by suffix, so a namespaced bag works; with several namespaces the one
     with the most state messages wins.  Missing optional topics leave their
     columns out.  ``true_matched_uncertainty`` (W^T f, up) is computed from
-    plant/mass, plant/disturbance and thrust/baseline with the default design
-    (core.analysis.flight_matched_uncertainty).
+    plant/mass, plant/disturbance and thrust/baseline with the default design of
+    ``reference_model`` (core.analysis.flight_matched_uncertainty; 'thesis' for a
+    flight of the shipped parameter file, 'nominal' for the nodes' defaults).
 
     Raises BagNeedsRecovery (a recording never closed, see recovery_reason),
     BagReadError (cannot open; the message keeps rosbags' cause) or
@@ -178,11 +179,12 @@ def load_flight(path, progress: Progress = None,
             summary = summarise(p)
             raise BagContentError(f'{p}: the state topic {ns + STATE} holds no readable '
                                   f'message; the bag holds:\n{summary.listing()}', summary)
-        return _columns(rows, state_rx)
+        return _columns(rows, state_rx, reference_model)
     raise BagReadError(f'{p}: cannot read the bag: ' + '; '.join(failures))
 
 
-def _columns(rows: Dict[str, List[tuple]], state_rx: List[tuple]) -> Dict[str, np.ndarray]:
+def _columns(rows: Dict[str, List[tuple]], state_rx: List[tuple],
+             reference_model: str = 'thesis') -> Dict[str, np.ndarray]:
     """Build the ENU columns from the extracted rows (see load_flight)."""
     st_t, st_v = _sorted(rows[STATE])
     keep = np.concatenate([[True], np.diff(st_t) > 0])     # one sample per stamp
@@ -232,5 +234,5 @@ def _columns(rows: Dict[str, List[tuple]], state_rx: List[tuple]) -> Dict[str, n
         for i, name in enumerate(WEIGHT_COLUMNS):
             cols[name] = w[:, i]
     if all(k in cols for k in ('mass', 'disturbance', 'thrust_baseline')):
-        cols['true_matched_uncertainty'] = flight_matched_uncertainty(cols)
+        cols['true_matched_uncertainty'] = flight_matched_uncertainty(cols, reference_model)
     return cols

@@ -47,6 +47,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--disturbance-times', type=float, nargs='+', metavar='T',
                    help='disturbance step times (s); default: from the disturbance column')
     p.add_argument('--labels', nargs='+', metavar='L', help='one label per input')
+    p.add_argument('--reference-model', choices=('thesis', 'nominal'), default='thesis',
+                   help="the flight's reference model, for the true matched uncertainty of a "
+                        "bag: 'thesis' (the shipped parameter file, default) or 'nominal' "
+                        "(the nodes' own defaults)")
     p.add_argument('--recover', action='store_true',
                    help='recover bags whose recording was never closed into DIR/recovered/ '
                         'and analyse the recovered copies')
@@ -69,14 +73,16 @@ class _Progress:
             self.next_pct += 10
 
 
-def load_input(path: Path) -> Tuple[str, Dict]:
+def load_input(path: Path, reference_model: str = 'thesis') -> Tuple[str, Dict]:
     """Return ('csv'|'bag', columns); raises CsvFormatError or BagError."""
     if path.suffix == '.csv':
         return 'csv', read_csv(path)
-    return 'bag', load_flight(path, progress=_Progress(path.name), require=REQUIRED_BAG_TOPICS)
+    return 'bag', load_flight(path, progress=_Progress(path.name), require=REQUIRED_BAG_TOPICS,
+                              reference_model=reference_model)
 
 
-def load_recovered(path: Path, out_dir: Path) -> Tuple[str, Dict]:
+def load_recovered(path: Path, out_dir: Path, reference_model: str = 'thesis'
+                   ) -> Tuple[str, Dict]:
     """Recover a crashed bag into out_dir/<name>_recovered and load that copy."""
     out_dir.mkdir(parents=True, exist_ok=True)
     stem = path.name if path.is_dir() else path.stem
@@ -87,7 +93,7 @@ def load_recovered(path: Path, out_dir: Path) -> Tuple[str, Dict]:
         k += 1
     report = recover_bag(path, target)
     print(f'analyze: {path}: ' + report.text(), file=sys.stderr)
-    return load_input(target)
+    return load_input(target, reference_model)
 
 
 def _num(x: Optional[float], scale: float = 1.0, fmt: str = '.3f') -> str:
@@ -236,14 +242,15 @@ def _analyze(ns, stage: StagedOutput, labels: List[str]) -> int:
     errors = []
     for label, path in zip(labels, ns.inputs):
         try:
-            kinds[label], flights[label] = load_input(path)
+            kinds[label], flights[label] = load_input(path, ns.reference_model)
         except BagNeedsRecovery as exc:
             if not ns.recover:
                 errors.append(str(exc))
                 continue
             try:
                 recovered, = stage.claim('recovered')
-                kinds[label], flights[label] = load_recovered(path, recovered)
+                kinds[label], flights[label] = load_recovered(path, recovered,
+                                                              ns.reference_model)
             except (BagError, RecoveryError, OSError) as exc2:
                 errors.append(f'{path}: recovery failed: {exc2}')
         except (BagError, CsvFormatError) as exc:
