@@ -47,7 +47,6 @@ from std_msgs.msg import Bool, Float64
 
 from .main import EXIT_BAD_INPUT, finish, NodeStartError, run
 from ..core.answers import AnswerRule
-from ..core.plant import SensorNoise
 from ..core.runtime.plant import (Finish, Interval, PlantRuntime, Sample, scenario_key_notes,
                                   scenario_plant, StartWait)
 from ..core.scenario import Faults, load_scenario, Scenario, ScenarioError
@@ -56,7 +55,7 @@ from ..ros import messages as msgs, qos, topics
 from ..ros.graph import PublisherGraph
 from ..ros.health import Health
 from ..ros.params import ParameterError
-from ..ros.plant_params import declare_plant
+from ..ros.plant_params import declare_plant, plant_sensor_noise
 
 SETPOINT_ACK_TIMEOUT_S = 1.0
 """
@@ -103,16 +102,7 @@ class PlantNode(Node):
                 p('substeps').value, self.get_logger())
         except ValueError as exc:
             raise NodeStartError(f'plant: {exc}', code=EXIT_BAD_INPUT) from None
-        noise = self.scenario.noise if self.scenario else None
-        if noise is not None:
-            self.noise = SensorNoise(noise.altitude_std, noise.vertical_speed_std, noise.seed)
-            # Show the scenario's values on the (live) parameters.
-            self.set_parameters([
-                Parameter('altitude_noise_std', value=noise.altitude_std),
-                Parameter('vertical_speed_noise_std', value=noise.vertical_speed_std)])
-        else:
-            self.noise = SensorNoise(p('altitude_noise_std').value,
-                                     p('vertical_speed_noise_std').value, p('noise_seed').value)
+        self.noise = plant_sensor_noise(self, self.scenario)
         faults = self.scenario.faults if self.scenario else Faults()
         answers = AnswerRule(faults, p('command_timeout').value,
                              wait_adaptive=p('lockstep_wait_adaptive').value,

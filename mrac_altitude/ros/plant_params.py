@@ -1,8 +1,10 @@
 """The plant node's parameters, declared with their descriptors."""
 
+from rclpy.parameter import Parameter
+
 from .params import declare, default_scenario_path
 from ..core.answers import DEFAULT_ANSWER_LIMIT, DEFAULT_COMMAND_TIMEOUT
-from ..core.plant import DEFAULT_THRUST_LIMITS
+from ..core.plant import DEFAULT_THRUST_LIMITS, SensorNoise
 from ..core.scenario import MAX_THRUST_N
 
 
@@ -73,3 +75,19 @@ def declare_plant(node) -> None:
             'Shut the node down after the last sample of the scenario', read_only=True)
     declare(node, 'diagnostics_period', 1.0, 'Period of /diagnostics (s)',
             read_only=True, float_range=(0.05, 60.0))
+
+
+def plant_sensor_noise(node, scenario) -> SensorNoise:
+    """
+    Return the state's measurement noise: the scenario's ``noise``, else the parameters.
+
+    The scenario's values are shown on the (live) noise parameters.
+    """
+    noise = scenario.noise if scenario is not None else None
+    if noise is None:
+        p = node.get_parameter
+        return SensorNoise(p('altitude_noise_std').value, p('vertical_speed_noise_std').value,
+                           p('noise_seed').value)
+    node.set_parameters([Parameter('altitude_noise_std', value=noise.altitude_std),
+                         Parameter('vertical_speed_noise_std', value=noise.vertical_speed_std)])
+    return SensorNoise(noise.altitude_std, noise.vertical_speed_std, noise.seed)
