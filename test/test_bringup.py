@@ -17,6 +17,7 @@ ROOT = Path(__file__).resolve().parents[1]
 LONG = """\
 duration: 120.0
 rate_hz: 250.0
+reference_model: thesis
 setpoint: [[0.0, 1.0]]
 mass: [[0.0, 1.51]]
 disturbance: [[0.0, 0.0]]
@@ -86,6 +87,7 @@ def test_bringup_says_when_the_timeout_fired(tmp_path):
     ('augmenter', ['-p', 'gamma:=[1.0]'], 'bad parameter: gamma'),
     ('plant', ['-p', 'thrust_min:=10.0', '-p', 'thrust_max:=5.0'], 'thrust_min'),
     ('plant', ['-p', 'scenario:=/nonexistent.yaml'], 'bad scenario'),
+    ('estimator', ['-p', 'scenario:=/nonexistent.yaml'], 'estimator: '),
     ('loop', ['-p', 'poles:=[-5.0, -5.0, -5.0]'], 'baseline_poles must be distinct'),
 ])
 def test_a_node_refused_at_start_says_why_in_one_line_and_exits_2(tmp_path, executable,

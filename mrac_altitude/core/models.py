@@ -15,8 +15,8 @@ the simulator and the nodes build from them.
     land_detector: {...}     # in-air detection freezing adaptation on the ground;
                              # default on with the nonlinear model, off with the linear one
                              # (false / true / a mapping of thresholds)
-    reference_model: thesis  # thesis | nominal; default thesis with the thesis baseline,
-                             # nominal with the cascade
+    reference_model: nominal # nominal (default: the nominal vehicle, any setpoint the
+                             # thrust range allows) | thesis (the thesis's Ar)
     baseline_thrust_limits: vehicle  # vehicle (default) | unlimited (the thesis's baseline)
     design: {...}            # the design and its robust bounds (core.loop_design);
                              # default the thesis's
@@ -40,6 +40,13 @@ reference model the nominal vehicle: K1 = 0 and the augmenter fed the baseline
 thrust relative to the nominal hover thrust, u_b + m_nom g (NED).  The ideal
 weights keep the thesis's regressor, W = [m - m_nom, 0, 0, 1 - m/m_nom, d], so
 the nominal vehicle needs u_a = 0 and the augmenter only removes the mismatch.
+
+``nominal`` is the default for every baseline: with the thesis's model the
+baseline settles at u_b = k1_z h (60.4 N per metre on the thesis's vehicle), so
+the thrust range bounds the setpoints (1.3 m on the nonlinear vehicle, where
+MRAC-OBA then holds the vehicle below a setpoint the baseline alone reaches);
+the nominal model asks the hover thrust at any altitude (docs/YOUR_VEHICLE.md).
+``reference_model: thesis`` reproduces the thesis (config/scenarios/thesis.yaml).
 """
 
 import dataclasses
@@ -192,7 +199,7 @@ def parse_model_options(data: Mapping[str, Any]) -> ModelOptions:
     baseline = data.get('baseline', 'thesis')
     if baseline not in BASELINES:
         raise OptionError(f'baseline: must be one of {", ".join(BASELINES)}, got {baseline!r}')
-    reference = data.get('reference_model', 'nominal' if baseline == 'cascade' else 'thesis')
+    reference = data.get('reference_model', 'nominal')
     if reference not in REFERENCE_MODELS:
         raise OptionError(f'reference_model: must be one of {", ".join(REFERENCE_MODELS)}, '
                           f'got {reference!r}')
@@ -219,8 +226,9 @@ def parse_model_options(data: Mapping[str, Any]) -> ModelOptions:
     rotorpy = parse_rotorpy(data.get('rotorpy'), model)
     loop_design = parse_loop_design(data.get('design'))
     if loop_design is not None and reference == 'nominal' and any(loop_design.k1):
-        raise OptionError(f'design.k1: reference_model nominal is the nominal vehicle (K1 = 0), '
-                          f'got {list(loop_design.k1)}')
+        raise OptionError(f'design.k1: reference_model nominal (the default) is the nominal '
+                          f'vehicle (K1 = 0), got {list(loop_design.k1)}; set reference_model: '
+                          "thesis for a K1 of the thesis's reference model")
     return ModelOptions(model=model, baseline=baseline, state_filter=state_filter,
                         loop_design=loop_design,
                         vehicle=parse_options('vehicle', data.get('vehicle'), VehicleParams),
@@ -349,6 +357,8 @@ class SensorChain:
     Without a filter the measurement is passed on.  With one, the altitude
     measurement and the accelerometer (delta velocity over the last sample plus
     its seeded noise) feed the filter and its estimate [z, w] is passed on.
+    ``sense`` is the sensor half alone: what the plant node publishes for the
+    estimator node, which runs the filter half (core.runtime.estimator).
     """
 
     def __init__(self, options: ModelOptions, dt: float, num_samples: int) -> None:
@@ -361,6 +371,32 @@ class SensorChain:
         self._last_w: Optional[float] = None
         self._k = 0
 
+    def sense(self, x_true_ned: np.ndarray,
+              accelerometer_ned: Optional[float] = None) -> Optional[float]:
+        """
+        Return this sample's accelerometer reading (m/s^2, NED), or None without a filter.
+
+        The modelled accelerometer: the true mean acceleration over the last
+        sample (0 at the first) plus the sample's seeded noise; or
+        ``accelerometer_ned``, the plant's own IMU (``rotorpy.sensors.imu``),
+        when given.  Call once per sample, in order.
+        """
+        k = self._k
+        self._k += 1
+        if self.filter is None:
+            return None
+        w = float(x_true_ned[1])
+        accel = 0.0 if self._last_w is None else (w - self._last_w) / self.dt
+        self._last_w = w
+        if accelerometer_ned is not None:
+            return float(accelerometer_ned)
+        if k >= len(self.accel_noise):
+            # A flight longer than planned (a real-time plant past the scenario's end):
+            # a longer draw of the same seed, whose first samples are the ones used so far.
+            self.accel_noise = accelerometer_noise(self.filter.params,
+                                                   max(2 * len(self.accel_noise), k + 1))
+        return accel + self.accel_noise[k]
+
     def observe(self, x_true_ned: np.ndarray, measured_ned: np.ndarray,
                 accelerometer_ned: Optional[float] = None) -> np.ndarray:
         """
@@ -369,16 +405,10 @@ class SensorChain:
         ``accelerometer_ned`` (m/s^2, NED), when given, is the plant's own IMU
         (``rotorpy.sensors.imu``) and replaces the modelled accelerometer.
         """
-        k = self._k
-        self._k += 1
+        accel = self.sense(x_true_ned, accelerometer_ned)
         if self.filter is None:
             return measured_ned
-        w = float(x_true_ned[1])
-        accel = 0.0 if self._last_w is None else (w - self._last_w) / self.dt
-        self._last_w = w
-        if accelerometer_ned is not None:
-            return self.filter.step(measured_ned[0], accelerometer_ned)
-        return self.filter.step(measured_ned[0], accel + self.accel_noise[k])
+        return self.filter.step(measured_ned[0], accel)
 
 
 def make_land_detector(options: ModelOptions, design: Design) -> Optional[LandDetector]:

@@ -22,30 +22,31 @@ Per interval [t_k, t_k+1] it publishes, before the state of t_k+1,
 ``plant/applied_answer`` (which state sample the applied answers answered),
 both stamped t_k.
 
+With a ``state_filter`` in the scenario the controllers see the estimator
+node's state (nodes/estimator.py): the plant publishes, instead of ``state``,
+the seeded readings ``simulate`` draws on ``sensors/imu`` and
+``sensors/altitude_pose``, and the true state on ``plant/state``.
+
 Scenario keys that belong to other nodes are not silently dropped
-(``scenario_key_notes``): those another node's parameters fly are logged with
-the parameters to set, and those no node flies over ROS (the cascade, the
-state filter, the land detector, the nominal reference model: offline only)
-refuse the scenario with exit code 2, naming the key.
+(``scenario_key_notes``): they are logged with the node and parameters that fly them.
 """
 
 import time
 from typing import List, Optional
 
 from diagnostic_msgs.msg import DiagnosticArray
-from geometry_msgs.msg import PointStamped, WrenchStamped
+from geometry_msgs.msg import PointStamped, PoseStamped, WrenchStamped
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
-from sensor_msgs.msg import TimeReference
+from sensor_msgs.msg import Imu, TimeReference
 from std_msgs.msg import Bool, Float64
 
 from .main import EXIT_BAD_INPUT, finish, NodeStartError, run
 from ..core.answers import AnswerRule
-from ..core.plant import SensorNoise
 from ..core.runtime.plant import (Finish, Interval, PlantRuntime, Sample, scenario_key_notes,
                                   scenario_plant, StartWait)
 from ..core.scenario import Faults, load_scenario, Scenario, ScenarioError
@@ -54,15 +55,14 @@ from ..ros import messages as msgs, qos, topics
 from ..ros.graph import PublisherGraph
 from ..ros.health import Health
 from ..ros.params import ParameterError
-from ..ros.plant_params import declare_plant
+from ..ros.plant_params import declare_plant, plant_sensor_noise
 
 SETPOINT_ACK_TIMEOUT_S = 1.0
 """
 Lockstep: a setpoint change is acknowledged by its readers before the state goes out.
 
-The two are different topics, and an events-based executor runs callbacks in
-the order the messages arrive: without the acknowledgement the state of the
-step's sample could reach the baseline before the new setpoint (seen under load).
+They are different topics, and an events-based executor runs callbacks in arrival
+order: else the step's state could reach the baseline before the new setpoint.
 """
 
 
@@ -91,9 +91,8 @@ class PlantNode(Node):
         if self.scenario is not None:
             refusals, notes = scenario_key_notes(self.scenario)
             if refusals:
-                raise NodeStartError(
-                    f'plant: scenario {p("scenario").value}: no node flies over ROS (only '
-                    'the offline simulator): ' + '; '.join(refusals), code=EXIT_BAD_INPUT)
+                raise NodeStartError(f'plant: scenario {p("scenario").value}: offline only: '
+                                     + '; '.join(refusals), code=EXIT_BAD_INPUT)
             for note in notes:
                 self.get_logger().warn(f'scenario {note}')
         try:
@@ -103,16 +102,7 @@ class PlantNode(Node):
                 p('substeps').value, self.get_logger())
         except ValueError as exc:
             raise NodeStartError(f'plant: {exc}', code=EXIT_BAD_INPUT) from None
-        noise = self.scenario.noise if self.scenario else None
-        if noise is not None:
-            self.noise = SensorNoise(noise.altitude_std, noise.vertical_speed_std, noise.seed)
-            # Show the scenario's values on the (live) parameters.
-            self.set_parameters([
-                Parameter('altitude_noise_std', value=noise.altitude_std),
-                Parameter('vertical_speed_noise_std', value=noise.vertical_speed_std)])
-        else:
-            self.noise = SensorNoise(p('altitude_noise_std').value,
-                                     p('vertical_speed_noise_std').value, p('noise_seed').value)
+        self.noise = plant_sensor_noise(self, self.scenario)
         faults = self.scenario.faults if self.scenario else Faults()
         answers = AnswerRule(faults, p('command_timeout').value,
                              wait_adaptive=p('lockstep_wait_adaptive').value,
@@ -130,7 +120,14 @@ class PlantNode(Node):
                 f'scenario faults: adaptive_delay {faults.adaptive_delay:g} s, baseline_delay '
                 f'{faults.baseline_delay:g} s, adaptive_drop {faults.adaptive_drop:g}')
 
-        self.pub_state = qos.quiet_publisher(self, Odometry, topics.STATE, qos.LOOP_QOS)
+        filtered = self.scenario is not None and self.scenario.models.state_filter is not None
+        self.pub_state = (None if filtered else
+                          qos.quiet_publisher(self, Odometry, topics.STATE, qos.LOOP_QOS))
+        self.pub_imu, self.pub_pose, self.pub_truth = [
+            qos.quiet_publisher(self, kind, topic, profile) if filtered else None
+            for kind, topic, profile in ((Imu, topics.SENSOR_IMU, qos.LOOP_QOS),
+                                         (PoseStamped, topics.SENSOR_ALTITUDE, qos.LOOP_QOS),
+                                         (Odometry, topics.PLANT_STATE, qos.TELEMETRY_QOS))]
         self.pub_setpoint = qos.quiet_publisher(self, PointStamped, topics.SETPOINT,
                                                 qos.SETPOINT_QOS)
         self.pub_total = qos.quiet_publisher(self, WrenchStamped, topics.THRUST_TOTAL,
@@ -145,7 +142,9 @@ class PlantNode(Node):
         self.pub_clock = (qos.quiet_publisher(self, Clock, topics.CLOCK, qos.CLOCK_QOS)
                           if self.lockstep else None)
         log = self.get_logger()
-        start_wait = StartWait(PublisherGraph(self, self.pub_state), p('wait_subscribers').value,
+        # Without a state publisher (the estimator's), wait on the readers of state instead.
+        graph = PublisherGraph(self, self.pub_state, topics.STATE, self.pub_pose)
+        start_wait = StartWait(graph, p('wait_subscribers').value,
                                bool(p('wait_for_recorder').value), p('recorder_timeout').value,
                                p('start_delay').value, log, time.monotonic)
         self.runtime = PlantRuntime(
@@ -235,7 +234,7 @@ class PlantNode(Node):
 
     def _publish_sample(self, sample: Sample) -> None:
         """
-        Publish /clock, the setpoint when it changes, the state, then ground truth.
+        Publish /clock, the setpoint when it changes, the state (or sensors), ground truth.
 
         The setpoint goes out before the state so the baseline has it for this
         sample (transient local, so a late subscriber still gets the latest);
@@ -250,9 +249,15 @@ class PlantNode(Node):
                     Duration(seconds=SETPOINT_ACK_TIMEOUT_S)):
                 self.get_logger().warn('a subscriber did not acknowledge the new setpoint '
                                        f'within {SETPOINT_ACK_TIMEOUT_S:g} s')
-        self.pub_state.publish(msgs.make_state(t_ns, sample.altitude, sample.vertical_speed,
-                                               *sample.variances, out=self._msg_state))
+        if sample.specific_force is None:
+            self.pub_state.publish(msgs.make_state(t_ns, sample.altitude, sample.vertical_speed,
+                                                   *sample.variances, out=self._msg_state))
+        else:
+            self.pub_imu.publish(msgs.make_imu(t_ns, sample.specific_force))
+            self.pub_pose.publish(msgs.make_altitude_pose(t_ns, sample.altitude))
         self.runtime.published(sample)
+        if sample.true_state is not None:
+            self.pub_truth.publish(msgs.make_state(t_ns, *sample.true_state))
         if sample.truth is not None:
             mass, disturbance_up = sample.truth
             self.pub_mass.publish(msgs.make_float(mass, out=self._msg_mass))
@@ -271,9 +276,9 @@ class PlantNode(Node):
 
     def _wait_delivered(self, timeout_s: float = 2.0) -> None:
         """Before exiting, wait (bounded) until every reader has the last samples."""
-        for pub in (self.pub_state, self.pub_total, self.pub_applied, self.pub_mass,
-                    self.pub_dist):
-            if not pub.wait_for_all_acked(Duration(seconds=timeout_s)):
+        for pub in (self.pub_state, self.pub_imu, self.pub_pose, self.pub_truth,
+                    self.pub_total, self.pub_applied, self.pub_mass, self.pub_dist):
+            if pub is not None and not pub.wait_for_all_acked(Duration(seconds=timeout_s)):
                 self.get_logger().warn(f'{pub.topic_name}: not every reader acknowledged '
                                        f'the last samples within {timeout_s:g} s')
 
