@@ -110,9 +110,8 @@ class PlantNode(Node):
         self.health = Health(self.get_fully_qualified_name(), 'mrac_altitude/plant')
         self.recorder_ready = False
         # One message per per-sample publisher, filled in place (no construction per sample).
-        self._msg_state, self._msg_dist, self._msg_total = (Odometry(), WrenchStamped(),
-                                                            WrenchStamped())
-        self._msg_applied, self._msg_mass = TimeReference(), Float64()
+        self._msg_state, self._msg_dist, self._msg_total, self._msg_applied, self._msg_mass = (
+            Odometry(), WrenchStamped(), WrenchStamped(), TimeReference(), Float64())
         self.add_on_set_parameters_callback(self._check_parameters)
         self.add_post_set_parameters_callback(self._apply_parameters)
         if faults.active:
@@ -154,9 +153,8 @@ class PlantNode(Node):
             publish_setpoint=bool(p('publish_setpoint').value),
             lockstep_retry=p('lockstep_retry').value, tally=self.health, log=log,
             wall_s=time.monotonic)
-        # Raw: the answers are read from their bytes (ros.cdr), not built as messages.
         qos.quiet_subscription(self, WrenchStamped, topics.THRUST_BASELINE, self._on_baseline,
-                               qos.LOOP_QOS, raw=True)
+                               qos.LOOP_QOS, raw=True)     # raw: read by ros.cdr
         qos.quiet_subscription(self, WrenchStamped, topics.THRUST_ADAPTIVE, self._on_adaptive,
                                qos.LOOP_QOS, raw=True)
         # Always: a recorder already on the graph is waited for (bounded), see StartWait.
