@@ -12,7 +12,10 @@ A state sample passes, in this order:
    (strict order, for a stream that never drops a sample: the lockstep plant
    waits for every answer) it must also be at most ``jump_factor`` sample
    intervals ahead, once more for every sample refused since, and on the
-   grid of the known interval: the plant's stamps lie on a fixed grid.
+   grid of the known interval: the plant's stamps lie on a fixed grid.  The
+   interval is known once two consecutive steps that continue the stream agree
+   (within ``GRID_TOLERANCE``), so one foreign stamp before the plant's first
+   samples cannot set a grid the plant's samples only half fit.
    Without it, a jump beyond ``gap`` that lands on that grid (samples a
    subscriber dropped while it fell behind), or any jump before the interval
    is known, is NEW, flagged ``gap`` (not integrated).  Anything else (earlier than the last
@@ -162,6 +165,8 @@ class StateIntake:
         """The last sample interval that continued the stream (ns), once known."""
         self._held: List[int] = []
         self._missed = 0
+        self._step_ns: Optional[int] = None
+        """The last step that continued the stream (ns), the interval's candidate."""
         self._previous: Tuple[Optional[int], Optional[int]] = (None, None)
 
     @property
@@ -241,7 +246,7 @@ class StateIntake:
             # A step over refused samples is several intervals: the interval stays.
             keep = self.limits.hold_jumps and self._missed and self.interval_ns
             return self._accept(t_ns, altitude, vertical_speed, step, gap=False,
-                                interval_ns=None if keep else step)
+                                interval_ns=None if keep else self._learned_interval(step))
         if step > 0 and not lim.hold_jumps and (not self.interval_ns or self._on_grid(step)):
             # Samples dropped by a subscriber that fell behind (its queue overflowed):
             # the plant's own grid, so a gap, taken at once (not integrated).
@@ -251,6 +256,14 @@ class StateIntake:
         if resumed is not None:
             return resumed
         return self._hold(t_ns, altitude, vertical_speed, step)
+
+    def _learned_interval(self, step_ns: int) -> Optional[int]:
+        """Return the interval a continuing step sets: itself once known, else when it repeats."""
+        previous, self._step_ns = self._step_ns, step_ns
+        if self.interval_ns or (previous is not None
+                                and abs(step_ns - previous) <= GRID_TOLERANCE * step_ns):
+            return step_ns
+        return None
 
     def _resume(self, t_ns: int, altitude: float, speed: float) -> Optional[StateSample]:
         """
@@ -284,6 +297,8 @@ class StateIntake:
         if interval_ns is not None:
             self.interval_ns = interval_ns
         self._missed = 0
+        if gap:
+            self._step_ns = None            # a jump is no interval
         dt = 0.0 if gap else ns_to_seconds(step_ns)
         return StateSample(SampleKind.NEW, t_ns, altitude, speed, dt, gap, reanchored)
 

@@ -2,7 +2,7 @@
 
 import math
 
-from hypothesis import given, settings, strategies as st
+from hypothesis import example, given, settings, strategies as st
 from mrac_altitude.core.intake import (IntakeLimits, Rejection, SampleKind, SetpointIntake,
                                        StateIntake, StateSample)
 from mrac_altitude.core.units import seconds_to_ns
@@ -23,6 +23,8 @@ def test_stream_gives_new_with_dt_then_repeat():
     second = feed(intake, 1)
     assert second.kind is SampleKind.NEW and second.dt == pytest.approx(0.004)
     assert feed(intake, 1).kind is SampleKind.REPEAT
+    assert intake.rate_hz is None               # known once two steps agree
+    assert feed(intake, 2).dt == pytest.approx(0.004)
     assert intake.rate_hz == pytest.approx(250.0)
 
 
@@ -53,9 +55,9 @@ def test_a_jump_on_the_grid_is_a_gap_taken_at_once():
 
 def test_an_off_grid_jump_beyond_the_gap_re_anchors_after_three_samples():
     intake = StateIntake()
-    feed(intake, 0)
-    feed(intake, 1)
-    pause = PERIOD + seconds_to_ns(0.5011)
+    for k in range(3):
+        feed(intake, k)
+    pause = 2 * PERIOD + seconds_to_ns(0.5011)
     outs = [intake.offer(T0 + pause + k * PERIOD, 1.0, 0.0) for k in range(3)]
     assert all(isinstance(o, Rejection) and o.held for o in outs[:2])
     assert outs[2].kind is SampleKind.NEW and outs[2].gap and outs[2].dt == 0.0
@@ -138,6 +140,8 @@ value = st.one_of(st.floats(allow_nan=True, allow_infinity=True),
 
 
 @settings(max_examples=300, deadline=None)
+# Found by this test: a foreign stamp (1 ns) before a stream twice as fast as its first step.
+@example(prefix=[(0, 0.0, 0.0), (1, 0.0, 0.0)], start=19101954, period=9455467, strict=True)
 @given(prefix=st.lists(st.tuples(bad_stamp, value, value), max_size=30),
        start=st.integers(min_value=1, max_value=10 ** 12),
        period=st.integers(min_value=seconds_to_ns(0.0002), max_value=seconds_to_ns(0.05)),

@@ -259,10 +259,10 @@ def test_a_fault_switches_adaptation_off_and_says_so():
 def test_foreign_and_future_baseline_answers_are_rejected():
     runtime, clocks, _ = make_runtime()
     rows = samples(3)
-    for t_ns, alt, speed, u_b, _ in rows[:2]:
+    for t_ns, alt, speed, u_b, _ in rows:      # the grid is known once two steps agree
         clocks.node_ns = t_ns
         runtime.on_state(t_ns, alt, speed)
-    assert runtime.on_baseline(rows[1][0] + 5 * PERIOD_NS, 10.0).items == []
+    assert runtime.on_baseline(rows[2][0] + 5 * PERIOD_NS, 10.0).items == []
     assert runtime.on_baseline(clocks.node_ns + NS_PER_S, 10.0).items == []
     assert runtime.tally.counters['rejected_thrust_baseline'] == 2
 
