@@ -41,6 +41,7 @@ reference_model: thesis
 setpoint: [[0.0, 1.0], [2.0, 1.0], [2.0, 1.5]]
 mass: [[0.0, 1.51], [1.0, 1.51], [2.0, 1.90]]
 disturbance: [[0.0, 0.0], [3.0, 0.0], [3.0, -50.0]]
+thrust_effectiveness: [[0.0, 1.0], [2.5, 1.0], [4.0, 0.9]]    # a battery sag
 """
 
 NONLINEAR_SCENARIO = """\
@@ -52,6 +53,7 @@ land_detector: false
 setpoint: [[0.0, 1.0], [2.0, 1.0], [2.0, 1.5]]
 mass: [[0.0, 1.51], [1.0, 1.51], [2.0, 1.90]]
 disturbance: [[0.0, 0.0], [2.5, 0.0], [2.5, -20.0]]
+thrust_effectiveness: [[0.0, 1.0], [1.0, 1.0], [3.0, 0.85]]   # a battery sag
 """
 """Take-off from the ground into the rotors' limit, a mass ramp, a setpoint step, a push."""
 
