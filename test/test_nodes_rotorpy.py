@@ -1,10 +1,10 @@
 """
-model: rotorpy over DDS: the plant node flies RotorPy's Hummingbird in lockstep.
+model: rotorpy over DDS: the plant node flies RotorPy's Hummingbird and Crazyflie in lockstep.
 
 The plant node builds the scenario's plant with the core's factory, so a
 lockstep flight of RotorPy's multirotor (its design told to the baseline and
 augmenter nodes by their parameters) equals ``simulate`` sample for sample.
-One short flight: takeoff, a mass step and a push.
+One short flight per airframe: takeoff, a mass step and a push.
 """
 
 from geometry_msgs.msg import WrenchStamped
@@ -30,14 +30,32 @@ model: rotorpy
 rotorpy: {airframe: hummingbird, start: ground, wind: {dryden: {sigma: [0.5, 0.5, 0.5]}}}
 design: {nominal_mass: 0.5, k1: [20.0, 7.0], max_disturbance: 10.0}
 """
+CRAZYFLIE = """\
+duration: 1.2
+rate_hz: 250.0
+reference_model: thesis
+setpoint: [[0.0, 0.3]]
+mass: [[0.0, 0.03], [0.4, 0.03], [0.6, 0.036]]
+disturbance: [[0.0, 0.0], [0.8, 0.0], [0.8, -0.03]]
+model: rotorpy
+rotorpy: {airframe: crazyflie, start: ground}
+design: {nominal_mass: 0.03, k1: [1.2, 0.42], max_disturbance: 0.1,
+         baseline_poles: [-2.0, -3.0, -30.0]}
+"""
+AIRFRAMES = {'hummingbird': (HUMMINGBIRD, 0.5), 'crazyflie': (CRAZYFLIE, 0.1)}
+"""Scenario and the altitude (m) it must reach in its 1.2 s."""
 
 
-def test_lockstep_flies_rotorpy_as_the_offline_simulator(loop):
+@pytest.mark.parametrize('airframe', sorted(AIRFRAMES))
+def test_lockstep_flies_rotorpy_as_the_offline_simulator(loop, airframe):
     procs, probe, tmp = loop
-    scenario = write(tmp, 'hummingbird.yaml', HUMMINGBIRD)
+    text, climbed = AIRFRAMES[airframe]
+    scenario = write(tmp, f'{airframe}.yaml', text)
     sc = load_scenario(scenario)
     lo, hi = sc.models.rotorpy.thrust_min_up, sc.models.rotorpy.thrust_max_up
-    design = ['-p', 'nominal_mass:=0.5', '-p', 'k1:=[20.0, 7.0]',
+    loop_design = sc.models.loop_design
+    design = ['-p', f'nominal_mass:={loop_design.nominal_mass!r}',
+              '-p', f'k1:={list(loop_design.k1)!r}',
               '-p', f'thrust_min:={lo!r}', '-p', f'thrust_max:={hi!r}']
     states = probe.record(Odometry, topics.STATE, qos.LOOP_QOS)
     totals = probe.record(WrenchStamped, topics.THRUST_TOTAL, qos.LOOP_QOS)
@@ -45,21 +63,23 @@ def test_lockstep_flies_rotorpy_as_the_offline_simulator(loop):
                 '-p', 'wait_subscribers:=3', '-p', 'exit_at_end:=true',
                 '-p', 'start_delay:=1.0', name='plant')
     procs.start('baseline', '-p', 'use_sim_time:=true', '-p', 'thrust_limits_enabled:=true',
-                *design)
-    procs.start('augmenter', '-p', 'use_sim_time:=true', '-p', 'max_disturbance:=10.0',
-                *design)
+                '-p', f'poles:={list(loop_design.baseline_poles)!r}',
+                '-p', f'setpoint:={float(sc.setpoint(0.0))!r}', *design)
+    procs.start('augmenter', '-p', 'use_sim_time:=true',
+                '-p', f'max_disturbance:={loop_design.max_disturbance!r}', *design)
     offline = simulate(sc)
     assert probe.spin_until(lambda: procs.procs[0].poll() is not None, 120.0), \
         procs.log('plant')
     probe.drain(states, len(offline.t))
     assert procs.procs[0].returncode == 0, procs.log('plant')
     log = procs.log('plant')
-    assert 'model rotorpy' in log and 'max_disturbance:=10.0' in log, log
+    assert 'model rotorpy' in log, log
+    assert f'max_disturbance:={loop_design.max_disturbance!r}' in log, log
     by_stamp = {msgs.stamp_to_ns(m.header.stamp): m for m in states}
     stamps = sorted(by_stamp)
     assert len(stamps) == len(offline.t)
     altitude = np.array([by_stamp[t].pose.pose.position.z for t in stamps])
-    assert altitude[0] == 0.0 and altitude.max() > 0.5              # took off
+    assert altitude[0] == 0.0 and altitude.max() > climbed          # took off
     assert np.max(np.abs(altitude - ned_z_to_altitude(offline.x[:, 0]))) < 1e-9
     total = {msgs.stamp_to_ns(m.header.stamp): m.wrench.force.z for m in totals}
     np.testing.assert_allclose([total[t] for t in stamps[:-1]],
