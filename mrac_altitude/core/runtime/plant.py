@@ -61,11 +61,12 @@ def scenario_key_notes(scenario: Scenario) -> Tuple[List[str], List[str]]:
     if models.baseline != 'thesis':
         notes.append(f'baseline: {models.baseline} is flown by the baseline node: start it with '
                      f'controller:={models.baseline} and the cascade.* gains of the scenario')
-    if models.reference_model == 'thesis':
-        notes.append('reference_model: thesis is flown by the augmenter and baseline nodes: '
-                     "start both with k1:='[60.4, 21.14]' (scaled to the nominal mass) and "
-                     'the augmenter with reference_model:=thesis (config/mrac_altitude.yaml)')
     loop = models.loop_design
+    if models.reference_model == 'thesis':
+        k1 = list(models.design().k1)
+        notes.append('reference_model: thesis is flown by the augmenter and baseline nodes: '
+                     f'start the augmenter with reference_model:=thesis and both with '
+                     f'"k1:={k1!r}" (as config/mrac_altitude.yaml does for the thesis)')
     if loop is not None:
         bounds = (f'max_disturbance:={loop.max_disturbance!r} '
                   f'adaptive_thrust_limit:={loop.adaptive_thrust_limit!r}'
