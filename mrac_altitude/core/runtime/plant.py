@@ -63,7 +63,7 @@ def scenario_key_notes(scenario: Scenario) -> Tuple[List[str], List[str]]:
                      f'controller:={models.baseline} and the cascade.* gains of the scenario')
     loop = models.loop_design
     if models.reference_model == 'thesis':
-        k1 = list(models.design().k1)
+        k1 = [float(v) for v in models.design().k1]
         notes.append('reference_model: thesis is flown by the augmenter and baseline nodes: '
                      f'start the augmenter with reference_model:=thesis and both with '
                      f'"k1:={k1!r}" (as config/mrac_altitude.yaml does for the thesis)')
