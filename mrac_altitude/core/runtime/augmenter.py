@@ -402,12 +402,13 @@ class AugmenterRuntime:
     def _guard_decided(self, decision) -> None:
         if decision.changed:
             if decision.engaged:
-                self.log.info('timing back within the delay margin: u_a fades in')
+                self.log.info('timing back within the delay margin: u_a fades in from the '
+                              'value it was held at')
             elif decision.adapting:
-                self.log.info('timing good again: the weights adapt, u_a held out until it '
+                self.log.info('timing good again: the weights adapt, u_a still held until it '
                               'fades in')
             else:
-                self.log.warn(f'{decision.reason}: u_a fades out, adaptation frozen')
+                self.log.warn(f'{decision.reason}: u_a held at its value, adaptation frozen')
             self._apply_enabled()
 
     def _on_fault(self, fault: str, t_ns: int) -> None:
