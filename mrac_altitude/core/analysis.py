@@ -11,11 +11,11 @@ from typing import Dict, List, Mapping, Optional, Sequence
 
 import numpy as np
 
-from .design import make_design, true_matched_uncertainty
+from .design import true_matched_uncertainty
 from .frames import (altitude_to_ned_z, force_up_to_ned, ned_to_force_up,
                      vertical_speed_to_ned_w)
 from .metrics import disturbance_metrics, peak_abs, rms, segments, step_metrics, step_times
-from .models import reference_input_offset, REFERENCE_MODELS
+from .models import default_design, reference_input_offset, REFERENCE_MODELS
 
 SETPOINT_STEP_THRESHOLD_M = 1e-6
 DISTURBANCE_STEP_THRESHOLD_N = 1.0
@@ -130,7 +130,7 @@ def flight_matched_uncertainty(cols: Mapping[str, np.ndarray],
     if reference_model not in REFERENCE_MODELS:
         raise ValueError(f"reference_model must be one of {', '.join(REFERENCE_MODELS)}, "
                          f'got {reference_model!r}')
-    design = make_design(k1=(0.0, 0.0)) if reference_model == 'nominal' else make_design()
+    design = default_design(reference_model)
     offset = reference_input_offset(reference_model, design)
     x_ned = np.column_stack([altitude_to_ned_z(cols['altitude']),
                              vertical_speed_to_ned_w(cols['vertical_speed'])])

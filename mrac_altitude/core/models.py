@@ -106,7 +106,7 @@ class ModelOptions:
         """Return the scenario's design, else its reference model's default (nominal: K1 0)."""
         if self.loop_design is not None:
             return self.loop_design.design()
-        return make_design(k1=(0.0, 0.0)) if self.reference_model == 'nominal' else make_design()
+        return default_design(self.reference_model)
 
     def robust(self) -> RobustConfig:
         """Return the default robust law with the ``design`` key's bounds, if any."""
@@ -131,6 +131,11 @@ class ModelOptions:
         if self.loop_design is not None:
             out['design'] = self.loop_design.to_dict()
         return out
+
+
+def default_design(reference_model: str) -> Design:
+    """Return the thesis's design for ``reference_model``: its K1, or K1 = 0 for 'nominal'."""
+    return make_design(k1=(0.0, 0.0)) if reference_model == 'nominal' else make_design()
 
 
 def reference_input_offset(reference_model: str, design: Design) -> float:
