@@ -3,7 +3,7 @@
 from pathlib import Path
 import re
 
-from mrac_altitude.ros.topics import TOPIC_TYPES
+from mrac_altitude.ros.topics import SENSOR_TOPIC_TYPES, TOPIC_TYPES
 import pytest
 from ros_harness import new_domain
 
@@ -31,7 +31,7 @@ def table_after(heading: str) -> list:
 
 def test_topic_table_lists_every_interface_topic_with_its_type():
     rows = {r[0].strip('`'): r[1] for r in table_after('### Topics')}
-    for topic, msg_type in TOPIC_TYPES.items():
+    for topic, msg_type in {**TOPIC_TYPES, **SENSOR_TOPIC_TYPES}.items():
         assert rows.get(topic) == msg_type, topic
 
 
