@@ -2,10 +2,10 @@
 A rogue node during a flight: future-stamped answers, an ahead-of-time state, a 1e300 setpoint.
 
 In lockstep the flight must still equal the offline simulator to 1e-6 m; in real
-time the peak deviation after the thesis's 50 N step must be no worse than a clean
-real-time run's + 10 % (plus REAL_TIME_SPREAD); the rogue publisher must show in /diagnostics by name.  A
-few seeded cases of single messages (test/rogue_flights.py) run here;
-bench/rogue_sweep.py flies the wide sweep.
+time the peak deviation after the thesis's 50 N step must be no worse than a
+clean real-time run's + 10 % (plus REAL_TIME_SPREAD); the rogue publisher must
+show in /diagnostics by name.  A few seeded cases of single messages
+(test/rogue_flights.py) run here; bench/rogue_sweep.py flies the wide sweep.
 """
 
 import os
