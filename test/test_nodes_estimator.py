@@ -18,6 +18,7 @@ from mrac_altitude.ros import messages as msgs, qos, topics
 from nav_msgs.msg import Odometry
 import numpy as np
 import pytest
+from rclpy.serialization import serialize_message
 from ros_harness import new_domain, write
 from sensor_msgs.msg import Imu
 
@@ -55,19 +56,26 @@ def estimator_node():
 
 def test_bad_sensor_messages_are_rejected_and_never_reach_state(estimator_node):
     node, published = estimator_node
+
+    def imu(t_ns, force):           # the raw subscriptions get the serialized bytes
+        node._on_imu(serialize_message(msgs.make_imu(t_ns, force)))
+
+    def pose(t_ns, altitude, frame='odom'):
+        node._on_altitude(serialize_message(msgs.make_altitude_pose(t_ns, altitude, frame)))
+
     t0 = 10 ** 9
-    node._on_imu(msgs.make_imu(t0, 9.81))
-    node._on_altitude(msgs.make_altitude_pose(t0, 1.0))
+    imu(t0, 9.81)
+    pose(t0, 1.0)
     assert published == [(t0, 1.0, 0.0)]
-    node._on_imu(msgs.make_imu(t0 + 4_000_000, float('nan')))
-    node._on_altitude(msgs.make_altitude_pose(t0 + 4_000_000, float('inf')))
-    node._on_altitude(msgs.make_altitude_pose(t0 + 4_000_000, 1.0, frame_id='map'))
-    node._on_altitude(msgs.make_altitude_pose(t0 - 4_000_000, 1.0))          # out of order
-    node._on_imu(msgs.make_imu(t0 + 4_000_000, 9.81))
+    imu(t0 + 4_000_000, float('nan'))
+    pose(t0 + 4_000_000, float('inf'))
+    pose(t0 + 4_000_000, 1.0, frame='map')
+    pose(t0 - 4_000_000, 1.0)          # out of order
+    imu(t0 + 4_000_000, 9.81)
     assert published == [(t0, 1.0, 0.0)]
     counts = node.health.counters
     assert (counts['rejected_imu'], counts['rejected_altitude']) == (1, 3)
-    node._on_altitude(msgs.make_altitude_pose(t0 + 4_000_000, 1.001))
+    pose(t0 + 4_000_000, 1.001)
     assert len(published) == 2 and all(np.isfinite(v) for v in published[-1])
     assert 'out of order' in node.health.values['last_rejection']
     # R and Q are live: the gain is redesigned, the estimate kept.

@@ -61,9 +61,11 @@ class EstimatorNode(Node):
         self.pub_state = qos.quiet_publisher(self, Odometry, topics.STATE, qos.LOOP_QOS)
         self.pub_diag = qos.quiet_publisher(self, DiagnosticArray, topics.DIAGNOSTICS,
                                             qos.DIAGNOSTICS_QOS)
-        qos.quiet_subscription(self, Imu, topics.SENSOR_IMU, self._on_imu, qos.LOOP_QOS)
+        # raw: the two fields each needs are read from the bytes (ros.cdr)
+        qos.quiet_subscription(self, Imu, topics.SENSOR_IMU, self._on_imu, qos.LOOP_QOS,
+                               raw=True)
         qos.quiet_subscription(self, PoseStamped, topics.SENSOR_ALTITUDE, self._on_altitude,
-                               qos.LOOP_QOS)
+                               qos.LOOP_QOS, raw=True)
         self.create_timer(self.get_parameter('diagnostics_period').value, self._report)
         self.get_logger().info(
             f'estimator ready: {config.rate_hz:g} Hz, altitude_std {config.altitude_std:g} m, '
@@ -109,17 +111,17 @@ class EstimatorNode(Node):
                 runtime.config = runtime.config._replace(**{name: names[name]})
 
     # --- sensors ----------------------------------------------------------------------
-    def _on_imu(self, msg: Imu) -> None:
+    def _on_imu(self, data: bytes) -> None:
         try:
-            t_ns, force_up = msgs.parse_imu(msg)
+            t_ns, force_up = msgs.parse_imu_data(data)
         except msgs.RejectedMessage as exc:
             self.health.reject(self.get_logger(), 'imu', str(exc))
             return
         self._publish(self.runtime.offer_imu(t_ns, force_up))
 
-    def _on_altitude(self, msg: PoseStamped) -> None:
+    def _on_altitude(self, data: bytes) -> None:
         try:
-            t_ns, altitude = msgs.parse_altitude_pose(msg, self.frame)
+            t_ns, altitude = msgs.parse_altitude_pose_data(data, self.frame)
         except msgs.RejectedMessage as exc:
             self.health.reject(self.get_logger(), 'altitude', str(exc))
             return

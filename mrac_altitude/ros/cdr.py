@@ -1,5 +1,5 @@
 """
-The few fields the loop reads from its serialized state and thrust messages (CDR).
+The few fields the loop reads from its serialized state, thrust and sensor messages (CDR).
 
 A typed subscription makes a Python message of every nested part of every
 sample (nav_msgs/Odometry: about 20 objects and two 36-float arrays, some
@@ -32,6 +32,12 @@ _POSITION_Z = 16
 _LINEAR_Z = 8 * (7 + 36) + 16
 _WRENCH_TAIL = 8 * 6
 _FORCE_Z = 16
+_IMU_TAIL = 8 * (4 + 9 + 3 + 9 + 3 + 9)
+"""Bytes after the aligned orientation: it, angular velocity, linear acceleration, each
+with its 3x3 covariance."""
+_IMU_ACCELERATION_Z = 8 * (4 + 9 + 3 + 9 + 2)
+_POSE_TAIL = 8 * 7
+_POSE_Z = 16
 
 
 def _align(offset: int, size: int) -> int:
@@ -102,3 +108,33 @@ def wrench_fields(data: bytes) -> Optional[Tuple[int, float]]:
     if wrench + _WRENCH_TAIL != len(data):
         return None
     return t_ns, _FLOAT64.unpack_from(data, wrench + _FORCE_Z)[0]
+
+
+def _float_after_header(data: bytes, tail: int, at: int) -> Optional[Tuple[int, str, float]]:
+    """(stamp ns, frame_id, the float64 ``at`` bytes into a ``tail``-byte body), or None."""
+    head = _header(data)
+    if head is None:
+        return None
+    t_ns, frame, offset = head
+    body = _HEADER + _align(offset, 8)
+    if body + tail != len(data):
+        return None
+    return t_ns, frame, _FLOAT64.unpack_from(data, body + at)[0]
+
+
+def imu_fields(data: bytes) -> Optional[Tuple[int, str, float]]:
+    """
+    Read a serialized sensor_msgs/Imu: (stamp ns, frame_id, linear_acceleration.z).
+
+    None where the bytes are not the plain little-endian layout of exactly one Imu.
+    """
+    return _float_after_header(data, _IMU_TAIL, _IMU_ACCELERATION_Z)
+
+
+def pose_fields(data: bytes) -> Optional[Tuple[int, str, float]]:
+    """
+    Read a serialized geometry_msgs/PoseStamped: (stamp ns, frame_id, position.z).
+
+    None where the bytes are not the plain little-endian layout of exactly one PoseStamped.
+    """
+    return _float_after_header(data, _POSE_TAIL, _POSE_Z)

@@ -133,10 +133,21 @@ def make_imu(t_ns: int, specific_force_up: float, variance: float = 0.0,
 
 def parse_imu(msg: Imu) -> tuple:
     """Imu -> (t_ns, vertical specific force m/s^2 up); RejectedMessage if not finite."""
-    f = msg.linear_acceleration.z
+    return _imu(stamp_to_ns(msg.header.stamp), msg.linear_acceleration.z)
+
+
+def _imu(t_ns: int, f: float) -> tuple:
     if not _finite(f):
         raise RejectedMessage('non-finite linear_acceleration.z')
-    return stamp_to_ns(msg.header.stamp), float(f)
+    return t_ns, float(f)
+
+
+def parse_imu_data(data: bytes) -> tuple:
+    """``parse_imu`` of a serialized Imu (a raw subscription's message)."""
+    fields = cdr.imu_fields(data)
+    if fields is None:
+        return parse_imu(deserialize_message(data, Imu))
+    return _imu(fields[0], fields[2])
 
 
 def make_altitude_pose(t_ns: int, altitude: float, frame_id: str = WORLD_FRAME,
@@ -152,12 +163,24 @@ def make_altitude_pose(t_ns: int, altitude: float, frame_id: str = WORLD_FRAME,
 
 def parse_altitude_pose(msg: PoseStamped, frame_id: str = WORLD_FRAME) -> tuple:
     """Parse a PoseStamped into (t_ns, altitude m up); RejectedMessage if unusable."""
-    if frame_id and msg.header.frame_id != frame_id:
-        raise RejectedMessage(f"frame_id '{msg.header.frame_id}', expected '{frame_id}'")
-    z = msg.pose.position.z
+    return _altitude(stamp_to_ns(msg.header.stamp), msg.header.frame_id, msg.pose.position.z,
+                     frame_id)
+
+
+def _altitude(t_ns: int, frame: str, z: float, frame_id: str) -> tuple:
+    if frame_id and frame != frame_id:
+        raise RejectedMessage(f"frame_id '{frame}', expected '{frame_id}'")
     if not _finite(z):
         raise RejectedMessage('non-finite altitude')
-    return stamp_to_ns(msg.header.stamp), float(z)
+    return t_ns, float(z)
+
+
+def parse_altitude_pose_data(data: bytes, frame_id: str = WORLD_FRAME) -> tuple:
+    """``parse_altitude_pose`` of a serialized PoseStamped (a raw subscription's message)."""
+    fields = cdr.pose_fields(data)
+    if fields is None:
+        return parse_altitude_pose(deserialize_message(data, PoseStamped), frame_id)
+    return _altitude(*fields, frame_id)
 
 
 def make_force(t_ns: int, force_up: float, frame_id: str,

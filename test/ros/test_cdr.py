@@ -2,13 +2,14 @@
 
 import math
 
-from geometry_msgs.msg import WrenchStamped
+from geometry_msgs.msg import PoseStamped, WrenchStamped
 from mrac_altitude.ros import cdr
 from mrac_altitude.ros import messages as msgs
 from nav_msgs.msg import Odometry
 import numpy as np
 import pytest
 from rclpy.serialization import serialize_message
+from sensor_msgs.msg import Imu
 
 FRAMES = ['', 'w', 'odom', 'map', 'world_', 'base_link', 'ünïcode_frame', 'x' * 33]
 
@@ -52,6 +53,38 @@ def test_force_bytes_read_as_the_typed_message():
                 repr(_outcome(msgs.parse_force, msg))
 
 
+def test_sensor_bytes_read_as_the_typed_messages_for_every_frame_and_value():
+    # the estimator's inputs: the IMU's vertical specific force, the mocap's altitude
+    values = (9.81, -123.25, 0.0, -0.0, math.nan, math.inf, 1e300)
+    kinds = set()
+    for frame in FRAMES:
+        for i, value in enumerate(values):
+            t_ns = 5_000_000_001 * i + 1
+            imu = msgs.make_imu(t_ns, value, 0.01)
+            imu.header.frame_id = frame
+            imu.linear_acceleration.x, imu.orientation_covariance[8] = 3.0, 7.0   # not read
+            data = serialize_message(imu)
+            assert cdr.imu_fields(data) is not None, frame
+            assert repr(_outcome(msgs.parse_imu_data, data)) == \
+                repr(_outcome(msgs.parse_imu, imu))
+            pose = msgs.make_altitude_pose(t_ns, value, frame_id=frame)
+            pose.pose.position.x, pose.pose.orientation.z = 2.0, 0.5                # not read
+            data = serialize_message(pose)
+            assert cdr.pose_fields(data) is not None, frame
+            for expected in ('odom', ''):
+                typed = _outcome(msgs.parse_altitude_pose, pose, expected)
+                assert repr(_outcome(msgs.parse_altitude_pose_data, data, expected)) == \
+                    repr(typed)
+                kinds.add(typed.split(':')[0] if isinstance(typed, str) else 'accepted')
+    assert kinds == {'accepted', 'rejected'}
+    imu = serialize_message(msgs.make_imu(1, 9.81))
+    pose = serialize_message(msgs.make_altitude_pose(1, 1.0))
+    for short in (imu[:-8], imu + bytes(8), b'\x00\x00' + imu[2:], pose):
+        assert cdr.imu_fields(short) is None
+    for short in (pose[:-8], pose + bytes(8), b'\x00\x00' + pose[2:], imu):
+        assert cdr.pose_fields(short) is None
+
+
 def test_other_encodings_and_sizes_fall_back_to_deserializing():
     state = serialize_message(msgs.make_state(123, 1.5, -0.5, frame_id='odom'))
     force = serialize_message(msgs.make_force(123, 4.0, 'base_link'))
@@ -73,3 +106,5 @@ def test_the_loop_messages_types_are_the_ones_read():
     # The layouts above are those of these types: a change of the interface shows here.
     assert len(serialize_message(Odometry())) == 4 + 8 + 4 + 1 + 3 + 4 + 1 + 3 + 8 * 85
     assert len(serialize_message(WrenchStamped())) == 4 + 8 + 4 + 1 + 3 + 8 * 6
+    assert len(serialize_message(Imu())) == 4 + 8 + 4 + 1 + 3 + 8 * 37
+    assert len(serialize_message(PoseStamped())) == 4 + 8 + 4 + 1 + 3 + 8 * 7
