@@ -113,7 +113,8 @@ class RobustConfig:
     thrust_limits: Tuple[float, float] = (0.0, float('inf'))
     """Total thrust limits [min, max] (N, up) of the vehicle."""
     saturation_margin: float = 1.0
-    """u_a never takes u_b + u_a more than this (N) beyond thrust_limits."""
+    """u_a never takes u_b + u_a more than this (N) beyond thrust_limits, nor more than
+    SATURATION_MARGIN_SHARE of their range (a 30 g vehicle's 0.56 N range has a 0.011 N one)."""
     adaptive_thrust_limit: float = 100.0
     """|u_a| <= this (N)."""
     observer_input: str = 'applied'

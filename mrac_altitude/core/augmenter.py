@@ -151,16 +151,34 @@ def check_gamma(gamma: Sequence[float]) -> np.ndarray:
     return g
 
 
+SATURATION_MARGIN_SHARE = 0.02
+"""The clip band's margin is at most this share of the thrust range (N per N)."""
+
+
 def thrust_limits_ned(robust: RobustConfig) -> Tuple[Tuple[float, float], Tuple[float, float]]:
     """
     Return the vehicle's total thrust limits in NED, and the band u_b + u_a is clipped to.
 
     ``robust.thrust_limits`` is [min, max] (N, up); NED thrust is u = -T, so that
-    is [-max, -min]; the clip band is wider by ``saturation_margin`` (N) each side.
+    is [-max, -min]; the clip band is wider by ``saturation_margin`` (N) each side, or
+    by SATURATION_MARGIN_SHARE of the range where that is less (a small vehicle).
     """
     lo_up, hi_up = (float(v) for v in robust.thrust_limits)
-    margin = robust.saturation_margin
+    margin = effective_margin(robust)
     return (-hi_up, -lo_up), (-hi_up - margin, -lo_up + margin)
+
+
+def effective_margin(robust: RobustConfig,
+                     thrust_limits: Optional[Tuple[float, float]] = None) -> float:
+    """
+    Return the margin (N) by which u_b + u_a may pass the thrust limits.
+
+    The configured ``saturation_margin``, at most SATURATION_MARGIN_SHARE of the range
+    (``thrust_limits``, N up; default the robust law's).
+    """
+    lo_up, hi_up = robust.thrust_limits if thrust_limits is None else thrust_limits
+    return min(float(robust.saturation_margin),
+               SATURATION_MARGIN_SHARE * (float(hi_up) - float(lo_up)))
 
 
 class AugmenterLimits(NamedTuple):

@@ -23,7 +23,7 @@ from typing import Optional, Sequence, Tuple
 import numpy as np
 
 from .adaptive_law import RobustConfig
-from .augmenter import DEFAULT_GAMMA, MracObaAugmenter
+from .augmenter import DEFAULT_GAMMA, effective_margin, MracObaAugmenter
 from .baseline import BaselineController
 from .design import Design, GRAVITY, ideal_weight_norm_bound, ideal_weights, regressor
 from .plant import step_plant
@@ -187,7 +187,7 @@ def robust_report(design: Design, rate_hz: float, gamma: Sequence[float] = DEFAU
                  f'  dead-zone: |e^T P Bo| <= {width:.3g} ({robust.dead_zone_sigmas:g} sigma of '
                  f'noise {robust.dead_zone_noise})')
     lo, hi = robust.thrust_limits
-    lines.append(f'  thrust limits {lo:g} .. {hi:g} N up, margin {robust.saturation_margin:g} N, '
+    lines.append(f'  thrust limits {lo:g} .. {hi:g} N up, margin {effective_margin(robust):g} N, '
                  f'|u_a| <= {robust.adaptive_thrust_limit:g} N')
     if with_margins:
         g = np.asarray(gamma, float)

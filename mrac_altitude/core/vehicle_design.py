@@ -49,6 +49,7 @@ from typing import Any, List, Mapping, Optional, Tuple, Union
 import numpy as np
 
 from .adaptive_law import RobustConfig
+from .augmenter import effective_margin
 from .checks import (check_loop, needed_adaptive_thrust, reference_equilibrium_thrust,
                      usable_setpoints)
 from .design import Design, DesignError, GRAVITY, THESIS_BASELINE_POLES, THESIS_NOMINAL_MASS
@@ -67,6 +68,15 @@ DEFAULT_GAMMA_VALUE = 1.7e4
 """The package's default Gamma entry at the thesis's 1.51 kg (docs/METHOD.md)."""
 GAMMA_STEPS = (1.0, 0.6, 0.3, 0.1, 0.03, 0.01)
 """Factors on the scaled default Gamma tried, largest first."""
+GAMMA_RULE = 'smallest against smallest'
+"""
+How Gamma's delay margin is compared over the stated masses: the smallest with adaptation
+against the baseline alone's smallest minus one, not mass by mass.  Mass by mass, the
+thesis's spec (1.51 kg, 1.057 .. 3.02 kg) gets Gamma 170 (0.01 x 1.7e4): at 3.02 kg the
+baseline alone's margin is 10 samples and every larger Gamma's 7-9, and at 170 the
+adaptation is too slow to take the mass ramp (peak 87 mm against the baseline alone's
+4.9 mm; 0.56 mm at 1.7e4).  Smallest against smallest keeps 1.7e4 (7 >= 8 - 1).
+"""
 LATENCY_RESERVE = 1
 """Samples of delay margin kept beyond the stated latency: the margin is computed on the
 linear vehicle, without the rotors' lag (at 100 Hz, 2 samples late and a margin of 2, the
@@ -499,6 +509,7 @@ def design_vehicle(spec: VehicleSpec) -> VehicleDesign:
     for factor in GAMMA_STEPS:
         gamma = float(f'{base_gamma * factor:.4g}')
         margins = _margins(design, gamma, robust_frame, spec)
+        # Smallest against smallest, not mass by mass: see GAMMA_RULE.
         need = max(min(m.baseline for m in margins) - 1,
                    spec.latency_samples + LATENCY_RESERVE)
         if min(m.adaptive for m in margins) < need:
@@ -538,7 +549,8 @@ def design_vehicle(spec: VehicleSpec) -> VehicleDesign:
         ('projection', f'W_max = {robust.weight_bound(design):.4g}: 1.25 x max |W*| over the '
                        'stated mass range and disturbance'),
         ('thrust limits', f'{spec.thrust_range[0]:.4g} .. {spec.thrust_range[1]:.4g} N: the '
-                          "spec's; u_b clamped with anti-windup, u_b + u_a within them + 1 N"),
+                          "spec's; u_b clamped with anti-windup, u_b + u_a within them + "
+                          f'{effective_margin(robust, spec.thrust_range):.3g} N'),
     ]
     return VehicleDesign(spec=spec, reference_model=reference, loop=loop, design=design,
                          gamma=gamma, robust=robust, margins=margins,

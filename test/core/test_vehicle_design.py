@@ -1,5 +1,6 @@
 """The design from a vehicle's numbers (core.vehicle_design), flown on scaled vehicles."""
 
+from mrac_altitude.core.augmenter import effective_margin
 from mrac_altitude.core.design import (make_design, THESIS_K1, THESIS_OBSERVER_GAIN)
 from mrac_altitude.core.scenario import parse_scenario
 from mrac_altitude.core.simulation import simulate
@@ -87,13 +88,15 @@ def test_designed_vehicle_flies_the_ramp_and_the_push_better_with_adaptation(nam
     spec = parse_vehicle_spec(dict(VEHICLE_SPECS[name], latency=1 / 250.0))
     result = design_vehicle(spec)
     assert min(m.adaptive for m in result.margins) >= max(
-        min(m.baseline for m in result.margins) - 1, 1)
+        min(m.baseline for m in result.margins) - 1, 2)       # GAMMA_RULE
     peaks = fly_design(result)
     assert not peaks.diverged_off and not peaks.diverged_on
     assert peaks.ramp_on <= 0.2 * peaks.ramp_off
     # The rotors' 30 ms lag bounds what any cancellation can do after a step push.
     assert peaks.push_on <= 0.7 * peaks.push_off
-    assert peaks.thrust_peak_on <= spec.thrust_range[1] + result.robust.saturation_margin
+    margin = effective_margin(result.robust, spec.thrust_range)
+    assert margin <= 0.02 * (spec.thrust_range[1] - spec.thrust_range[0]) + 1e-12
+    assert peaks.thrust_peak_on <= spec.thrust_range[1] + margin
 
 
 def test_thrust_effectiveness_sag_is_cancelled_and_refused_where_not_modelled():
