@@ -193,9 +193,38 @@ def augmenter_limits(robust: RobustConfig, weight_bound: float) -> AugmenterLimi
                            weight_limit, bounded)
 
 
+DEFAULT_RELEASE_ERROR = 0.5e-3
+"""Altitude error (m) a release of a held u_a may cost the baseline: its move's rate bound."""
+
 BLEND_PERIODS = 2.0
 """A release blends u_a towards the computed value by at most this many sample periods
 per sample (the period taken as the shortest dt seen)."""
+
+
+def release_rate(design: Design, release_error: float) -> float:
+    """
+    Rate bound (N/s) of a released u_a's move: the baseline's Ki times ``release_error``.
+
+    The baseline's integrator (Ki = Kt[2], N/(m s)) follows a thrust ramp r
+    (N/s) with an altitude error of about r / Ki, so a move at this rate costs
+    about ``release_error`` (m).  inf (no bound) without an integral gain.
+    """
+    ki = abs(float(design.Kt[2]))
+    rate = ki * float(release_error)
+    return rate if math.isfinite(ki) and ki > 0.0 and rate > 0.0 else math.inf
+
+
+def release_time(delta: float, transition_time: float, rate: float) -> float:
+    """
+    Duration (s) of a release that moves u_a by ``delta`` (N).
+
+    ``transition_time``, or ``|delta| / rate`` where that is longer; 0 (at once)
+    with a transition_time of 0.
+    """
+    if transition_time <= 0.0:
+        return 0.0
+    return max(transition_time, abs(float(delta)) / rate)
+
 
 FAULT_REASONS = ('', 'non-finite estimation error, weights or u_a', 'estimation error',
                  'weights')
@@ -330,12 +359,15 @@ class MracObaAugmenter:
                  robust: RobustConfig = RobustConfig(),
                  transition_time: float = DEFAULT_TRANSITION_TIME,
                  law: Optional[NormalisedGradientLaw] = None,
-                 observer: Optional[ReferenceObserver] = None) -> None:
+                 observer: Optional[ReferenceObserver] = None,
+                 release_error: float = DEFAULT_RELEASE_ERROR) -> None:
         """
         Build the augmenter; ``gamma`` is the diagonal of Gamma (5 values >= 0).
 
         ``law`` and ``observer`` replace the package's update law and observer (for
         comparisons, bench/gamma_sweep.py); they take ``robust`` as they are given.
+        ``release_error`` (m, > 0; inf: no bound) sizes the rate bound of a release
+        (``release_rate``).
         """
         if not isinstance(robust, RobustConfig):
             raise ValueError(f'robust must be a RobustConfig, got {robust!r}')
@@ -347,6 +379,9 @@ class MracObaAugmenter:
             raise ValueError(f'on_disable must be one of {ON_DISABLE_MODES}, got {on_disable!r}')
         self.on_disable = on_disable
         self.set_transition_time(transition_time)
+        self.release_error = float(release_error)
+        if not (self.release_error > 0.0):
+            raise ValueError(f'release_error must be > 0, got {release_error!r}')
         self.design = design
         self._configure(design)
         w0 = np.zeros(5) if initial_weights is None else self._check_weights(initial_weights)
@@ -374,6 +409,7 @@ class MracObaAugmenter:
         self.law.configure(design)
         self._lim = augmenter_limits(self.robust, self.law.weight_bound)
         self._law_cache = None
+        self.release_rate = release_rate(design, self.release_error)
 
     @property
     def weight_bound(self) -> float:
@@ -562,8 +598,12 @@ class MracObaAugmenter:
         elif self._blend_from is not None and self.enabled:
             # One sample moves the blend by at most two sample periods' worth: after a
             # late sample the plant would otherwise see the missed samples' move at once.
+            # The move lasts transition_time, or longer where it is too large for the
+            # baseline's integrator to follow within release_error (module doc).
             moved = min(dt, BLEND_PERIODS * self._shortest_dt)
-            step = moved / self.transition_time if self.transition_time > 0.0 else 1.0
+            span = release_time(u_a - self._blend_from, self.transition_time,
+                                self.release_rate)
+            step = moved / span if span > 0.0 else 1.0
             self._blend = min(1.0, self._blend + step)
             u_a = float(limit_adaptive(u_b, self._blend_from
                                        + self._blend * (u_a - self._blend_from), self._lim))

@@ -2,6 +2,7 @@
 
 import dataclasses
 import itertools
+import math
 
 from hover_loop import noisy_hover
 from mrac_altitude.core.adaptive_law import NormalisedGradientLaw, RobustConfig
@@ -269,7 +270,9 @@ def test_set_weights_is_validated_and_set_frozen_holds_the_weights():
 
 def test_held_u_a_keeps_its_value_while_the_weights_adapt_and_goes_on_without_a_step():
     d = make_design()
-    aug = MracObaAugmenter(d, transition_time=0.04, on_disable='reset')
+    # No rate bound on the release (release_error inf): it lasts transition_time.
+    aug = MracObaAugmenter(d, transition_time=0.04, on_disable='reset',
+                           release_error=math.inf)
     aug.set_weights([1.0, 2.0, 0, 0, 0])
     first = aug.step([0.0, 0.0], -20.0, 0.004)
     aug.set_held(True)
