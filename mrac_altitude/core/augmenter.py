@@ -65,22 +65,36 @@ Held out, and back without a bump
 (and so the adaptation) as it is and holds u_a at the value it had: a constant
 thrust, with no feedback through the late loop the guard distrusts, so the
 vehicle flies as the baseline alone flies (its integrator takes any constant).
-Released, u_a moves from that value to -What^T f over ``transition_time``:
-only the difference is faded, small when nothing changed while it was held.
-Fading u_a out and in instead is a ramp the baseline must follow, about
-ramp / Ki of altitude error: the thesis's u_a carries 42-46 N at a 1 m hover
-(it cancels K1 x and gravity), and a fade over ``transition_time`` 0.5 s cost
-50-70 mm where the baseline alone holds its hover to 1.3 mm
-(bench/stalls_offline.py, bench/stalls_dds.py).  A permanent offset that kept
-u_a at its held value was tried and is wrong: the update law then learns the
-same uncertainty with u_b at the baseline's 15 N instead of the thesis's
+Released, u_a moves from that value to -What^T f over ``transition_time``,
+or over |difference| / ``release_rate`` where that is longer: only the
+difference is faded, small when nothing changed while it was held.
+Any move of u_a while the baseline holds the vehicle is a ramp the baseline
+must follow, about ramp / Ki of altitude error (its integrator, Ki = Kt[2]
+N/(m s), takes the thrust u_a hands over), so the release moves no faster
+than ``release_rate`` = Ki ``release_error`` (DEFAULT_RELEASE_ERROR 0.5 mm:
+0.76 N/s with the nominal Ki = 1510).  Where the move is large (u_a held out
+from the start, released after the push: 54 N) it takes over a minute, u_a
+only partly engaged meanwhile; a fade over ``transition_time`` alone cost 51-52 mm
+there where the baseline alone gives 30.8 mm.  The thesis's u_a carries
+42-46 N at a 1 m hover (it cancels K1 x and gravity), and a fade over
+``transition_time`` 0.5 s cost 50-70 mm where the baseline alone holds its
+hover to 1.3 mm (bench/stalls_offline.py, bench/stalls_dds.py).  A permanent
+offset that kept u_a at its held value was tried and is wrong: the update law
+then learns the same uncertainty with u_b at the baseline's 15 N instead of the thesis's
 60 N, so the weight on u_b grows past 1 (2.3 seen) and u_b + u_a moves
 against u_b, the baseline's loop inverted (1880 mm after a 0.5 s baseline
 stall over DDS).  The thesis's split of u_b and u_a is where the weights
 belong; an augmenter engaged for the first time at a hover (a real-time start
-that waited for good timing) still fades the whole u_a in.
+that waited for good timing) still fades the whole u_a in, at that rate.
 ``limit_authority`` makes the next u_a start from a share of the last one
 (what the plant applied while it did not hear this augmenter), in the same way.
+A held or releasing u_a never pulls u_b + u_a off a thrust limit u_b sits at
+(``off_the_limit``): the constant was taken at another operating point (the
+mass's share of the uncertainty scales with u_b), and the baseline the vehicle
+was handed to asks for all it can get; the cut value is held and released
+from.  After a 2 s baseline stall during the mass change the baseline commands
+the minimum thrust while the vehicle overshoots by metres, and a held u_a of
+1.85 N up made that 4.48 m instead of the baseline alone's 4.06 m.
 
 Fault rule: if e leaves ``error_limit``, |What| the projection bound, or e,
 What or u_a turn non-finite, ``step`` resets the weights to the initial ones,
@@ -246,6 +260,25 @@ def limit_adaptive(u_b, u_a, lim: AugmenterLimits):
     total = u_b + u_a
     u_a = where(total > hi, hi - u_b, where(total < lo, lo - u_b, u_a))
     return clip(u_a, -lim.adaptive_limit, lim.adaptive_limit)
+
+
+LIMIT_TOLERANCE = 1e-9
+"""N: u_b this close to a thrust limit sits at it (the baseline clipped it there)."""
+
+
+def off_the_limit(u_b: float, u_a: float, lim: AugmenterLimits) -> float:
+    """
+    Cut a held or releasing u_a that would pull u_b + u_a off the thrust limit u_b sits at.
+
+    With u_b at the minimum thrust (NED: at or above ``limits_ned[1]``) u_a adds no
+    thrust (u_a >= 0), at the maximum it takes none away (u_a <= 0); else unchanged.
+    """
+    lo, hi = lim.limits_ned
+    if u_b >= hi - LIMIT_TOLERANCE:
+        return max(u_a, 0.0)
+    if u_b <= lo + LIMIT_TOLERANCE:
+        return min(u_a, 0.0)
+    return u_a
 
 
 def fault_code(e_z, e_w, norm2, raw, lim: AugmenterLimits):
@@ -594,7 +627,10 @@ class MracObaAugmenter:
         if self.held:
             # Disabled while held: the held value fades out with the authority.
             value = self._held_value if self.enabled else self.authority * self._held_value
-            u_a = float(limit_adaptive(u_b, value, self._lim)) if value else 0.0
+            cut = off_the_limit(u_b, value, self._lim) if value else 0.0
+            if cut != value and self.enabled:
+                self._held_value = cut          # held at the cut value from now on
+            u_a = float(limit_adaptive(u_b, cut, self._lim)) if cut else 0.0
         elif self._blend_from is not None and self.enabled:
             # One sample moves the blend by at most two sample periods' worth: after a
             # late sample the plant would otherwise see the missed samples' move at once.
@@ -605,8 +641,11 @@ class MracObaAugmenter:
                                 self.release_rate)
             step = moved / span if span > 0.0 else 1.0
             self._blend = min(1.0, self._blend + step)
-            u_a = float(limit_adaptive(u_b, self._blend_from
-                                       + self._blend * (u_a - self._blend_from), self._lim))
+            value = self._blend_from + self._blend * (u_a - self._blend_from)
+            cut = off_the_limit(u_b, value, self._lim)
+            if cut != value and self._blend < 1.0:
+                self._blend_from, self._blend = cut, 0.0    # the move goes on from there
+            u_a = float(limit_adaptive(u_b, cut, self._lim))
             if self._blend >= 1.0:
                 self._blend_from = None
         else:

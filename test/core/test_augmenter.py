@@ -3,6 +3,7 @@
 import dataclasses
 import math
 
+from mrac_altitude.core.adaptive_law import RobustConfig
 from mrac_altitude.core.augmenter import (DEFAULT_RELEASE_ERROR, discretise_observer,
                                           MracObaAugmenter, release_rate)
 from mrac_altitude.core.baseline import BaselineController
@@ -244,3 +245,29 @@ def test_a_release_moves_u_a_no_faster_than_the_baselines_integrator_follows(tar
     assert np.max(moves) <= max(rate, target / 0.5) * period * (1 + 1e-9)
     assert outputs[samples - 2] > -target + 1e-9          # still moving ...
     assert outputs[-1] == pytest.approx(-target)          # ... there after span
+
+
+def test_a_held_u_a_does_not_pull_the_total_off_the_thrust_limit_the_baseline_sits_at():
+    # u_b at the minimum thrust (0 N up): a held u_a that adds thrust is cut to 0 and held
+    # there (no step back when u_b leaves the limit); at the maximum it takes none away.
+    robust = RobustConfig(thrust_limits=(0.0, 100.0))
+    aug = MracObaAugmenter(make_design(), gamma=[0.0] * 5, transition_time=0.5, robust=robust,
+                           initial_weights=[0.0, 0.0, 0.0, 0.0, 3.0])
+    y, period = np.array([-1.0, 0.0]), 0.004
+    assert aug.step(y, -14.8, period).thrust_adaptive == pytest.approx(-3.0)
+    aug.set_held(True)
+    assert aug.step(y, -14.8, period).thrust_adaptive == pytest.approx(-3.0)
+    assert aug.step(y, 0.0, period).thrust_adaptive == 0.0          # at the minimum: cut
+    assert aug.step(y, -14.8, period).thrust_adaptive == 0.0        # held at the cut value
+    aug.set_held(False)
+    back = [aug.step(y, -14.8, period).thrust_adaptive for _ in range(10)]
+    assert back[0] < 0.0 and abs(back[0]) < 0.1                     # moves on from 0
+    held = MracObaAugmenter(make_design(), gamma=[0.0] * 5, robust=robust,
+                            initial_weights=[0.0, 0.0, 0.0, 0.0, -3.0])
+    assert held.step(y, -14.8, period).thrust_adaptive == pytest.approx(3.0)
+    held.set_held(True)
+    assert held.step(y, -100.0, period).thrust_adaptive == 0.0      # at the maximum: cut
+    assert held.step(y, -50.0, period).thrust_adaptive == 0.0
+    free = MracObaAugmenter(make_design(), gamma=[0.0] * 5, robust=robust,
+                            initial_weights=[0.0, 0.0, 0.0, 0.0, 3.0])
+    assert free.step(y, 0.0, period).thrust_adaptive == pytest.approx(-3.0)  # not held: as is
