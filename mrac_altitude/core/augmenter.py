@@ -66,26 +66,29 @@ Held out, and back without a bump
 thrust, with no feedback through the late loop the guard distrusts, so the
 vehicle flies as the baseline alone flies (its integrator takes any constant).
 Released, u_a moves from that value to -What^T f over ``transition_time``,
-or over |difference| / ``release_rate`` where that is longer: only the
-difference is faded, small when nothing changed while it was held.
-Any move of u_a while the baseline holds the vehicle is a ramp the baseline
-must follow, about ramp / Ki of altitude error (its integrator, Ki = Kt[2]
-N/(m s), takes the thrust u_a hands over), so the release moves no faster
-than ``release_rate`` = Ki ``release_error`` (DEFAULT_RELEASE_ERROR 0.5 mm:
-0.76 N/s with the nominal Ki = 1510).  Where the move is large (u_a held out
-from the start, released after the push: 54 N) it takes over a minute, u_a
-only partly engaged meanwhile; a fade over ``transition_time`` alone cost 51-52 mm
-there where the baseline alone gives 30.8 mm.  The thesis's u_a carries
-42-46 N at a 1 m hover (it cancels K1 x and gravity), and a fade over
+or over |difference| / ``release_rate`` where that is longer, but over
+RELEASE_LONGEST (4 s) at most: only the difference is faded, small when
+nothing changed while it was held.  Any move of u_a while the baseline holds
+the vehicle is a ramp the baseline must follow, about ramp / Ki of altitude
+error (its integrator, Ki = Kt[2] N/(m s), takes the thrust u_a hands over),
+so the release moves no faster than ``release_rate`` = Ki ``release_error``
+(DEFAULT_RELEASE_ERROR 0.5 mm: 0.76 N/s with the nominal Ki = 1510) unless
+that would take longer than 4 s: u_a only partly engaged for a minute (a
+45 N start) met the thesis's push as the baseline alone does.  A u_a held out
+from the start and released after the push moves 54 N: over
+``transition_time`` alone that cost 51-52 mm where the baseline alone gives
+30.8 mm, over 4 s 8.9 mm after the push's own transient.  The thesis's u_a
+carries 42-46 N at a 1 m hover (it cancels K1 x and gravity), and a fade over
 ``transition_time`` 0.5 s cost 50-70 mm where the baseline alone holds its
-hover to 1.3 mm (bench/stalls_offline.py, bench/stalls_dds.py).  A permanent
+hover to 1.3 mm, over 4 s 5-16 mm (bench/stalls_offline.py,
+bench/stalls_dds.py).  A permanent
 offset that kept u_a at its held value was tried and is wrong: the update law
 then learns the same uncertainty with u_b at the baseline's 15 N instead of the thesis's
 60 N, so the weight on u_b grows past 1 (2.3 seen) and u_b + u_a moves
 against u_b, the baseline's loop inverted (1880 mm after a 0.5 s baseline
 stall over DDS).  The thesis's split of u_b and u_a is where the weights
 belong; an augmenter engaged for the first time at a hover (a real-time start
-that waited for good timing) still fades the whole u_a in, at that rate.
+that waited for good timing) still fades the whole u_a in, over 4 s.
 ``limit_authority`` makes the next u_a start from a share of the last one
 (what the plant applied while it did not hear this augmenter), in the same way.
 A held or releasing u_a never pulls u_b + u_a off a thrust limit u_b sits at
@@ -228,16 +231,22 @@ def release_rate(design: Design, release_error: float) -> float:
     return rate if math.isfinite(ki) and ki > 0.0 and rate > 0.0 else math.inf
 
 
-def release_time(delta: float, transition_time: float, rate: float) -> float:
+RELEASE_LONGEST = 4.0
+"""Longest a release lasts (s; transition_time where that is longer): u_a must be back
+before it is needed again (a real-time start engages at 1-2 s, the thesis's push is at 10 s)."""
+
+
+def release_time(delta: float, transition_time: float, rate: float,
+                 longest: float = RELEASE_LONGEST) -> float:
     """
     Duration (s) of a release that moves u_a by ``delta`` (N).
 
-    ``transition_time``, or ``|delta| / rate`` where that is longer; 0 (at once)
-    with a transition_time of 0.
+    ``transition_time``, or ``|delta| / rate`` where that is longer, but no
+    longer than ``longest``; 0 (at once) with a transition_time of 0.
     """
     if transition_time <= 0.0:
         return 0.0
-    return max(transition_time, abs(float(delta)) / rate)
+    return max(transition_time, min(longest, abs(float(delta)) / rate))
 
 
 FAULT_REASONS = ('', 'non-finite estimation error, weights or u_a', 'estimation error',

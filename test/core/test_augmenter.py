@@ -5,7 +5,7 @@ import math
 
 from mrac_altitude.core.adaptive_law import RobustConfig
 from mrac_altitude.core.augmenter import (DEFAULT_RELEASE_ERROR, discretise_observer,
-                                          MracObaAugmenter, release_rate)
+                                          MracObaAugmenter, RELEASE_LONGEST, release_rate)
 from mrac_altitude.core.baseline import BaselineController
 from mrac_altitude.core.design import make_design, regressor
 from mrac_altitude.core.frames import altitude_to_ned_z, force_up_to_ned
@@ -224,10 +224,11 @@ def test_a_release_after_a_hold_moves_u_a_at_most_two_periods_per_sample():
     assert abs(late - outputs[-1]) <= 2 * per_period + 1e-12
 
 
-@pytest.mark.parametrize('target', [0.2, 10.0])
+@pytest.mark.parametrize('target', [0.2, 2.0, 10.0])
 def test_a_release_moves_u_a_no_faster_than_the_baselines_integrator_follows(target):
     # Released, u_a moves from its held value (0) to -What^T f (-target) over
-    # transition_time, or over |delta| / (Ki release_error) where that is longer.
+    # transition_time, or over |delta| / (Ki release_error) where that is longer,
+    # but over RELEASE_LONGEST at most.
     design = make_design()
     aug = MracObaAugmenter(design, gamma=[0.0] * 5, transition_time=0.5,
                            initial_weights=[0.0, 0.0, 0.0, 0.0, target])
@@ -237,12 +238,14 @@ def test_a_release_moves_u_a_no_faster_than_the_baselines_integrator_follows(tar
     y, u_b, period = np.array([-1.0, 0.0]), -14.8, 0.004
     assert [aug.step(y, u_b, period).thrust_adaptive for _ in range(5)] == [0.0] * 5
     aug.set_held(False)
-    span = max(0.5, target / rate)
+    span = max(0.5, min(RELEASE_LONGEST, target / rate))
+    assert span == {0.2: 0.5, 10.0: RELEASE_LONGEST}.get(target, target / rate)
     samples = int(round(span / period))
     outputs = [aug.step(y, u_b, period).thrust_adaptive for _ in range(samples + 2)]
     moves = np.abs(np.diff([0.0] + outputs))
     assert np.max(moves) == pytest.approx(target * period / span, rel=1e-6)
-    assert np.max(moves) <= max(rate, target / 0.5) * period * (1 + 1e-9)
+    assert np.max(moves) <= max(rate, target / 0.5, target / RELEASE_LONGEST) * period * (
+        1 + 1e-9)
     assert outputs[samples - 2] > -target + 1e-9          # still moving ...
     assert outputs[-1] == pytest.approx(-target)          # ... there after span
 
