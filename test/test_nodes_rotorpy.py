@@ -92,19 +92,20 @@ def test_lockstep_flies_rotorpy_as_the_offline_simulator(loop, airframe):
 
 
 REAL_TIME = """\
-duration: 6.0
+duration: 9.0
 rate_hz: 250.0
 setpoint: [[0.0, 1.0]]
 mass: [[0.0, 0.5], [1.0, 0.5], [2.0, 0.6]]
-disturbance: [[0.0, 0.0], [4.0, 0.0], [4.0, -2.0]]
+disturbance: [[0.0, 0.0], [7.5, 0.0], [7.5, -2.0]]
 model: rotorpy
 rotorpy: {airframe: hummingbird, start: hover}
 reference_model: thesis
 design: {nominal_mass: 0.5, k1: [20.0, 7.0], max_disturbance: 10.0}
 """
-"""The Hummingbird from a hover: a 20 % mass ramp at 1-2 s, a 2 N push at 4 s (by then the
-timing guard has engaged u_a); config/rotorpy_hummingbird.yaml is its node parameters."""
-PUSH_AT = 4.0
+"""The Hummingbird from a hover: a 20 % mass ramp at 1-2 s, a 2 N push at 7.5 s (by then the
+timing guard has engaged u_a: it waits for good timing, then releases u_a over up to
+core.augmenter.RELEASE_LONGEST); config/rotorpy_hummingbird.yaml is its node parameters."""
+PUSH_AT = 7.5
 LATE = re.compile(r'answers late \(not in within one period\) at (\d+) of (\d+) steps')
 TOO_LATE = 0.9
 """Share of steps with late answers beyond which the machine is too loaded for a real-time
