@@ -9,6 +9,7 @@ u1 is held over a step (zero-order hold) while m(t) and d(t) are evaluated
 inside the classic fixed-step RK4 substeps.
 """
 
+import math
 from typing import Callable, Optional
 
 import numpy as np
@@ -34,6 +35,38 @@ def constant_over(profile: Profile, t_first: float, t_last: float) -> Optional[f
     return None if method is None else method(t_first, t_last)
 
 
+class HeldProfile:
+    """
+    ``constant_over`` of one profile, remembering the breakpoint segment it last looked up.
+
+    For profiles with a ``constant_interval`` method (``core.scenario.Profile``,
+    ``NedForce``): while an interval lies within the segment last found, the
+    answer is that segment's, without a search (the answer ``constant_over``
+    gives).  Any other profile is asked ``constant_over`` every time.
+    """
+
+    __slots__ = ('profile', '_interval', '_value', '_lo', '_hi')
+
+    def __init__(self, profile: Profile) -> None:
+        """Hold the segments of ``profile``."""
+        self.profile = profile
+        self._interval = getattr(profile, 'constant_interval', None)
+        self._value: Optional[float] = None
+        self._lo, self._hi = math.inf, -math.inf     # no segment yet
+
+    def over(self, t_first: float, t_last: float) -> Optional[float]:
+        """Return the profile's value if it holds still from t_first to t_last (s), else None."""
+        if self._lo <= t_first and t_last < self._hi:
+            return self._value
+        if self._interval is None:
+            return constant_over(self.profile, t_first, t_last)
+        found = self._interval(t_first)
+        if found is None:
+            return constant_over(self.profile, t_first, t_last)
+        self._value, self._lo, self._hi = found
+        return self._value if t_last < self._hi else None
+
+
 class NedForce:
     """An upward (ENU) force profile seen in NED: ``-profile(t)``."""
 
@@ -50,6 +83,15 @@ class NedForce:
         value = constant_over(self.profile_up, t_first, t_last)
         return None if value is None else force_up_to_ned(value)
 
+    def constant_interval(self, t: float) -> Optional[tuple]:
+        """``Profile.constant_interval`` of the force in NED (None: the profile has none)."""
+        method = getattr(self.profile_up, 'constant_interval', None)
+        found = None if method is None else method(t)
+        if found is None:
+            return None
+        value, lo, hi = found
+        return (None if value is None else force_up_to_ned(value)), lo, hi
+
 
 def linear_acceleration(thrust_ned, mass, disturbance_ned):
     """Return the point mass's w' (m/s^2, NED) for thrust, mass and disturbance (any shape)."""
@@ -64,12 +106,21 @@ def linear_substeps(z, w, h: float, stage_accelerations):
     at its start, middle and end (the acceleration does not depend on the state).
     Returns the new (z, w).
     """
-    for a1, a_mid, a4 in stage_accelerations:
-        k2z = w + 0.5 * h * a1
-        k3z = k2z if a_mid is a1 else w + 0.5 * h * a_mid
-        k4z = w + h * a_mid
-        z = z + (h / 6.0) * (w + 2.0 * k2z + 2.0 * k3z + k4z)
-        w = w + (h / 6.0) * (a1 + 2.0 * a_mid + 2.0 * a_mid + a4)
+    half, sixth = 0.5 * h, h / 6.0
+    last = None
+    for stage in stage_accelerations:
+        if stage is not last:
+            # What depends on the accelerations alone (the same for a repeated stage).
+            a1, a_mid, a4 = last = stage
+            half_a1 = half * a1
+            half_mid = half_a1 if a_mid is a1 else half * a_mid
+            h_mid = h * a_mid
+            dw = sixth * (a1 + 2.0 * a_mid + 2.0 * a_mid + a4)
+        k2z = w + half_a1
+        k3z = k2z if a_mid is a1 else w + half_mid
+        k4z = w + h_mid
+        z = z + sixth * (w + 2.0 * k2z + 2.0 * k3z + k4z)
+        w = w + dw
     return z, w
 
 
@@ -84,11 +135,18 @@ def step_plant(x_ned: np.ndarray, t: float, dt: float, thrust_ned: float,
     if substeps < 1:
         raise ValueError(f'substeps must be >= 1, got {substeps}')
     h = dt / substeps
-    thrust_ned = float(thrust_ned)
     # Profiles that hold still over the interval give one acceleration for every stage.
     t_end = (t + (substeps - 1) * h) + h
-    m_c = constant_over(mass, t, t_end)
-    d_c = constant_over(disturbance_ned, t, t_end)
+    z, w = _substeps(float(x_ned[0]), float(x_ned[1]), t, h, substeps, float(thrust_ned),
+                     mass, disturbance_ned, constant_over(mass, t, t_end),
+                     constant_over(disturbance_ned, t, t_end))
+    return np.array((z, w))
+
+
+def _substeps(z: float, w: float, t: float, h: float, substeps: int, thrust_ned: float,
+              mass: Profile, disturbance_ned: Profile, m_c: Optional[float],
+              d_c: Optional[float]) -> tuple:
+    """``step_plant`` from (z, w) with the profiles' values where they hold still (m_c, d_c)."""
     if m_c is not None and d_c is not None:
         a = linear_acceleration(thrust_ned, m_c, d_c)
         stages = [(a, a, a)] * substeps
@@ -102,8 +160,7 @@ def step_plant(x_ned: np.ndarray, t: float, dt: float, thrust_ned: float,
         for i in range(substeps):
             ts = t + i * h
             stages.append((accel(ts), accel(ts + 0.5 * h), accel(ts + h)))
-    z, w = linear_substeps(float(x_ned[0]), float(x_ned[1]), h, stages)
-    return np.array((z, w))
+    return linear_substeps(z, w, h, stages)
 
 
 def clip_thrust_ned(thrust_ned: float, thrust_min_up: float, thrust_max_up: float) -> float:
@@ -143,18 +200,34 @@ class VerticalPlant:
         self.thrust_min_up = float(thrust_min_up)
         self.thrust_max_up = float(thrust_max_up)
         self.effectiveness = effectiveness
+        self._held = (HeldProfile(mass), HeldProfile(disturbance_ned))
 
     def applied_thrust(self, thrust_baseline_ned: float, thrust_adaptive_ned: float) -> float:
         """Total NED thrust u1 = u_b + u_a after the thrust limits."""
-        return clip_thrust_ned(thrust_baseline_ned + thrust_adaptive_ned,
-                               self.thrust_min_up, self.thrust_max_up)
+        return float(clip(thrust_baseline_ned + thrust_adaptive_ned, -self.thrust_max_up,
+                          -self.thrust_min_up))
 
     def step(self, thrust_ned: float, dt: float) -> np.ndarray:
         """Hold thrust (N, NED, already limited) for dt (s); return the new state."""
         if self.effectiveness is not None:
             thrust_ned = float(thrust_ned) * float(self.effectiveness(self.t))
-        self.x = step_plant(self.x, self.t, dt, thrust_ned, self.mass,
-                            self.disturbance_ned, self.substeps)
+        # step_plant, with the profiles' segments kept between steps.
+        held_m, held_d = self._held
+        if held_m.profile is not self.mass or held_d.profile is not self.disturbance_ned:
+            held_m, held_d = self._held = (HeldProfile(self.mass),
+                                           HeldProfile(self.disturbance_ned))
+        x = self.x
+        z, w = (x.tolist() if type(x) is np.ndarray and x.shape == (2,)
+                else (float(x[0]), float(x[1])))
+        substeps = self.substeps
+        if substeps < 1:
+            raise ValueError(f'substeps must be >= 1, got {substeps}')
+        t = self.t
+        h = dt / substeps
+        t_end = (t + (substeps - 1) * h) + h
+        self.x = np.array(_substeps(z, w, t, h, substeps, float(thrust_ned), self.mass,
+                                    self.disturbance_ned, held_m.over(t, t_end),
+                                    held_d.over(t, t_end)))
         self.t += dt
         return self.x
 

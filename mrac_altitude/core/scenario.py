@@ -39,6 +39,7 @@ How faults act (pairing, hold, timeout, delay, drop) is ``core.answers``.
 import bisect
 import dataclasses
 from dataclasses import dataclass
+import math
 from pathlib import Path
 from typing import Any, Mapping, Optional, Sequence, Tuple, Union
 
@@ -92,7 +93,15 @@ class Profile:
     def __call__(self, t: Union[float, np.ndarray]) -> Union[float, np.ndarray]:
         """Value at time t (s)."""
         if isinstance(t, float):
-            return self._scalar(t)
+            # _scalar(t), without the call.
+            times, values = self._times_list, self._values_list
+            idx = bisect.bisect_right(times, t) - 1
+            if idx < 0:
+                return values[0]
+            if idx >= len(times) - 1:
+                return values[-1]
+            frac = (t - times[idx]) / (times[idx + 1] - times[idx])
+            return values[idx] + frac * (values[idx + 1] - values[idx])
         t_arr = np.asarray(t, dtype=float)
         idx = np.searchsorted(self.times, t_arr, side='right') - 1
         last = len(self.times) - 1
@@ -131,6 +140,22 @@ class Profile:
         if idx >= len(times) - 1:
             return values[-1]
         return values[idx] if values[idx + 1] == values[idx] else None
+
+    def constant_interval(self, t: float) -> Tuple[Optional[float], float, float]:
+        """
+        Return (value, lo, hi): the breakpoint segment [lo, hi) (s) that holds t (s).
+
+        ``constant_over(t_first, t_last)`` is ``value`` for every t_first, t_last
+        within [lo, hi), and None across its ends (value None: the profile moves there).
+        """
+        times, values = self._times_list, self._values_list
+        idx = bisect.bisect_right(times, t) - 1
+        if idx < 0:
+            return values[0], -math.inf, times[0]
+        if idx >= len(times) - 1:
+            return values[-1], times[-1], math.inf
+        return (values[idx] if values[idx + 1] == values[idx] else None,
+                times[idx], times[idx + 1])
 
     def step_times(self) -> np.ndarray:
         """Return the times where the profile jumps (repeated time, new value)."""
