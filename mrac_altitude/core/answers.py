@@ -159,7 +159,10 @@ class AppliedAnswer:
 
 def plausible(thrust, answer_limit):
     """Return True (per element) for a finite answer within +-``answer_limit`` (N)."""
-    return isfinite(thrust) & (abs(thrust) <= answer_limit)
+    within = abs(thrust) <= answer_limit
+    if answer_limit < math.inf:
+        return within           # NaN and +-inf are not within a finite limit
+    return isfinite(thrust) & within
 
 
 _NEVER = np.iinfo(np.int64).max
@@ -269,6 +272,11 @@ class AnswerRule:
         self._lost: Dict[int, bool] = {}            # published stamp -> its u_a is lost
         self._values: Dict[str, Dict[int, float]] = {'baseline': {}, 'adaptive': {}}
         self._received: Dict[str, Set[int]] = {'baseline': set(), 'adaptive': set()}
+        self._books = {which: (which == 'adaptive', self._values[which],
+                               self._received[which],
+                               {v.value: _COUNT_KEYS[which, v.value] for v in Verdict})
+                       for which in ('baseline', 'adaptive')}
+        """Per answer kind: (is u_a, accepted values, stamps received, count key per verdict)."""
         self._first: Optional[int] = None
         self._held: Optional[tuple] = None          # (stamp, u_b) newest u_b in effect
         self._adaptive_seen = False
@@ -302,46 +310,50 @@ class AnswerRule:
         drop = self._drop
         self._lost[stamp_ns] = bool(drop) and bool(self._rng.random() < drop)
         oldest = stamp_ns - self._horizon_ns
-        while self._stamps[0] < oldest:
-            old = self._stamps.popleft()
-            del self._lost[old]
-            for which in ('baseline', 'adaptive'):
-                self._values[which].pop(old, None)
-                self._received[which].discard(old)
+        stamps = self._stamps
+        if stamps[0] < oldest:
+            values_b, values_a = self._values['baseline'], self._values['adaptive']
+            received_b, received_a = self._received['baseline'], self._received['adaptive']
+            while stamps[0] < oldest:
+                old = stamps.popleft()
+                del self._lost[old]
+                values_b.pop(old, None)
+                values_a.pop(old, None)
+                received_b.discard(old)
+                received_a.discard(old)
 
     def offer_baseline(self, stamp_ns: int, thrust: float) -> Verdict:
         """Offer a u_b answer to the sample stamped ``stamp_ns``; returns its verdict."""
-        return self._offer('baseline', int(stamp_ns), float(thrust))
+        return self._offer(self._books['baseline'], int(stamp_ns), float(thrust))
 
     def offer_adaptive(self, stamp_ns: int, thrust: float) -> Verdict:
         """Offer a u_a answer to the sample stamped ``stamp_ns``; returns its verdict."""
-        return self._offer('adaptive', int(stamp_ns), float(thrust))
+        return self._offer(self._books['adaptive'], int(stamp_ns), float(thrust))
 
-    def _offer(self, which: str, stamp_ns: int, thrust: float) -> Verdict:
-        verdict = self._judge(which, stamp_ns, thrust)
-        self.counts[_COUNT_KEYS[which, verdict._value_]] += 1
-        return verdict
-
-    def _judge(self, which: str, stamp_ns: int, thrust: float) -> Verdict:
+    def _offer(self, book: tuple, stamp_ns: int, thrust: float) -> Verdict:
+        """Judge one answer (rule 1, drops of rule 2), keep it if accepted, and count it."""
+        adaptive, values, received, keys = book
         stamps = self._stamps
-        if not stamps or stamp_ns > stamps[-1]:
-            return Verdict.FUTURE
         lost = self._lost.get(stamp_ns)
-        if lost is None:
-            return Verdict.EXPIRED if stamp_ns < stamps[0] else Verdict.FOREIGN
-        received = self._received[which]
-        if stamp_ns in received:
-            return Verdict.REPEAT
-        received.add(stamp_ns)
-        adaptive = which == 'adaptive'
-        if adaptive:
-            self._adaptive_seen = True
-        if not plausible(thrust, self.answer_limit):
-            return Verdict.IMPLAUSIBLE
-        if adaptive and lost:
-            return Verdict.DROPPED
-        self._values[which][stamp_ns] = thrust
-        return Verdict.ACCEPTED
+        if not stamps or stamp_ns > stamps[-1]:
+            verdict = Verdict.FUTURE
+        elif lost is None:
+            verdict = Verdict.EXPIRED if stamp_ns < stamps[0] else Verdict.FOREIGN
+        elif stamp_ns in received:
+            verdict = Verdict.REPEAT
+        else:
+            received.add(stamp_ns)
+            if adaptive:
+                self._adaptive_seen = True
+            if not plausible(thrust, self.answer_limit):
+                verdict = Verdict.IMPLAUSIBLE
+            elif adaptive and lost:
+                verdict = Verdict.DROPPED
+            else:
+                values[stamp_ns] = thrust
+                verdict = Verdict.ACCEPTED
+        self.counts[keys[verdict._value_]] += 1
+        return verdict
 
     def ready(self, stamp_ns: int) -> bool:
         """Lockstep: return True once the sample's answers were received (any verdict)."""
