@@ -247,7 +247,7 @@ def law_step(p: LawParameters, weights: tuple, f: tuple, error: tuple, dt: float
         new = tuple((n + c * t) / (1.0 + c) for n, t, c in
                     zip(new, p.target, (scale * sigma * g for g in p.gamma)))
     hedge = (push != 0.0) & (fgf > 0.0)
-    if any_(hedge):
+    if hedge is not False and any_(hedge):
         # No step that drives a saturated output deeper: remove its part along Gamma f.
         change = dot(f, tuple(map(sub, new, weights)))
         hedge = hedge & (-change * push > 0.0)
@@ -266,7 +266,7 @@ def law_step(p: LawParameters, weights: tuple, f: tuple, error: tuple, dt: float
     w_max2 = w_max * w_max
     proj = ((1.0 + eps) * norm2 - w_max2) / (eps * w_max2)
     outer = proj > 0.0
-    if any_(outer):
+    if outer is not False and any_(outer):
         outward = dot(weights, step)
         outer = outer & (outward > 0.0)
         if any_(outer):
@@ -279,7 +279,7 @@ def law_step(p: LawParameters, weights: tuple, f: tuple, error: tuple, dt: float
     new_norm2 = n0 * n0 + n1 * n1 + n2 * n2 + n3 * n3 + n4 * n4
     norm = sqrt(new_norm2)
     clamp = norm > w_max
-    if any_(clamp):
+    if clamp is not False and any_(clamp):
         ratio = w_max / where(clamp, norm, 1.0)
         new = tuple(where(clamp, n * ratio, n) for n in new)
         new_norm2 = where(clamp, dot(new, new), new_norm2)

@@ -105,6 +105,7 @@ __all__ = ['AugmenterOutput', 'check_gamma', 'DEFAULT_GAMMA', 'DEFAULT_TRANSITIO
            'discretise_observer', 'MracObaAugmenter', 'ON_DISABLE_MODES', 'RobustConfig']
 
 ON_DISABLE_MODES = ('freeze', 'reset')
+_FLOAT = np.dtype(float)
 
 DEFAULT_GAMMA = (1.7e4, 1.7e4, 1.7e4, 1.7e4, 1.7e4)
 """Default diagonal of Gamma (order g, z, w, u_b, 1); see README for the choice."""
@@ -207,15 +208,20 @@ def saturation_push(u_b, raw, lim: AugmenterLimits):
     lo, hi = lim.limits_ned
     total = u_b + raw
     limit = lim.adaptive_limit
-    return where((total > hi) | (raw > limit), 1.0,
-                 where((total < lo) | (raw < -limit), -1.0, 0.0))
+    up = (total > hi) | (raw > limit)
+    down = (total < lo) | (raw < -limit)
+    if up is False and down is False:       # one run, not saturated
+        return 0.0
+    return where(up, 1.0, where(down, -1.0, 0.0))
 
 
 def limit_adaptive(u_b, u_a, lim: AugmenterLimits):
     """Clip u_a: u_b + u_a within the limits plus margin, then |u_a| <= its limit."""
     lo, hi = lim.clip_ned
     total = u_b + u_a
-    u_a = where(total > hi, hi - u_b, where(total < lo, lo - u_b, u_a))
+    over, under = total > hi, total < lo
+    if over is not False or under is not False:     # (one run within the band: as is)
+        u_a = where(over, hi - u_b, where(under, lo - u_b, u_a))
     return clip(u_a, -lim.adaptive_limit, lim.adaptive_limit)
 
 
@@ -226,7 +232,7 @@ def fault_code(e_z, e_w, norm2, raw, lim: AugmenterLimits):
           & isfinite(raw))
     if not lim.bounded:
         ok = ok & isfinite(e_z) & isfinite(e_w) & isfinite(norm2)
-    if all_(ok):
+    if ok is True or all_(ok):
         return 0
     finite = isfinite(e_z) & isfinite(e_w) & isfinite(norm2) & isfinite(raw)
     beyond = (abs(e_z) > l_z) | (abs(e_w) > l_w)
@@ -279,15 +285,16 @@ def augmenter_answer(weights: tuple, norm2, y: tuple, x_ref: tuple, u_b, adaptin
     and limited, and the fault rule is evaluated; the caller applies its
     consequence (``after_fault``).
     """
-    e = (y[0] - x_ref[0], y[1] - x_ref[1])
-    f = (GRAVITY, y[0], y[1], u_b, 1.0)
+    y0, y1 = y
+    e = (y0 - x_ref[0], y1 - x_ref[1])
+    f = (GRAVITY, y0, y1, u_b, 1.0)
     matched = dot(weights, f)
     raw = -matched
     push = saturation_push(u_b, raw + offset, lim)
     kappa = 0.0
-    if any_(adapting):
+    if adapting is True or (adapting is not False and any_(adapting)):
         new, kappa, new_norm2 = law(weights, f, e, dt, push, norm2)
-        if all_(adapting):
+        if adapting is True or all_(adapting):
             weights, norm2 = new, new_norm2
             matched = dot(weights, f)
         else:
@@ -303,7 +310,9 @@ def augmenter_answer(weights: tuple, norm2, y: tuple, x_ref: tuple, u_b, adaptin
     u_a = (commanded if isinstance(authority, float) and authority == 1.0
            else authority * commanded)
     # Disabled means u_a == 0 exactly: the limits only ever shrink an active u_a.
-    u_a = where(authority > 0.0, limit_adaptive(u_b, u_a, lim), 0.0)
+    active = authority > 0.0
+    u_a = limit_adaptive(u_b, u_a, lim) if active is True else where(
+        active, limit_adaptive(u_b, u_a, lim), 0.0)
     return AugmenterAnswer(weights, norm2, u_a, matched, raw, push, kappa,
                            fault_code(e[0], e[1], norm2, raw, lim), e, f)
 
@@ -367,6 +376,7 @@ class MracObaAugmenter:
         self._held_value: Optional[float] = None    # u_a (N, NED) held while held
         self._resume_from: Optional[float] = None   # u_a the next output continues
         self._fault_u_a = 0.0                        # u_a before the last fault
+        self._plain_observer: tuple = (None, False)  # (observer, its own advance)
 
     # --- configuration ---------------------------------------------------------
     def _configure(self, design: Design) -> None:
@@ -524,22 +534,34 @@ class MracObaAugmenter:
         commanded one.  On the first sample (or after ``reset``) the observer
         starts at y and dt is ignored.  Raises ValueError for non-finite inputs.
         """
-        y = np.asarray(y_ned, dtype=float).reshape(2)
-        y0, y1 = y.tolist()
+        y = y_ned
+        if type(y) is not np.ndarray or y.dtype is not _FLOAT or y.shape != (2,):
+            y = np.asarray(y_ned, dtype=float).reshape(2)
+        y_values = y0, y1 = y.tolist()
         u_b = float(thrust_baseline_ned)
         if not (math.isfinite(y0) and math.isfinite(y1) and math.isfinite(u_b)):
             raise ValueError('augmenter inputs must be finite')
         if thrust_applied_ned is not None and not math.isfinite(thrust_applied_ned):
             raise ValueError('thrust_applied_ned must be finite')
         observer = self.observer
-        started = observer.started
+        plain = self._plain_observer
+        if plain[0] is not observer:
+            # The observer's own advance (not a replacement's): given y's floats too.
+            plain = self._plain_observer = (
+                observer, type(observer).advance is ReferenceObserver.advance)
+        plain = plain[1]
+        started = observer.x_ref is not None if plain else observer.started
         matched_input = 0.0
         if started and self.robust.observer_input == 'applied':
             applied = (self._last_u_a if thrust_applied_ned is None
                        else float(thrust_applied_ned) - self._last_u_b)
             matched_input = observer_matched_input(self.robust.applied_share, applied,
                                                    self._last_matched)
-        x_ref = observer.advance(y, dt, matched_input)
+        if plain:
+            x_ref, x_values = observer.advance_values(y, y_values, dt, matched_input)
+        else:
+            x_ref = observer.advance(y, dt, matched_input)
+            x_values = tuple(x_ref.tolist())
         if self.authority != (1.0 if self.enabled else 0.0) or self._reset_pending:
             self._fade(dt if started else 0.0)
         adapting = (started and self.enabled and self._enabled_last_sample
@@ -547,7 +569,7 @@ class MracObaAugmenter:
         weights = tuple(self.weights.tolist())
         offset = (self._offset(weights, (GRAVITY, y0, y1, u_b, 1.0))
                   if self.held or self._resume_from is not None else 0.0)
-        out = augmenter_answer(weights, None, (y0, y1), tuple(x_ref.tolist()),
+        out = augmenter_answer(weights, None, y_values, x_values,
                                u_b, adapting, self.authority, self._lim,
                                self._law(dt) if adapting else None, dt, offset)
         saturated = (out.push != 0.0
@@ -589,7 +611,7 @@ class MracObaAugmenter:
         self._enabled_last_sample = self.enabled
         return frozen_record(
             AugmenterOutput,
-            x_ref=x_ref, error=np.array(out.error), weights=self.weights.copy(),
+            x_ref=x_ref, error=y - x_ref, weights=self.weights.copy(),
             thrust_adaptive=u_a, matched_uncertainty=matched, enabled=self.enabled,
             loop_gain=float(out.loop_gain), fault=fault, saturated=saturated,
             authority=self.authority,

@@ -48,7 +48,7 @@ def thesis_baseline_step(integral, z, w, setpoint_z, dt: float, gains, hover_thr
         candidate = integral + dt * (z - setpoint_z)
         raw = -(kz * z + kw * w + kr * candidate)
         for limit, beyond in ((lo_ned, raw < lo_ned), (hi_ned, raw > hi_ned)):
-            if any_(beyond):
+            if beyond is not False and any_(beyond):
                 at_limit = (-limit - kz * z - kw * w) / kr
                 clipped = clip(at_limit, minimum(integral, candidate),
                                maximum(integral, candidate))
@@ -119,11 +119,18 @@ class BaselineController:
 
         On the first call the integrator is initialised to hover trim and dt is ignored.
         """
-        lo, hi = self._limits_ned()
+        limits, cache = self._limits, self._cache
+        if (limits is None or limits[0][0] is not self.thrust_min_up
+                or limits[0][1] is not self.thrust_max_up):
+            lo, hi = self._limits_ned()
+        else:
+            lo, hi = limits[1]      # what _limits_ned gives: the same limits
+        gains = cache[1] if cache is not None and cache[0] is self.design else self._gains()
         state = self.state
-        gains = self._gains()
+        z, w = (x_ned.tolist() if type(x_ned) is np.ndarray and x_ned.shape == (2,)
+                else (x_ned[0], x_ned[1]))
         u_b, integral = thesis_baseline_step(
-            state.integral, float(x_ned[0]), float(x_ned[1]), float(setpoint_z_ned),
+            state.integral, float(z), float(w), float(setpoint_z_ned),
             float(dt), gains, self._cache[2], lo, hi, not state.initialised)
         state.integral = float(integral)
         state.initialised = True

@@ -128,10 +128,18 @@ def observer_advance(c: ObserverCoefficients, x_ref: tuple, last_y: tuple, last_
         + (b00 * d0 + b01 * d1)
     w = (((p10 * x0 + p11 * x1) + c.g_u[1] * last_u_b) + (a10 * l0 + a11 * l1)) \
         + (b10 * d0 + b11 * d1)
-    if any_(matched_input != 0.0):
+    held = matched_input != 0.0
+    if held is True or (held is not False and any_(held)):
         z = z + c.g_e[0] * matched_input
         w = w + c.g_e[1] * matched_input
     return z, w
+
+
+def _floats(v) -> tuple:
+    """Return the two components of a state vector (z, w) as floats."""
+    if type(v) is np.ndarray and v.shape == (2,):
+        return v.tolist()
+    return float(v[0]), float(v[1])
 
 
 class ReferenceObserver:
@@ -181,21 +189,25 @@ class ReferenceObserver:
 
     def advance(self, y: np.ndarray, dt: float, matched_input: float = 0.0) -> np.ndarray:
         """Advance xhat to this sample (NED); v = ``matched_input`` (N) held over the interval."""
-        if self.x_ref is None:
-            self.x_ref = y.copy()
-            return self.x_ref
+        return self.advance_values(y, (float(y[0]), float(y[1])), dt, matched_input)[0]
+
+    def advance_values(self, y: np.ndarray, y_values: tuple, dt: float,
+                       matched_input: float = 0.0) -> tuple:
+        """``advance`` given y's floats too; returns xhat as an array and as its floats."""
+        x_ref = self.x_ref
+        if x_ref is None:
+            self.x_ref = x_ref = y.copy()
+            return x_ref, y_values
         cached = self._coefficients
         if (cached is not None and cached[0] is self._cache and cached[0].dt == dt
                 and self._plain_discrete):
             c = cached[1]           # coefficients(dt), without the call
         else:
             c = self.coefficients(dt)
-        x_ref, last_y = self.x_ref, self._last_y
-        x0, x1 = observer_advance(c, (float(x_ref[0]), float(x_ref[1])),
-                                  (float(last_y[0]), float(last_y[1])), float(self._last_u_b),
-                                  (float(y[0]), float(y[1])), float(matched_input))
-        self.x_ref = np.array((x0, x1))
-        return self.x_ref
+        x = observer_advance(c, _floats(x_ref), _floats(self._last_y), float(self._last_u_b),
+                             y_values, float(matched_input))
+        self.x_ref = x_ref = np.array(x)
+        return x_ref, x
 
     def coefficients(self, dt: float) -> ObserverCoefficients:
         """``discrete(dt)`` as floats for ``observer_advance``, cached with it."""

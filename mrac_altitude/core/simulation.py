@@ -186,6 +186,11 @@ def simulate(scenario: Scenario, design: Optional[Design] = None,
      rec_en, rec_paired, rec_landed) = (lists[name].append for name in names)
     imu = getattr(plant, 'accelerometer_ned', None)     # a plant with its own IMU
     setpoint = scenario.setpoint
+    # The per-sample calls, looked up once.
+    observe, publish, baseline_step, augmenter_step = (sensors.observe, rule.publish,
+                                                       baseline.step, augmenter.step)
+    offer_baseline, offer_adaptive, select = (rule.offer_baseline, rule.offer_adaptive,
+                                              rule.select)
     thrust_applied = None   # total thrust (NED) over the interval that ended at sample k
     for k in range(n):
         t = k * dt
@@ -193,20 +198,20 @@ def simulate(scenario: Scenario, design: Optional[Design] = None,
         while switches and switches[0][0] <= t + 1e-12:
             augmenter.set_enabled(switches.pop(0)[1])
         x = plant.x.copy()
-        y = sensors.observe(x, measure(plant, noise), None if imu is None else imu())
-        rule.publish(t_ns)
+        y = observe(x, measure(plant, noise), None if imu is None else imu())
+        publish(t_ns)
         z_ref = altitude_to_ned_z(setpoint(t))
-        u_b = baseline.step(y, z_ref, dt)
+        u_b = baseline_step(y, z_ref, dt)
         landed = False
         if detector is not None:
             landed = bool(feed_land_detector(detector, u_b, thrust_applied, y[1], dt))
             augmenter.set_frozen(landed)
-        out = augmenter.step(y, u_b + input_offset, dt,
+        out = augmenter_step(y, u_b + input_offset, dt,
                              thrust_applied_ned=(None if thrust_applied is None
                                                  else thrust_applied + input_offset))
-        rule.offer_baseline(t_ns, u_b)
-        rule.offer_adaptive(t_ns, out.thrust_adaptive)
-        applied = rule.select(t_ns)
+        offer_baseline(t_ns, u_b)
+        offer_adaptive(t_ns, out.thrust_adaptive)
+        applied = select(t_ns)
         # The plant's sample interval (the plant node's too); after the last sample the
         # state it reaches is not recorded.
         u = plant_step(plant, applied.thrust_baseline, applied.thrust_adaptive, dt)
