@@ -104,13 +104,26 @@ class SimulationResult:
     """Land detector's verdict per sample (all False without one): adaptation frozen."""
 
 
+_FLOAT = np.dtype(float)
+
+
 def _column(values: list, n: int, shape: tuple, dtype) -> np.ndarray:
     """Return the per-sample values of one record as an (n, *shape) array (zeros if none)."""
     if not values:
         return np.zeros((n,) + shape, dtype=dtype)
-    if shape:           # per-sample arrays: joined, faster than an array of arrays
+    if shape:
+        # Per-sample float arrays (the loop's own): their bytes joined, several times
+        # faster than concatenating the arrays; any other kind is concatenated.
+        size = n * math.prod(shape)
+        try:
+            joined = b''.join(values)
+        except (TypeError, BufferError):
+            joined = b''
+        if (dtype is float and len(joined) == 8 * size and values[0].dtype == _FLOAT
+                and values[-1].dtype == _FLOAT):
+            return np.frombuffer(joined, dtype=float).reshape((n,) + shape).copy()
         return np.concatenate(values).astype(dtype, copy=False).reshape((n,) + shape)
-    return np.array(values, dtype=dtype).reshape((n,) + shape)
+    return np.fromiter(values, dtype=dtype, count=n)
 
 
 def sample_period_ns(rate_hz: float) -> int:
