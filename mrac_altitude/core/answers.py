@@ -220,6 +220,11 @@ def choose_answers(age_ns: np.ndarray, first: np.ndarray, baseline_kept: np.ndar
     return _youngest(age_ns, baseline), _youngest(age_ns, pair)
 
 
+# The verdicts as module constants: a member looked up on the Enum class is a slow call.
+(_ACCEPTED, _DROPPED, _REPEAT, _FUTURE, _FOREIGN, _EXPIRED, _IMPLAUSIBLE) = (
+    Verdict.ACCEPTED, Verdict.DROPPED, Verdict.REPEAT, Verdict.FUTURE, Verdict.FOREIGN,
+    Verdict.EXPIRED, Verdict.IMPLAUSIBLE)
+
 _COUNT_KEYS = {(which, v.value): f'{which}_{v.value}' for which in ('baseline', 'adaptive')
                for v in Verdict}
 """The count each verdict adds to (``AnswerRule.counts``), per answer (keyed by value: an
@@ -299,18 +304,18 @@ class AnswerRule:
         one is a programming error (ValueError).
         """
         stamp_ns = int(stamp_ns)
-        if self._stamps:
-            if stamp_ns == self._stamps[-1]:
-                return
-            if stamp_ns < self._stamps[-1]:
-                raise ValueError(f'stamps must increase: {stamp_ns} after {self._stamps[-1]}')
+        stamps = self._stamps
+        if stamps:
+            if stamp_ns <= stamps[-1]:
+                if stamp_ns == stamps[-1]:
+                    return
+                raise ValueError(f'stamps must increase: {stamp_ns} after {stamps[-1]}')
         else:
             self._first = stamp_ns
-        self._stamps.append(stamp_ns)
+        stamps.append(stamp_ns)
         drop = self._drop
         self._lost[stamp_ns] = bool(drop) and bool(self._rng.random() < drop)
         oldest = stamp_ns - self._horizon_ns
-        stamps = self._stamps
         if stamps[0] < oldest:
             values_b, values_a = self._values['baseline'], self._values['adaptive']
             received_b, received_a = self._received['baseline'], self._received['adaptive']
@@ -336,22 +341,22 @@ class AnswerRule:
         stamps = self._stamps
         lost = self._lost.get(stamp_ns)
         if not stamps or stamp_ns > stamps[-1]:
-            verdict = Verdict.FUTURE
+            verdict = _FUTURE
         elif lost is None:
-            verdict = Verdict.EXPIRED if stamp_ns < stamps[0] else Verdict.FOREIGN
+            verdict = _EXPIRED if stamp_ns < stamps[0] else _FOREIGN
         elif stamp_ns in received:
-            verdict = Verdict.REPEAT
+            verdict = _REPEAT
         else:
             received.add(stamp_ns)
             if adaptive:
                 self._adaptive_seen = True
             if not plausible(thrust, self.answer_limit):
-                verdict = Verdict.IMPLAUSIBLE
+                verdict = _IMPLAUSIBLE
             elif adaptive and lost:
-                verdict = Verdict.DROPPED
+                verdict = _DROPPED
             else:
                 values[stamp_ns] = thrust
-                verdict = Verdict.ACCEPTED
+                verdict = _ACCEPTED
         self.counts[keys[verdict._value_]] += 1
         return verdict
 
