@@ -288,7 +288,8 @@ def augmenter_answer(weights: tuple, norm2, y: tuple, x_ref: tuple, u_b, adaptin
     y0, y1 = y
     e = (y0 - x_ref[0], y1 - x_ref[1])
     f = (GRAVITY, y0, y1, u_b, 1.0)
-    matched = dot(weights, f)
+    w0, w1, w2, w3, w4 = weights
+    matched = w0 * GRAVITY + w1 * y0 + w2 * y1 + w3 * u_b + w4 * 1.0     # dot(weights, f)
     raw = -matched
     push = saturation_push(u_b, raw + offset, lim)
     kappa = 0.0
@@ -296,7 +297,8 @@ def augmenter_answer(weights: tuple, norm2, y: tuple, x_ref: tuple, u_b, adaptin
         new, kappa, new_norm2 = law(weights, f, e, dt, push, norm2)
         if adapting is True or all_(adapting):
             weights, norm2 = new, new_norm2
-            matched = dot(weights, f)
+            w0, w1, w2, w3, w4 = weights
+            matched = w0 * GRAVITY + w1 * y0 + w2 * y1 + w3 * u_b + w4 * 1.0
         else:
             weights = tuple(where(adapting, n, w) for n, w in zip(new, weights))
             keep = new_norm2 is None or norm2 is None
@@ -552,32 +554,35 @@ class MracObaAugmenter:
         plain = plain[1]
         started = observer.x_ref is not None if plain else observer.started
         matched_input = 0.0
-        if started and self.robust.observer_input == 'applied':
+        robust = self.robust
+        if started and robust.observer_input == 'applied':
             applied = (self._last_u_a if thrust_applied_ned is None
                        else float(thrust_applied_ned) - self._last_u_b)
-            matched_input = observer_matched_input(self.robust.applied_share, applied,
+            matched_input = observer_matched_input(robust.applied_share, applied,
                                                    self._last_matched)
         if plain:
             x_ref, x_values = observer.advance_values(y, y_values, dt, matched_input)
         else:
             x_ref = observer.advance(y, dt, matched_input)
             x_values = tuple(x_ref.tolist())
-        if self.authority != (1.0 if self.enabled else 0.0) or self._reset_pending:
+        enabled = self.enabled
+        if self.authority != (1.0 if enabled else 0.0) or self._reset_pending:
             self._fade(dt if started else 0.0)
-        adapting = (started and self.enabled and self._enabled_last_sample
-                    and not self.frozen)
+        adapting = started and enabled and self._enabled_last_sample and not self.frozen
         weights = tuple(self.weights.tolist())
+        held = self.held
         offset = (self._offset(weights, (GRAVITY, y0, y1, u_b, 1.0))
-                  if self.held or self._resume_from is not None else 0.0)
+                  if held or self._resume_from is not None else 0.0)
+        lim = self._lim
         out = augmenter_answer(weights, None, y_values, x_values,
-                               u_b, adapting, self.authority, self._lim,
+                               u_b, adapting, self.authority, lim,
                                self._law(dt) if adapting else None, dt, offset)
         saturated = (out.push != 0.0
-                     or saturation_push(u_b, out.raw + offset, self._lim) != 0.0)
+                     or saturation_push(u_b, out.raw + offset, lim) != 0.0)
         weights, u_a, matched = out.weights, out.thrust_adaptive, out.matched
         if started and dt > 0.0:
             self._shortest_dt = min(self._shortest_dt, dt)
-        if self.held:
+        if held:
             # Disabled while held: the held value fades out with the authority.
             value = self._held_value if self.enabled else self.authority * self._held_value
             u_a = float(limit_adaptive(u_b, value, self._lim)) if value else 0.0

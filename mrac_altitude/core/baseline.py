@@ -69,6 +69,7 @@ class BaselineController:
         self.state = BaselineState(integral=0.0)
         self._cache: Optional[tuple] = None
         self._limits: Optional[tuple] = None        # (limits given, NED limits)
+        self._kept: Optional[tuple] = None          # (design, limits, gains, hover, NED limits)
 
     @property
     def gains(self) -> np.ndarray:
@@ -119,19 +120,21 @@ class BaselineController:
 
         On the first call the integrator is initialised to hover trim and dt is ignored.
         """
-        limits, cache = self._limits, self._cache
-        if (limits is None or limits[0][0] is not self.thrust_min_up
-                or limits[0][1] is not self.thrust_max_up):
-            lo, hi = self._limits_ned()
-        else:
-            lo, hi = limits[1]      # what _limits_ned gives: the same limits
-        gains = cache[1] if cache is not None and cache[0] is self.design else self._gains()
+        # What _gains and _limits_ned give, kept while the design and the limits stay.
+        kept = self._kept
+        if (kept is None or kept[0] is not self.design or kept[1] is not self.thrust_min_up
+                or kept[2] is not self.thrust_max_up):
+            gains = self._gains()
+            kept = self._kept = (self.design, self.thrust_min_up, self.thrust_max_up, gains,
+                                 self._cache[2]) + self._limits_ned()
         state = self.state
-        z, w = (x_ned.tolist() if type(x_ned) is np.ndarray and x_ned.shape == (2,)
-                else (x_ned[0], x_ned[1]))
+        if type(x_ned) is np.ndarray and x_ned.shape == (2,):
+            z, w = x_ned.tolist()
+        else:
+            z, w = float(x_ned[0]), float(x_ned[1])
         u_b, integral = thesis_baseline_step(
-            state.integral, float(z), float(w), float(setpoint_z_ned),
-            float(dt), gains, self._cache[2], lo, hi, not state.initialised)
+            state.integral, z, w, float(setpoint_z_ned), float(dt), kept[3], kept[4], kept[5],
+            kept[6], not state.initialised)
         state.integral = float(integral)
         state.initialised = True
         return float(u_b)

@@ -204,8 +204,12 @@ class ReferenceObserver:
             c = cached[1]           # coefficients(dt), without the call
         else:
             c = self.coefficients(dt)
-        x = observer_advance(c, _floats(x_ref), _floats(self._last_y), float(self._last_u_b),
-                             y_values, float(matched_input))
+        last_y = self._last_y
+        x = observer_advance(
+            c, x_ref.tolist() if type(x_ref) is np.ndarray and x_ref.shape == (2,)
+            else _floats(x_ref),
+            last_y.tolist() if type(last_y) is np.ndarray and last_y.shape == (2,)
+            else _floats(last_y), float(self._last_u_b), y_values, float(matched_input))
         self.x_ref = x_ref = np.array(x)
         return x_ref, x
 

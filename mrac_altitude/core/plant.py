@@ -225,9 +225,13 @@ class VerticalPlant:
         t = self.t
         h = dt / substeps
         t_end = (t + (substeps - 1) * h) + h
-        self.x = np.array(_substeps(z, w, t, h, substeps, float(thrust_ned), self.mass,
-                                    self.disturbance_ned, held_m.over(t, t_end),
-                                    held_d.over(t, t_end)))
+        m_c, d_c = held_m.over(t, t_end), held_d.over(t, t_end)
+        if m_c is not None and d_c is not None:
+            a = linear_acceleration(float(thrust_ned), m_c, d_c)      # as _substeps
+            self.x = np.array(linear_substeps(z, w, h, [(a, a, a)] * substeps))
+        else:
+            self.x = np.array(_substeps(z, w, t, h, substeps, float(thrust_ned), self.mass,
+                                        self.disturbance_ned, m_c, d_c))
         self.t += dt
         return self.x
 
@@ -246,6 +250,6 @@ class SensorNoise:
     def measure(self, x_ned: np.ndarray) -> np.ndarray:
         """Measured state y = x + noise (NED); exact when both deviations are 0."""
         std = self.std
-        if std[0] == 0.0 and std[1] == 0.0:
+        if std.tolist() == [0.0, 0.0]:
             return np.asarray(x_ned, dtype=float).copy()
         return np.asarray(x_ned, dtype=float) + self.std * self.rng.standard_normal(2)
