@@ -410,9 +410,10 @@ class SensorChain:
         ``accelerometer_ned`` (m/s^2, NED), when given, is the plant's own IMU
         (``rotorpy.sensors.imu``) and replaces the modelled accelerometer.
         """
-        accel = self.sense(x_true_ned, accelerometer_ned)
         if self.filter is None:
+            self._k += 1            # sense's count of samples, without its call
             return measured_ned
+        accel = self.sense(x_true_ned, accelerometer_ned)
         return self.filter.step(measured_ned[0], accel)
 
 
