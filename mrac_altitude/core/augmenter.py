@@ -65,39 +65,22 @@ Held out, and back without a bump
 (and so the adaptation) as it is and holds u_a at the value it had: a constant
 thrust, with no feedback through the late loop the guard distrusts, so the
 vehicle flies as the baseline alone flies (its integrator takes any constant).
-Released, u_a moves from that value to -What^T f over ``transition_time``,
-or over |difference| / ``release_rate`` where that is longer, but over
-RELEASE_LONGEST (4 s) at most: only the difference is faded, small when
-nothing changed while it was held.  Any move of u_a while the baseline holds
-the vehicle is a ramp the baseline must follow, about ramp / Ki of altitude
-error (its integrator, Ki = Kt[2] N/(m s), takes the thrust u_a hands over),
-so the release moves no faster than ``release_rate`` = Ki ``release_error``
-(DEFAULT_RELEASE_ERROR 0.5 mm: 0.76 N/s with the nominal Ki = 1510) unless
-that would take longer than 4 s: u_a only partly engaged for a minute (a
-45 N start) met the thesis's push as the baseline alone does.  A u_a held out
-from the start and released after the push moves 54 N: over
-``transition_time`` alone that cost 51-52 mm where the baseline alone gives
-30.8 mm, over 4 s 8.9 mm after the push's own transient.  The thesis's u_a
-carries 42-46 N at a 1 m hover (it cancels K1 x and gravity), and a fade over
-``transition_time`` 0.5 s cost 50-70 mm where the baseline alone holds its
-hover to 1.3 mm, over 4 s 5-16 mm (bench/stalls_offline.py,
-bench/stalls_dds.py).  A permanent
-offset that kept u_a at its held value was tried and is wrong: the update law
-then learns the same uncertainty with u_b at the baseline's 15 N instead of the thesis's
-60 N, so the weight on u_b grows past 1 (2.3 seen) and u_b + u_a moves
-against u_b, the baseline's loop inverted (1880 mm after a 0.5 s baseline
-stall over DDS).  The thesis's split of u_b and u_a is where the weights
-belong; an augmenter engaged for the first time at a hover (a real-time start
-that waited for good timing) still fades the whole u_a in, over 4 s.
-``limit_authority`` makes the next u_a start from a share of the last one
-(what the plant applied while it did not hear this augmenter), in the same way.
-A held or releasing u_a never pulls u_b + u_a off a thrust limit u_b sits at
-(``off_the_limit``): the constant was taken at another operating point (the
-mass's share of the uncertainty scales with u_b), and the baseline the vehicle
-was handed to asks for all it can get; the cut value is held and released
-from.  After a 2 s baseline stall during the mass change the baseline commands
-the minimum thrust while the vehicle overshoots by metres, and a held u_a of
-1.85 N up made that 4.48 m instead of the baseline alone's 4.06 m.
+Released, u_a moves from that value to -What^T f: only the difference is faded.
+Any move of u_a is a thrust ramp r (N/s) the baseline's integrator (Ki = Kt[2],
+N/(m s)) follows with about r / Ki of altitude error, so a return after an
+interruption lasts ``transition_time``, or |difference| / ``release_rate``
+(Ki ``release_error``; DEFAULT_RELEASE_ERROR 0.5 mm) where that is longer,
+but RELEASE_LONGEST (4 s) at most, so that u_a is back before it is needed.
+A first engagement (held out since the start: a real-time start waiting for
+good timing, in the climb) goes over ``transition_time``: the climb's own
+transient takes the move there.  A permanent offset that kept u_a at its held
+value is wrong: the law then learns the uncertainty at another split of u_b
+and u_a and can invert the baseline's loop.  ``limit_authority`` makes the
+next u_a start from a share of the last one (what the plant applied while it
+did not hear this augmenter), in the same way.  A held or releasing u_a never
+pulls u_b + u_a off a thrust limit u_b sits at (``off_the_limit``): the held
+constant was taken at another operating point, and the baseline asks for all
+it can get.  docs/ROBUSTNESS.md ("Stalls") has the numbers behind each rule.
 
 Fault rule: if e leaves ``error_limit``, |What| the projection bound, or e,
 What or u_a turn non-finite, ``step`` resets the weights to the initial ones,
@@ -468,6 +451,8 @@ class MracObaAugmenter:
         self._last_u_a = 0.0
         self._last_matched = 0.0
         self._blend_from: Optional[float] = None    # u_a a release moves away from
+        self._blend_rate = math.inf                 # its rate bound (N/s)
+        self._engaged = False                       # u_a has been applied (not held) once
         self._blend = 0.0                            # how far (0..1)
         self._shortest_dt = math.inf                 # s: the sample period, as seen
         self._held_value: Optional[float] = None    # u_a (N, NED) held while held
@@ -692,7 +677,7 @@ class MracObaAugmenter:
             # baseline's integrator to follow within release_error (module doc).
             moved = min(dt, BLEND_PERIODS * self._shortest_dt)
             span = release_time(u_a - self._blend_from, self.transition_time,
-                                self.release_rate)
+                                self._blend_rate)
             step = moved / span if span > 0.0 else 1.0
             self._blend = min(1.0, self._blend + step)
             value = self._blend_from + self._blend * (u_a - self._blend_from)
@@ -718,6 +703,7 @@ class MracObaAugmenter:
         self.weights = np.array(weights)
         self._last_u_b = u_b
         self._last_u_a = u_a
+        self._engaged = self._engaged or (u_a != 0.0 and not held)
         self._last_matched = matched
         self._enabled_last_sample = self.enabled
         return frozen_record(
@@ -745,6 +731,9 @@ class MracObaAugmenter:
         if self._resume_from is not None:
             self._blend_from, self._blend = self._resume_from, 0.0
             self._resume_from = self._held_value = None
+            # A first engagement (held out since the start: the climb) goes over
+            # transition_time; a return after an interruption is rate-bound (module doc).
+            self._blend_rate = self.release_rate if self._engaged else math.inf
         return 0.0
 
     def _fade(self, dt: float) -> None:

@@ -226,28 +226,47 @@ def test_a_release_after_a_hold_moves_u_a_at_most_two_periods_per_sample():
 
 @pytest.mark.parametrize('target', [0.2, 2.0, 10.0])
 def test_a_release_moves_u_a_no_faster_than_the_baselines_integrator_follows(target):
-    # Released, u_a moves from its held value (0) to -What^T f (-target) over
-    # transition_time, or over |delta| / (Ki release_error) where that is longer,
-    # but over RELEASE_LONGEST at most.
+    # Engaged, then held at -target while What changes to 0: released, u_a moves from
+    # the held value to -What^T f (0) over transition_time, or over |delta| /
+    # (Ki release_error) where that is longer, but over RELEASE_LONGEST at most.
     design = make_design()
     aug = MracObaAugmenter(design, gamma=[0.0] * 5, transition_time=0.5,
                            initial_weights=[0.0, 0.0, 0.0, 0.0, target])
     rate = release_rate(design, DEFAULT_RELEASE_ERROR)
     assert aug.release_rate == rate == pytest.approx(design.Kt[2] * DEFAULT_RELEASE_ERROR)
-    aug.set_held(True)
     y, u_b, period = np.array([-1.0, 0.0]), -14.8, 0.004
-    assert [aug.step(y, u_b, period).thrust_adaptive for _ in range(5)] == [0.0] * 5
+    assert aug.step(y, u_b, period).thrust_adaptive == pytest.approx(-target)   # engaged
+    aug.set_held(True)
+    assert [aug.step(y, u_b, period).thrust_adaptive for _ in range(5)] == \
+        pytest.approx([-target] * 5)
+    aug.set_weights([0.0] * 5)
     aug.set_held(False)
     span = max(0.5, min(RELEASE_LONGEST, target / rate))
     assert span == {0.2: 0.5, 10.0: RELEASE_LONGEST}.get(target, target / rate)
     samples = int(round(span / period))
     outputs = [aug.step(y, u_b, period).thrust_adaptive for _ in range(samples + 2)]
-    moves = np.abs(np.diff([0.0] + outputs))
+    moves = np.abs(np.diff([-target] + outputs))
     assert np.max(moves) == pytest.approx(target * period / span, rel=1e-6)
     assert np.max(moves) <= max(rate, target / 0.5, target / RELEASE_LONGEST) * period * (
         1 + 1e-9)
-    assert outputs[samples - 2] > -target + 1e-9          # still moving ...
-    assert outputs[-1] == pytest.approx(-target)          # ... there after span
+    assert outputs[samples - 2] < -1e-9                   # still moving ...
+    assert outputs[-1] == pytest.approx(0.0, abs=1e-12)   # ... there after span
+
+
+def test_a_first_engagement_goes_over_transition_time_whatever_its_size():
+    # Held out from the start (a real-time start waits for good timing, in the climb):
+    # the first release is not rate-bound, so u_a is in when the vehicle reaches its hover.
+    design = make_design()
+    aug = MracObaAugmenter(design, gamma=[0.0] * 5, transition_time=0.5,
+                           initial_weights=[0.0, 0.0, 0.0, 0.0, 10.0])
+    aug.set_held(True)
+    y, u_b, period = np.array([-1.0, 0.0]), -14.8, 0.004
+    assert [aug.step(y, u_b, period).thrust_adaptive for _ in range(5)] == [0.0] * 5
+    aug.set_held(False)
+    outputs = [aug.step(y, u_b, period).thrust_adaptive for _ in range(int(0.5 / period) + 2)]
+    moves = np.abs(np.diff([0.0] + outputs))
+    assert np.max(moves) == pytest.approx(10.0 * period / 0.5, rel=1e-6)   # 10 N in 0.5 s
+    assert outputs[-1] == pytest.approx(-10.0)
 
 
 def test_a_held_u_a_does_not_pull_the_total_off_the_thrust_limit_the_baseline_sits_at():
