@@ -132,7 +132,7 @@ reason = VethPair.available()
 
 @pytest.mark.skipif(reason is not None, reason=f'link cut needs network namespaces: {reason}')
 def test_link_cut_between_the_plant_and_the_augmenter(tmp_path):
-    path = scenario(tmp_path, 20.0)
+    path = scenario(tmp_path, 15.0)         # 4 s after the link is back
     pair = VethPair(str(new_domain()))
     pair.create()
     try:

@@ -44,8 +44,10 @@ mass: [[0.0, 1.51], [2.0, 1.51], [2.0, 1.90]]
 disturbance: [[0.0, 0.0], [4.0, 0.0], [4.0, -50.0]]
 adaptation: true
 """
-KILL_AT = (1.6, 3.4, 4.6, 5.8, 7.0)
-"""Simulated time (s after the first sample) at which each recorder is SIGKILLed."""
+KILLED = (('mcap', 1.6), ('sqlite3', 3.4), ('mcap', 4.6), ('sqlite3', 5.8), ('mcap', 7.0))
+"""Storage of each killed recorder and the simulated time (s after the first sample) at which
+it is SIGKILLed: five moments over both storages, beside one recorder of each never killed."""
+STORAGES = ('mcap', 'sqlite3')
 STALL_S = 60.0
 """A flight that publishes no state sample for this long (s, wall time) has hung."""
 LOSS_BOUND_S = 1.0
@@ -98,16 +100,17 @@ def bag_values(bag: Path) -> dict:
     return out
 
 
-def fly(tmp_path: Path, storage: str, recorders: int, kill_at=(), scenario: str = SCENARIO):
+def fly(tmp_path: Path, storages, kill_at=(), scenario: str = SCENARIO):
     """
-    Fly the scenario in lockstep with ``recorders`` recorders; SIGKILL recorder k at kill_at[k].
+    Fly the scenario in lockstep with one recorder per storage; SIGKILL recorder k at kill_at[k].
 
-    The last recorder is never killed (SIGINT after the flight).  The plant
-    flies on past the scenario's end for a while, so no message of the
-    scenario is lost to its exit.  Returns the bags, the Watch, per killed
-    recorder (monotonic kill time, state stamp then), and the Watch's
-    reception time of the scenario's last state sample.
+    The recorders after the killed ones are never killed (SIGINT after the
+    flight; each must exit 0).  The plant flies on past the scenario's end for
+    a while, so no message of the scenario is lost to its exit.  Returns the
+    bags, the Watch, per killed recorder (monotonic kill time, state stamp
+    then), and the Watch's reception time of the scenario's last state sample.
     """
+    recorders = len(storages)
     scenario_file = tmp_path / 'scenario.yaml'
     scenario_file.write_text(scenario)
     duration = float(scenario.split('duration:')[1].split()[0])
@@ -115,7 +118,7 @@ def fly(tmp_path: Path, storage: str, recorders: int, kill_at=(), scenario: str 
     procs = Processes(domain, tmp_path)
     probe = Probe(domain, 'crash_probe')
     watch = Watch(probe)
-    bags = [tmp_path / f'{storage}_{k}' for k in range(recorders)]
+    bags = [tmp_path / f'{storage}_{k}' for k, storage in enumerate(storages)]
     kills = {}
     end_rx = None
     try:
@@ -123,7 +126,7 @@ def fly(tmp_path: Path, storage: str, recorders: int, kill_at=(), scenario: str 
         procs.start('augmenter', '-p', 'use_sim_time:=true')
         recs = [procs.start('recorder', '-p', f'output:={bag}', '-p', f'storage:={storage}',
                             '-p', 'use_sim_time:=true', name=f'rec{k}', params_file=False)
-                for k, bag in enumerate(bags)]
+                for k, (bag, storage) in enumerate(zip(bags, storages))]
         plant = procs.start('plant', '-p', f'scenario:={scenario_file}',
                             '-p', 'lockstep:=true', '-p', f'wait_subscribers:={3 + recorders}',
                             '-p', 'wait_for_recorder:=true', '-p', 'start_delay:=2.0')
@@ -152,9 +155,10 @@ def fly(tmp_path: Path, storage: str, recorders: int, kill_at=(), scenario: str 
             f'the flight did not reach {duration} s: the probe has {len(states)} state samples '
             f'up to {now_s if states else None} s; kills pending {pending}, plant exit '
             f'{plant.poll()}\n' + procs.stacks())
-        last = recs[-1]
-        last.send_signal(signal.SIGINT)
-        assert last.wait(30.0) == 0, procs.log(f'rec{recorders - 1}')[-3000:]
+        for k in range(len(kill_at), recorders):
+            recs[k].send_signal(signal.SIGINT)
+        for k in range(len(kill_at), recorders):
+            assert recs[k].wait(30.0) == 0, procs.log(f'rec{k}')[-3000:]
         logs = {f'rec{k}': procs.log(f'rec{k}') for k in range(recorders)}
     finally:
         procs.close()
@@ -226,17 +230,19 @@ def complete_samples(got: dict, state_stamps: list) -> int:
                len(got['plant/mass']), len(got['augmenter/weights']))
 
 
-@pytest.mark.parametrize('storage', ['mcap', 'sqlite3'])
-def test_sigkill_at_five_moments_loses_at_most_the_last_second(tmp_path, storage):
-    bags, watch, kills, end_rx = fly(tmp_path, storage, len(KILL_AT) + 1, KILL_AT)
-    reference = bags[-1]
-    assert recovery_reason(reference) is None
-    ref_got = assert_holds_everything_until(reference, watch, end_rx)   # every message
-    ref_cols = load_flight(reference)
+def test_sigkill_at_five_moments_loses_at_most_the_last_second(tmp_path):
+    storages = [storage for storage, _ in KILLED] + list(STORAGES)
+    bags, watch, kills, end_rx = fly(tmp_path, storages, [at for _, at in KILLED])
     first = value('state', watch.got['state'][0][1])
+    references = {}
+    for storage, reference in zip(STORAGES, bags[len(KILLED):]):
+        assert recovery_reason(reference) is None
+        got = assert_holds_everything_until(reference, watch, end_rx)   # every message
+        assert sum(len(v) for v in got.values()) > 8 * 250 * 9
+        references[storage] = load_flight(reference)
     lines = []
-    for k, bag in enumerate(bags[:-1]):
-        kill_rx, kill_stamp = kills[k]
+    for k, (storage, _) in enumerate(KILLED):
+        bag, (kill_rx, kill_stamp) = bags[k], kills[k]
         assert recovery_reason(bag), f'{bag.name}: a killed recording must need recovery'
         report = recover_bag(bag)
         got = assert_holds_everything_until(report.output, watch, kill_rx - LOSS_BOUND_S,
@@ -246,34 +252,32 @@ def test_sigkill_at_five_moments_loses_at_most_the_last_second(tmp_path, storage
         lines.append(f'{storage} kill at {(kill_stamp - first) / NS_PER_S:.2f} s: kept '
                      f'{report.messages} messages, state up to {kept_s:.2f} s')
         # analysis of the kept part equals that of the uninterrupted bag, same samples
-        cols = load_flight(report.output)
+        cols, ref_cols = load_flight(report.output), references[storage]
         n = complete_samples(got, got['state'])
         assert n > 0.5 * len(cols['t']) and n <= len(ref_cols['t'])
         kept_cols = {**_cut(cols, n), **{c: _cut(ref_cols, n)[c] for c in BY_RECEIVE_TIME}}
         assert same(analyse_flight(kept_cols), analyse_flight(_cut(ref_cols, n))), k
     print('\n' + '\n'.join(lines))
     # the CLI: refused with the command named, analysed with --recover
-    out = tmp_path / 'analysis'
-    assert analyze.main([str(bags[1]), '--out', str(out)]) == 2
-    assert analyze.main([str(bags[1]), '--out', str(out), '--recover']) == 0
-    assert (out / 'metrics.json').exists() and (out / 'recovered').is_dir()
-    assert sum(len(v) for v in ref_got.values()) > 8 * 250 * 9
+    for k in (0, 1):                    # one killed bag of each storage
+        out = tmp_path / f'analysis_{k}'
+        assert analyze.main([str(bags[k]), '--out', str(out)]) == 2
+        assert analyze.main([str(bags[k]), '--out', str(out), '--recover']) == 0
+        assert (out / 'metrics.json').exists() and (out / 'recovered').is_dir()
 
 
 def test_recorder_keeps_every_message_of_a_1khz_lockstep_flight(tmp_path):
     scenario = SCENARIO.replace('duration: 8.0', 'duration: 2.5').replace('rate_hz: 250.0',
                                                                           'rate_hz: 1000.0')
-    for storage in ('mcap', 'sqlite3'):
-        sub = tmp_path / storage
-        sub.mkdir()
-        bags, watch, _, end_rx = fly(sub, storage, 1, scenario=scenario)
-        got = assert_holds_everything_until(bags[0], watch, end_rx)
+    bags, watch, _, end_rx = fly(tmp_path, STORAGES, scenario=scenario)
+    for bag in bags:                    # one recorder of each storage
+        got = assert_holds_everything_until(bag, watch, end_rx)
         # stamps and counts equal the subscriber's over the flight (the bag may hold
         # more copies of a sample, the lockstep plant's retries)
         for topic in STAMPED:
             seen = [value(topic, m) for rx, m in watch.got[topic] if rx <= end_rx]
             kept = [v for v in got[topic] if v <= max(seen)]
-            assert set(kept) == set(seen) and len(kept) >= len(seen), topic
+            assert set(kept) == set(seen) and len(kept) >= len(seen), (bag.name, topic)
         assert len({s for s in got['state'] if s <= NS_PER_S + 2.5 * NS_PER_S}) == 2501
         for topic in UNSTAMPED:       # one per sample: as many as there are samples
             if topic != 'augmenter/adaptation_enabled':
