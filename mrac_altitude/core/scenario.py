@@ -93,7 +93,7 @@ class Profile:
     def __call__(self, t: Union[float, np.ndarray]) -> Union[float, np.ndarray]:
         """Value at time t (s)."""
         if isinstance(t, float):
-            # _scalar(t), without the call.
+            # one float: the breakpoints as lists, no numpy call
             times, values = self._times_list, self._values_list
             idx = bisect.bisect_right(times, t) - 1
             if idx < 0:
@@ -114,16 +114,6 @@ class Profile:
                         0.0)
         out = np.where(idx < 0, self.values[0], v_lo + frac * (v_hi - v_lo))
         return float(out) if np.ndim(out) == 0 else out
-
-    def _scalar(self, t: float) -> float:
-        times, values = self._times_list, self._values_list
-        idx = bisect.bisect_right(times, t) - 1
-        if idx < 0:
-            return values[0]
-        if idx >= len(times) - 1:
-            return values[-1]
-        frac = (t - times[idx]) / (times[idx + 1] - times[idx])
-        return values[idx] + frac * (values[idx + 1] - values[idx])
 
     def constant_over(self, t_first: float, t_last: float) -> Optional[float]:
         """

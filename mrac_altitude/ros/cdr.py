@@ -100,14 +100,8 @@ def wrench_fields(data: bytes) -> Optional[Tuple[int, float]]:
     None where the bytes are not the plain little-endian layout of exactly one
     WrenchStamped.
     """
-    head = _header(data)
-    if head is None:
-        return None
-    t_ns, _, offset = head
-    wrench = _HEADER + _align(offset, 8)
-    if wrench + _WRENCH_TAIL != len(data):
-        return None
-    return t_ns, _FLOAT64.unpack_from(data, wrench + _FORCE_Z)[0]
+    fields = _float_after_header(data, _WRENCH_TAIL, _FORCE_Z)
+    return None if fields is None else (fields[0], fields[2])
 
 
 def _float_after_header(data: bytes, tail: int, at: int) -> Optional[Tuple[int, str, float]]:
