@@ -6,7 +6,6 @@ import os
 from pathlib import Path
 import re
 import signal
-import socket
 import subprocess
 import sys
 import time
@@ -42,11 +41,14 @@ def env() -> dict:
     return dict(os.environ, PYTHONPATH=str(ROOT), MPLBACKEND='Agg')
 
 
-def free_port() -> int:
-    """Return a free loopback TCP port."""
-    with socket.socket() as s:
-        s.bind(('127.0.0.1', 0))
-        return s.getsockname()[1]
+def wait_for_file(path: Path, procs, timeout: float) -> None:
+    """Wait, bounded, until `path` exists; fail early when a process has ended."""
+    deadline = time.monotonic() + timeout
+    while not path.exists():
+        ended = [p.args[2] for p in procs if p.poll() is not None]
+        assert not ended, f'{ended} ended before writing {path.name}'
+        assert time.monotonic() < deadline, f'no {path.name} after {timeout} s'
+        time.sleep(0.1)
 
 
 def stop(procs) -> None:
@@ -86,29 +88,33 @@ def local_run(spec_file, tmp_path_factory) -> Path:
 
 def test_a_real_dask_cluster_gives_the_same_table_as_the_local_default(
         spec_file, local_run, tmp_path):
-    port = free_port()
-    address = f'tcp://127.0.0.1:{port}'
-    dask = [sys.executable, '-m', 'distributed.cli.dask_scheduler']
-    procs = [subprocess.Popen(dask + ['--host', '127.0.0.1', '--port', str(port),
-                                      '--dashboard-address', ':0'],
-                              env=env(), start_new_session=True, stdout=subprocess.DEVNULL,
-                              stderr=subprocess.DEVNULL)]
+    # The scheduler picks its own port and writes it to a file, so no other
+    # process can take the port between choosing it and binding it.
+    scheduler_file = tmp_path / 'scheduler.json'
+    log = (tmp_path / 'cluster.log').open('w')
+    procs = [subprocess.Popen(
+        [sys.executable, '-m', 'distributed.cli.dask_scheduler', '--host', '127.0.0.1',
+         '--port', '0', '--dashboard-address', ':0', '--scheduler-file', str(scheduler_file)],
+        env=env(), start_new_session=True, stdout=log, stderr=subprocess.STDOUT)]
     try:
+        wait_for_file(scheduler_file, procs, 120.0)
         for _ in range(2):
             procs.append(subprocess.Popen(
-                [sys.executable, '-m', 'distributed.cli.dask_worker', address,
+                [sys.executable, '-m', 'distributed.cli.dask_worker',
+                 '--scheduler-file', str(scheduler_file),
                  '--nthreads', '1', '--nworkers', '1', '--host', '127.0.0.1',
                  '--dashboard-address', ':0'],
-                env=env(), start_new_session=True, stdout=subprocess.DEVNULL,
-                stderr=subprocess.DEVNULL))
+                env=env(), start_new_session=True, stdout=log, stderr=subprocess.STDOUT))
         from distributed import Client
-        with Client(address, timeout=60) as client:
+        with Client(scheduler_file=str(scheduler_file), timeout=120) as client:
             client.wait_for_workers(2, timeout=120)
+            address = client.scheduler.address
         out = tmp_path / 'cluster'
         assert campaign.main([str(spec_file), '--out', str(out), '--scheduler', address,
                               '--no-progress']) == 0
     finally:
         stop(procs)
+        log.close()
     local = table(local_run / 'runs.csv')
     assert len(local) == 1 + 2 * SPEC['runs']
     assert table(out / 'runs.csv') == local
