@@ -10,7 +10,7 @@ repo="$(cd "$(dirname "$0")/.." && pwd)"
 cd "$repo"
 source scripts/env.sh
 set -euo pipefail
-pytest=(python -m pytest -q -p no:cacheprovider --durations=15)
+pytest=(python -m pytest -q -rs -p no:cacheprovider --durations=15)
 if [ $# -gt 0 ]; then
   exec "${pytest[@]}" test "$@"
 fi
