@@ -236,12 +236,10 @@ def release_rate(design: Design, release_error: float) -> float:
 
 
 RELEASE_LONGEST = 4.0
+# s of flight (sample time) within which a first engagement is not rate-bound.
+START_WINDOW = 2.0
 """Longest a release lasts (s; transition_time where that is longer): u_a must be back
 before it is needed again (a real-time start engages at 1-2 s, the thesis's push is at 10 s)."""
-
-START_WINDOW = 2.0
-"""Sample time (s) since the first sample within which a first engagement goes over
-transition_time, not rate-bound: the climb's own transient takes the move there."""
 
 
 def release_time(delta: float, transition_time: float, rate: float,
