@@ -71,11 +71,9 @@ N/(m s)) follows with about r / Ki of altitude error, so a return after an
 interruption lasts ``transition_time``, or |difference| / ``release_rate``
 (Ki ``release_error``; DEFAULT_RELEASE_ERROR 0.5 mm) where that is longer,
 but RELEASE_LONGEST (4 s) at most, so that u_a is back before it is needed.
-A first engagement within START_WINDOW (2 s of sample time) of the first
-sample (a real-time start waiting for good timing, in the climb) goes over
-``transition_time``: the climb's own transient takes the move there.  A later
-first engagement is rate-bound as a return is: the baseline has taken the load
-meanwhile.  A permanent offset that kept u_a at its held
+A first engagement (held out since the start: a real-time start waiting for
+good timing, in the climb) goes over ``transition_time``: the climb's own
+transient takes the move there.  A permanent offset that kept u_a at its held
 value is wrong: the law then learns the uncertainty at another split of u_b
 and u_a and can invert the baseline's loop.  ``limit_authority`` makes the
 next u_a start from a share of the last one (what the plant applied while it
@@ -236,8 +234,6 @@ def release_rate(design: Design, release_error: float) -> float:
 
 
 RELEASE_LONGEST = 4.0
-# s of flight (sample time) within which a first engagement is not rate-bound.
-START_WINDOW = 2.0
 """Longest a release lasts (s; transition_time where that is longer): u_a must be back
 before it is needed again (a real-time start engages at 1-2 s, the thesis's push is at 10 s)."""
 
@@ -457,7 +453,6 @@ class MracObaAugmenter:
         self._blend_from: Optional[float] = None    # u_a a release moves away from
         self._blend_rate = math.inf                 # its rate bound (N/s)
         self._engaged = False                       # u_a has been applied (not held) once
-        self._flown = 0.0                            # s of sample time since the first sample
         self._blend = 0.0                            # how far (0..1)
         self._shortest_dt = math.inf                 # s: the sample period, as seen
         self._held_value: Optional[float] = None    # u_a (N, NED) held while held
@@ -668,7 +663,6 @@ class MracObaAugmenter:
         weights, u_a, matched = out.weights, out.thrust_adaptive, out.matched
         if started and dt > 0.0:
             self._shortest_dt = min(self._shortest_dt, dt)
-            self._flown += dt
         if held:
             # Disabled while held: the held value fades out with the authority.
             value = self._held_value if self.enabled else self.authority * self._held_value
@@ -737,10 +731,9 @@ class MracObaAugmenter:
         if self._resume_from is not None:
             self._blend_from, self._blend = self._resume_from, 0.0
             self._resume_from = self._held_value = None
-            # A first engagement within START_WINDOW of the start (the climb) goes over
-            # transition_time; a later one, or a return, is rate-bound (module doc).
-            young = not self._engaged and self._flown <= START_WINDOW
-            self._blend_rate = math.inf if young else self.release_rate
+            # A first engagement (held out since the start: the climb) goes over
+            # transition_time; a return after an interruption is rate-bound (module doc).
+            self._blend_rate = self.release_rate if self._engaged else math.inf
         return 0.0
 
     def _fade(self, dt: float) -> None:

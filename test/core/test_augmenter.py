@@ -5,8 +5,7 @@ import math
 
 from mrac_altitude.core.adaptive_law import RobustConfig
 from mrac_altitude.core.augmenter import (DEFAULT_RELEASE_ERROR, discretise_observer,
-                                          MracObaAugmenter, RELEASE_LONGEST, release_rate,
-                                          START_WINDOW)
+                                          MracObaAugmenter, RELEASE_LONGEST, release_rate)
 from mrac_altitude.core.baseline import BaselineController
 from mrac_altitude.core.design import make_design, regressor
 from mrac_altitude.core.frames import altitude_to_ned_z, force_up_to_ned
@@ -254,26 +253,19 @@ def test_a_release_moves_u_a_no_faster_than_the_baselines_integrator_follows(tar
     assert outputs[-1] == pytest.approx(0.0, abs=1e-12)   # ... there after span
 
 
-@pytest.mark.parametrize('held_for', [0.02, 1.9, 2.1, 6.0])
-def test_a_first_engagement_is_rate_bound_only_after_the_start_window(held_for):
+def test_a_first_engagement_goes_over_transition_time_whatever_its_size():
     # Held out from the start (a real-time start waits for good timing, in the climb):
-    # released within START_WINDOW the first release goes over transition_time, so u_a
-    # is in when the vehicle reaches its hover; released later, the baseline has taken
-    # the load meanwhile, and the move is rate-bound as any return is.
+    # the first release is not rate-bound, so u_a is in when the vehicle reaches its hover.
     design = make_design()
     aug = MracObaAugmenter(design, gamma=[0.0] * 5, transition_time=0.5,
                            initial_weights=[0.0, 0.0, 0.0, 0.0, 10.0])
     aug.set_held(True)
     y, u_b, period = np.array([-1.0, 0.0]), -14.8, 0.004
-    held = int(round(held_for / period))
-    assert [aug.step(y, u_b, period).thrust_adaptive for _ in range(held)] == [0.0] * held
+    assert [aug.step(y, u_b, period).thrust_adaptive for _ in range(5)] == [0.0] * 5
     aug.set_held(False)
-    young = held_for <= START_WINDOW
-    span = 0.5 if young else min(RELEASE_LONGEST, 10.0 / aug.release_rate)
-    assert span == (0.5 if young else RELEASE_LONGEST)
-    outputs = [aug.step(y, u_b, period).thrust_adaptive for _ in range(int(span / period) + 2)]
+    outputs = [aug.step(y, u_b, period).thrust_adaptive for _ in range(int(0.5 / period) + 2)]
     moves = np.abs(np.diff([0.0] + outputs))
-    assert np.max(moves) == pytest.approx(10.0 * period / span, rel=1e-6)
+    assert np.max(moves) == pytest.approx(10.0 * period / 0.5, rel=1e-6)   # 10 N in 0.5 s
     assert outputs[-1] == pytest.approx(-10.0)
 
 
