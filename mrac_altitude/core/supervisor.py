@@ -114,6 +114,7 @@ class TimingGuard:
         self.adapting = True
         self.reason = ''
         self.trips = 0
+        self._proving: Optional[int] = None     # on-time observations in a row, proving a start
 
     def set_config(self, config: GuardConfig) -> None:
         """Change the thresholds (e.g. a new delay margin); history is kept."""
@@ -131,6 +132,15 @@ class TimingGuard:
         self._late.append(late)
         if late:
             self._last_late_s = max(self._last_late_s, now_s)
+        if self._proving is not None:
+            self._proving = 0 if late else self._proving + 1
+            if self._proving < self.config.window:
+                return GuardDecision(False, False, self.reason, False)
+            self._proving = None
+            self.engaged = self.adapting = True
+            self.reason = ''
+            self._late.clear()
+            return GuardDecision(True, True, '', True)
         changed = False
         adapting = self.adapting
         if self.engaged and sum(self._late) >= self.config.trip_count:
@@ -149,8 +159,29 @@ class TimingGuard:
         changed = changed or self.adapting != adapting
         return GuardDecision(self.engaged, changed, self.reason, self.adapting)
 
+    def prove(self, reason: str) -> GuardDecision:
+        """
+        Hold out until ``window`` observations in a row are on time (a cold start).
+
+        A cold start has nothing to catch up (the weights are the initial
+        ones): a window of on-time answers proves the timing, and u_a engages
+        in the climb, where the thesis's flight engages it.  Waiting
+        ``resume_after`` instead engaged the thesis model's 45 N near the hover:
+        a 56 mm dip where the baseline alone was 3 mm off (real time, 1.1 s).
+        """
+        self._proving = 0
+        changed = self.engaged or self.adapting
+        self.engaged, self.adapting, self.reason = False, False, reason
+        return GuardDecision(False, changed, reason, False)
+
+    @property
+    def proving(self) -> bool:
+        """Return True while a cold start's timing is being proven (``prove``)."""
+        return self._proving is not None
+
     def interrupt(self, now_s: float, reason: str) -> GuardDecision:
         """Disengage at once (e.g. a gap in the samples); resume as after a late sample."""
+        self._proving = None
         self._last_late_s = max(self._last_late_s, now_s)
         changed = self.engaged or self.adapting
         if self.engaged:

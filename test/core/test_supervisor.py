@@ -126,6 +126,31 @@ def test_an_interruption_disengages_at_once_and_resumes_after_the_hold():
     assert d.engaged and d.changed
 
 
+def test_a_cold_start_is_proven_by_one_window_of_on_time_observations():
+    guard = TimingGuard(GuardConfig(MARGIN, trip_count=3, window=5, resume_after=10.0))
+    decision = guard.prove('start')
+    assert not decision.engaged and not decision.adapting and guard.proving
+    times = iter(0.004 * k for k in range(100))
+    for _ in range(3):
+        assert not guard.observe(next(times), 0.0, 'applied lag').engaged
+    assert not guard.observe(next(times), 2 * MARGIN, 'applied lag').engaged   # restarts
+    for _ in range(4):
+        assert not guard.observe(next(times), 0.0, 'applied lag').engaged
+    decision = guard.observe(next(times), 0.0, 'applied lag')
+    # The fifth in a row, long before resume_after (10 s): engaged and adapting.
+    assert decision.engaged and decision.adapting and decision.changed
+    assert not guard.proving
+
+
+def test_an_interruption_during_the_proof_needs_the_full_resume():
+    guard = TimingGuard(GuardConfig(MARGIN, trip_count=3, window=5, resume_after=1.0))
+    guard.prove('start')
+    guard.interrupt(0.0, 'no state sample for 0.2 s')
+    assert not guard.proving
+    assert not any(guard.observe(0.004 * k, 0.0, 'applied lag').engaged for k in range(1, 200))
+    assert guard.observe(1.0, 0.0, 'applied lag').engaged
+
+
 def test_interruption_is_a_stamp_gap_or_idle_wall_time_never_an_offset_clock():
     # a 2 s link cut whose held samples come back without a gap in their stamps:
     # the augmenter answered nothing for 2 s of wall time

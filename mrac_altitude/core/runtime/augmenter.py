@@ -212,6 +212,7 @@ class AugmenterRuntime:
         self.rate_settled = False
         self.design_margin: Optional[tuple] = None      # (rate Hz, seconds or None)
         self.start_disengaged = 'start: waiting for good timing' if prove_timing else ''
+        self.cold_start = prove_timing          # the initial weights: a short proof (guard)
         self.last_authority: Optional[float] = None
         self.plant_share = PlantShare(DEFAULT_ADAPTIVE_FADE)
         self.interrupted_ns: Optional[int] = None
@@ -399,9 +400,19 @@ class AugmenterRuntime:
         if self.guard is not None and not self.lockstep_inputs:
             self._guard_decided(self.guard.interrupt(ns_to_seconds(t_ns), reason))
 
+    def _prove_guard(self, reason: str) -> None:
+        if self.guard is not None and not self.lockstep_inputs:
+            self.log.warn(f'{reason}: u_a held at its value, adaptation frozen, until '
+                          f'{self.guard.config.window} answers in a row are on time')
+            self.guard.prove(reason)
+            self._apply_enabled()
+
     def _guard_decided(self, decision) -> None:
         if decision.changed:
-            if decision.engaged:
+            if self.cold_start and decision.engaged:
+                self.cold_start = False
+                self.log.info('start: timing good: u_a engages')
+            elif decision.engaged:
                 self.log.info('timing back within the delay margin: u_a fades in from the '
                               'value it was held at')
             elif decision.adapting:
@@ -462,6 +473,10 @@ class AugmenterRuntime:
             source = f'none ({source} refused)'
         else:
             self.start_disengaged = f'warm start from {source}: waiting for good timing'
+            self.cold_start = False
+            if self.guard is not None and self.guard.proving and self.last_done_ns is not None:
+                # Warm weights are no cold start: the guard's full resume, not the short proof.
+                self._interrupt_guard(self.last_done_ns, self.start_disengaged)
         self.tally.put('warm_start', source)
         self.warming = False
         self._apply_enabled()
@@ -675,7 +690,9 @@ class AugmenterRuntime:
             if self.guard is None:
                 self.guard = TimingGuard(self._guard_config())
                 self._log_margin()
-                if self.start_disengaged:
+                if self.start_disengaged and self.cold_start:
+                    self._prove_guard(self.start_disengaged)
+                elif self.start_disengaged:
                     self._interrupt_guard(t_ns, self.start_disengaged)
             elif self.pending_guard_change:
                 before = self.guard.config.delay_margin

@@ -128,27 +128,41 @@ def test_baseline_first_pairs_the_same_and_waits_are_told():
     assert runtime.tally.values['guard'] == 'engaged'     # no guard before dt > 0
 
 
-def test_real_time_starts_held_until_timing_is_good_then_fades_in():
+def cold_start_flight(late_at=()):
+    """Fly 200 samples of a real-time cold start; the applied lag is 0 but at ``late_at``."""
     runtime, clocks, log = make_runtime(lockstep=False, delay_margin=0.05,
                                         guard_resume_after=0.2)
     assert not runtime.augmenter.enabled and runtime.start_disengaged
-    authority, u_a, held = [], [], []
-    for t_ns, alt, speed, u_b, applied in samples(500):
+    held = []
+    rows = samples(200)
+    for k, (t_ns, alt, speed, u_b, applied) in enumerate(rows):
         clocks.node_ns = t_ns + 1000
         clocks.wall += PERIOD_NS / NS_PER_S
-        outs = [runtime.on_state(t_ns, alt, speed), runtime.on_baseline(t_ns, u_b)]
-        runtime.on_applied_answer(t_ns, t_ns, 'pair')
-        outs.append(runtime.on_total(t_ns, applied))
-        u_a += [item.answer.thrust_adaptive_up for out in outs for item in out.items
-                if isinstance(item, SampleAnswer)]
-        authority.append(runtime.last_authority)
+        runtime.on_state(t_ns, alt, speed)
+        runtime.on_baseline(t_ns, u_b)
+        answered = rows[max(0, k - 20)][0] if k in late_at else t_ns     # 80 ms: late
+        runtime.on_applied_answer(t_ns, answered, 'pair')
+        runtime.on_total(t_ns, applied)
         held.append(runtime.augmenter.held)
-    # Held at the start's u_a (0) while timing is unproven; then it goes on, unheld.
-    assert held[10] and u_a[10] == 0.0
-    assert not held[-1] and authority[-1] == 1.0
-    assert any('u_a fades in' in text for _, text in log.lines)
+    return runtime, log, held
+
+
+def test_real_time_cold_start_engages_after_a_window_of_on_time_answers():
+    runtime, log, held = cold_start_flight()
+    window = runtime.guard.config.window
+    # Held (u_a at the start's 0) for one window of on-time answers, not resume_after
+    # (0.2 s = 50 samples here): then engaged, at full authority after the fade-in.
+    assert held[window - 5] and not held[window + 5]
+    assert not held[-1] and runtime.last_authority == 1.0
+    assert any('start: timing good: u_a engages' in text for _, text in log.lines)
     runtime.report()
     assert runtime.tally.values['delay_margin_source'] == 'parameter delay_margin'
+
+
+def test_a_late_answer_during_the_start_proof_restarts_it():
+    runtime, _, held = cold_start_flight(late_at=(15,))
+    first = held.index(False, 1)        # sample 0 comes before the guard
+    assert first >= 15 + runtime.guard.config.window
 
 
 def test_a_stamp_gap_interrupts_restarts_the_observer_and_counts():
