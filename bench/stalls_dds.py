@@ -10,8 +10,12 @@ the baseline alone (adaptation_enabled false) and the new default, with the same
 node frozen for the same time at the same flight time.  It gives the peak
 |altitude - setpoint| over 3 s from the stall's start, ending before the push for
 a stall before it (mm, from the bag; fault_flights.stall_window) for both and
-the augmenter faults of the adaptive flight.  Writes the markdown table between
-the stall markers of docs/ROBUSTNESS.md (or ``--out``) and prints it.
+the augmenter faults of the adaptive flight, and each flight's timing: the share
+of the plant's steps whose answers came in later than one period, and how often
+the augmenter's timing guard held u_a for answers beyond the delay margin (a
+flight with poor timing is a flight of the machine, not of the stall).  Writes
+the markdown table between the stall markers of docs/ROBUSTNESS.md (or
+``--out``) and prints it.
 """
 
 import argparse
@@ -43,12 +47,16 @@ def cell(node: str, moment: str, seconds: float, tmp: Path, path: str) -> list:
         return f'{1e3 * r.peak:.1f}' if r.code == 0 else f'plant exit {r.code}'
 
     base, new = out[False], out[True]
+
+    def timing(r) -> str:
+        return f'{100 * r.late_share:.0f} % / {r.guard_trips}'
+
     verdict = ('ok' if new.code == 0 and new.peak <= 1.10 * base.peak + 1e-3 and not new.faults
                else 'WORSE')
     command = (f'`python bench/stalls_dds.py --nodes {node} --seconds {seconds:g} '
                f"--moments '{moment}'`")
     return [node, f'{seconds:g} s', f'{moment} ({at:g} s)', mm(base), mm(new),
-            str(len(new.faults)), verdict, command]
+            str(len(new.faults)), timing(base), timing(new), verdict, command]
 
 
 def main(args=None) -> None:
@@ -76,7 +84,8 @@ def main(args=None) -> None:
 def write(out: Path, rows: list, planned: int, elapsed: float, load: tuple) -> None:
     """Write the rows flown so far between the markers of ``out``."""
     header = ['node frozen', 'for', 'at', 'baseline alone (mm)', 'new default (mm)',
-              'augmenter faults', 'within baseline + 10 %', 'reproduce']
+              'augmenter faults', 'late steps / guard trips, alone',
+              'late steps / guard trips, default', 'within baseline + 10 %', 'reproduce']
     lines = [BEGIN, '| ' + ' | '.join(header) + ' |', '|' + '---|' * len(header)]
     lines += ['| ' + ' | '.join(r) + ' |' for r in rows]
     lines += ['', f'({len(rows)} of {planned} rows, {elapsed:.0f} s; load average '

@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 import math
 import os
 from pathlib import Path
+import re
 import shutil
 import signal
 import subprocess
@@ -338,6 +339,8 @@ NODE_NAMES = ('plant', 'baseline', 'augmenter')
 """The loop's nodes, each of which a stall flight may freeze."""
 STALL_WINDOW_S = 3.0
 """A stall's effect is judged over this long (s) from its start (``stall_window``)."""
+LATE_STEPS = re.compile(r'answers late \(not in within one period\) at (\d+) of (\d+) steps')
+"""The real-time plant's closing count of steps whose answers came in later than one period."""
 STALL_MOMENTS = {'early': 3.0, 'mass change': 6.0, 'after push': 10.5}
 """When a stall starts (flight time, s): before anything happens, amid the mass ramp
 (5-7 s), 0.5 s after the 50 N push (u_a carries it)."""
@@ -355,6 +358,10 @@ class StallResult:
     faults: List[str]
     """The augmenter's 'augmenter fault' log lines."""
     flight: 'Flight'
+    late_share: float = math.nan
+    """Share of the plant's steps whose answers were not in within one period (its log)."""
+    guard_trips: int = 0
+    """Times the augmenter's timing guard held u_a for answers beyond the delay margin."""
 
 
 def stall_flight(tmp: Path, label: str, scenario_path: str, node: str, at: float,
@@ -372,15 +379,19 @@ def stall_flight(tmp: Path, label: str, scenario_path: str, node: str, at: float
         code = flight.finish(timeout)
     finally:
         stop_processes(flight.everything)
-    faults = [line for line in flight.log('augmenter').splitlines() if 'augmenter fault' in line]
+    augmenter_log = flight.log('augmenter')
+    faults = [line for line in augmenter_log.splitlines() if 'augmenter fault' in line]
+    late = LATE_STEPS.search(flight.log('plant'))
+    timing = dict(late_share=int(late.group(1)) / int(late.group(2)) if late else math.nan,
+                  guard_trips=augmenter_log.count('beyond the delay margin'))
     if code != 0:
-        return StallResult(code, math.inf, math.inf, faults, flight)
+        return StallResult(code, math.inf, math.inf, faults, flight, **timing)
     cols = flight.columns()
     error = np.abs(cols['altitude'] - cols['setpoint'])
     t0, t1 = stall_window(at)
     sel = (cols['t'] >= t0) & (cols['t'] < t1)
     peak = float(np.max(error[sel])) if np.all(np.isfinite(error)) else math.inf
-    return StallResult(code, peak, float(error[-1]), faults, flight)
+    return StallResult(code, peak, float(error[-1]), faults, flight, **timing)
 
 
 def stall_window(at: float, length: float = STALL_WINDOW_S) -> tuple:

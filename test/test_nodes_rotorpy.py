@@ -9,8 +9,8 @@ the Hummingbird with its shipped parameter file, adaptation off and on.
 """
 
 from pathlib import Path
-import re
 
+from fault_flights import LATE_STEPS
 from geometry_msgs.msg import WrenchStamped
 from mrac_altitude.core.frames import ned_z_to_altitude
 from mrac_altitude.core.scenario import load_scenario
@@ -106,7 +106,6 @@ design: {nominal_mass: 0.5, k1: [20.0, 7.0], max_disturbance: 10.0}
 timing guard has engaged u_a: it waits for good timing, then releases u_a over up to
 core.augmenter.RELEASE_LONGEST); config/rotorpy_hummingbird.yaml is its node parameters."""
 PUSH_AT = 7.5
-LATE = re.compile(r'answers late \(not in within one period\) at (\d+) of (\d+) steps')
 TOO_LATE = 0.9
 """Share of steps with late answers beyond which the machine is too loaded for a real-time
 comparison (the timing guard then rightly holds u_a out).  Late here is later than one
@@ -129,7 +128,7 @@ def fly_real_time(procs: Processes, probe, scenario: str, adaptation: bool, labe
     probe.spin_for(0.5)
     log = procs.log(f'plant_{label}')
     assert plant.returncode == 0, log[-3000:]
-    late = LATE.search(log)
+    late = LATE_STEPS.search(log)
     assert late, log[-3000:]
     altitude = {msgs.stamp_to_ns(m.header.stamp): m.pose.pose.position.z for m in states}
     total = [m.wrench.force.z for m in totals]
