@@ -40,7 +40,9 @@ makes it drift without any effect on the loop.  ``TimingGuard`` disengages
 after ``trip_count`` late observations among the last ``window`` (one late
 sample now and then is harmless; a run of them is what diverges), and
 re-engages after ``resume_after`` seconds (sample time) without a late
-observation.  An interruption (no samples for longer than the state timeout:
+observation; a real-time cold start (the initial weights, nothing to catch
+up) is held out only until one ``window`` of observations in a row is on
+time (``prove``).  An interruption (no samples for longer than the state timeout:
 a link down, the plant paused) disengages it at once: u_a is held at its
 value (core.augmenter) while the weights catch up, and goes on without a step.
 """
