@@ -382,8 +382,8 @@ def stall_flight(tmp: Path, label: str, scenario_path: str, node: str, at: float
     augmenter_log = flight.log('augmenter')
     faults = [line for line in augmenter_log.splitlines() if 'augmenter fault' in line]
     late = LATE_STEPS.search(flight.log('plant'))
-    timing = dict(late_share=int(late.group(1)) / int(late.group(2)) if late else math.nan,
-                  guard_trips=augmenter_log.count('beyond the delay margin'))
+    timing = {'late_share': int(late.group(1)) / int(late.group(2)) if late else math.nan,
+              'guard_trips': augmenter_log.count('beyond the delay margin')}
     if code != 0:
         return StallResult(code, math.inf, math.inf, faults, flight, **timing)
     cols = flight.columns()
