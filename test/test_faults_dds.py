@@ -108,7 +108,9 @@ def check_interruption(base: dict, faulted: dict, flight: Flight, t_lost: float,
 
 
 def test_augmenter_kill_and_restart(tmp_path):
-    path = scenario(tmp_path, 20.0)
+    # 13 s after the restart: beside a busy core the restarted process took 5.5 s to be
+    # ready, and a 20 s flight left it 1.6 s of samples to answer.
+    path = scenario(tmp_path, 25.0)
     weights = tmp_path / 'weights.json'
     args = ['-p', f'weights_file:={weights}', '-p', 'weights_save_period:=0.5']
     base = fly(Flight(tmp_path, new_domain(), 'kill_base'), path,
