@@ -167,9 +167,9 @@ class TimingGuard:
 
         A cold start has nothing to catch up (the weights are the initial
         ones): a window of on-time answers proves the timing, and u_a engages
-        in the climb, where the thesis's flight engages it.  Waiting
-        ``resume_after`` instead engaged the thesis model's 45 N near the hover:
-        a 56 mm dip where the baseline alone was 3 mm off (real time, 1.1 s).
+        in the climb, where the thesis's flight engages it, not near the hover,
+        where moving the thesis model's 45 N is a thrust ramp the baseline
+        follows tens of mm behind (docs/ROBUSTNESS.md, the cold start).
         """
         self._proving = 0
         changed = self.engaged or self.adapting
